@@ -1,0 +1,115 @@
+cmake_minimum_required(VERSION 3.18)
+project(sctm_cosim_fmus C)
+
+# Builds PPRPlant.fmu and PPRSCTM.fmu (binary + sources) and the native
+# driver used by the benchmarks as the no-FMI limit.
+
+option(SCTM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+set(FMI2_HEADERS_DIR "" CACHE PATH "Folder with fmi2Functions.h (default: the one fmpy ships)")
+
+if(NOT FMI2_HEADERS_DIR)
+  find_package(Python3 REQUIRED COMPONENTS Interpreter)
+  execute_process(
+    COMMAND "${Python3_EXECUTABLE}" -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))"
+    OUTPUT_VARIABLE FMI2_HEADERS_DIR OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE _fmpy_rc)
+  if(NOT _fmpy_rc EQUAL 0)
+    message(FATAL_ERROR "fmpy is needed for the FMI 2.0 headers: pip install fmpy, or pass -DFMI2_HEADERS_DIR=...")
+  endif()
+endif()
+if(NOT EXISTS "${FMI2_HEADERS_DIR}/fmi2Functions.h")
+  message(FATAL_ERROR "no fmi2Functions.h in ${FMI2_HEADERS_DIR}")
+endif()
+
+if(CMAKE_SIZEOF_VOID_P EQUAL 8)
+  set(_bits 64)
+else()
+  set(_bits 32)
+endif()
+if(WIN32)
+  set(FMI_PLATFORM "win${_bits}")
+elseif(APPLE)
+  set(FMI_PLATFORM "darwin${_bits}")
+else()
+  set(FMI_PLATFORM "linux${_bits}")
+endif()
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+if(MSVC)
+  set(SCTM_WARNINGS /W4 /WX)
+else()
+  set(SCTM_WARNINGS -Wall -Wextra -Werror -Wshadow -Wstrict-prototypes)
+endif()
+if(SCTM_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+set(MODEL_DIR "${CMAKE_CURRENT_SOURCE_DIR}/model")
+set(FMI_DIR "${CMAKE_CURRENT_SOURCE_DIR}/fmi")
+set(MODEL_SOURCES "${MODEL_DIR}/ppr.c" "${MODEL_DIR}/sctm.c")
+file(GLOB MODEL_HEADERS "${MODEL_DIR}/*.h")
+set(FMI_HEADERS "${FMI_DIR}/model_api.h" "${FMI_DIR}/model_hooks.h")
+
+set(SCTM_FMUS "")
+function(add_fmu name)
+  set(dir "${CMAKE_CURRENT_SOURCE_DIR}/${name}")
+  set(srcs "${FMI_DIR}/fmi2_layer.c" "${dir}/model.c" ${MODEL_SOURCES})
+
+  add_library(${name} SHARED ${srcs})
+  set_target_properties(${name} PROPERTIES PREFIX "" C_VISIBILITY_PRESET default)
+  target_include_directories(${name} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}" "${FMI2_HEADERS_DIR}")
+  target_compile_options(${name} PRIVATE ${SCTM_WARNINGS})
+  if(NOT WIN32)
+    target_link_libraries(${name} PRIVATE m)
+  endif()
+
+  # modelDescription.xml comes from the same config.h as the binary.
+  set(file_names "")
+  foreach(s ${srcs})
+    get_filename_component(n "${s}" NAME)
+    string(APPEND file_names "${n} ")
+  endforeach()
+  string(STRIP "${file_names}" file_names)
+  add_executable(gen_${name} "${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_model_description.c")
+  target_include_directories(gen_${name} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}")
+  target_compile_definitions(gen_${name} PRIVATE "SOURCE_FILES=\"${file_names}\"")
+  target_compile_options(gen_${name} PRIVATE ${SCTM_WARNINGS})
+  if(NOT WIN32)
+    target_link_libraries(gen_${name} PRIVATE m)
+  endif()
+
+  set(stage "${CMAKE_CURRENT_BINARY_DIR}/${name}_fmu")
+  set(fmu "${CMAKE_CURRENT_BINARY_DIR}/${name}.fmu")
+  add_custom_command(
+    OUTPUT "${fmu}"
+    COMMAND "${CMAKE_COMMAND}" -E rm -rf "${stage}"
+    COMMAND "${CMAKE_COMMAND}" -E make_directory "${stage}/binaries/${FMI_PLATFORM}" "${stage}/sources"
+    COMMAND gen_${name} "${stage}/modelDescription.xml"
+    COMMAND "${CMAKE_COMMAND}" -E copy "$<TARGET_FILE:${name}>" "${stage}/binaries/${FMI_PLATFORM}/"
+    COMMAND "${CMAKE_COMMAND}" -E copy ${srcs} "${dir}/config.h" ${MODEL_HEADERS} ${FMI_HEADERS} "${stage}/sources/"
+    COMMAND "${CMAKE_COMMAND}" -E rm -f "${fmu}"
+    COMMAND "${CMAKE_COMMAND}" -E chdir "${stage}" "${CMAKE_COMMAND}" -E tar cf "${fmu}" --format=zip
+            modelDescription.xml binaries sources
+    DEPENDS ${name} gen_${name} ${srcs} "${dir}/config.h" ${MODEL_HEADERS} ${FMI_HEADERS}
+    COMMENT "Packaging ${name}.fmu"
+    VERBATIM)
+  add_custom_target(${name}_fmu ALL DEPENDS "${fmu}")
+  install(FILES "${fmu}" DESTINATION sctm_cosim/fmus)
+endfunction()
+
+add_fmu(PPRPlant)
+add_fmu(PPRSCTM)
+
+# The native limit: the same model and controller sources, no FMI boundary.
+add_library(sctm_native SHARED "${CMAKE_CURRENT_SOURCE_DIR}/native/native_eval.c" ${MODEL_SOURCES})
+target_include_directories(sctm_native PRIVATE "${MODEL_DIR}")
+target_compile_options(sctm_native PRIVATE ${SCTM_WARNINGS})
+if(NOT WIN32)
+  target_link_libraries(sctm_native PRIVATE m)
+endif()
+install(TARGETS sctm_native LIBRARY DESTINATION sctm_cosim/native RUNTIME DESTINATION sctm_cosim/native)

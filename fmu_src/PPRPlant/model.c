@@ -1,0 +1,25 @@
+/* PPRPlant equations: the open-loop manipulator under the input forces. */
+#include <stdio.h>
+#include <string.h>
+
+#include "model_hooks.h"
+#include "ppr_checks.h"
+#include "sctm.h"
+
+int model_validate(const ModelData *d, char *msg, size_t msg_len) {
+    return ppr_check_params(&d->robot, msg, msg_len);
+}
+
+void model_initialize(ModelData *d) { memcpy(d->z, d->z0, sizeof d->z); }
+
+void model_update_outputs(ModelData *d) { (void)d; /* outputs are the state */ }
+
+static void plant_derivative(void *ctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
+    const ModelData *d = (const ModelData *)ctx;
+    ppr_plant_derivative(&d->robot, d->F, z, dz);
+}
+
+int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
+    return ppr_integrate(plant_derivative, d, d->z, &d->time, t_end, d->step_size,
+                         NULL, NULL, msg, msg_len);
+}

@@ -1,0 +1,88 @@
+/* PPRSCTM: the PPR manipulator with the switched computed-torque controller
+ * inside; the Integer input `controller` selects the active partly stable
+ * law.  It also accumulates, at every sample instant, the squared state
+ * errors and the ellipse obstacle penalty of eq. (30)-(31), so that an
+ * importer can weight them without reading the state at every sample. */
+#ifndef CONFIG_H
+#define CONFIG_H
+
+#include "model_api.h"
+#include "ppr.h"
+#include "ppr_variables.h"
+#include "sctm.h"
+
+#define MODEL_IDENTIFIER PPRSCTM
+#define MODEL_NAME "PPRSCTM"
+#define MODEL_GUID "{c7e2f9a4-31d6-4b8a-8e07-6a4d2b9f5c02}"
+#define MODEL_DESCRIPTION \
+    "PPR manipulator under the switching computed torque method (Udawatta et al. 2002): " \
+    "three partly stable computed-torque laws, eq. (6)-(7), selected by an Integer input"
+#define MODEL_STOP_TIME 32.0
+#define MODEL_STEP_SIZE 0.01
+
+typedef struct {
+    double time;
+    SCTMSettings set;
+    double z0[PPR_NZ];
+    double step_size, sample_period;
+    int controller;          /* input */
+    double z[PPR_NZ];        /* state = outputs */
+    double F[PPR_M_U];       /* applied carriage forces at the current state */
+    int saturated, near_singular;
+    double det;
+    SCTMCost cost;
+    Sampler sampler;
+} ModelData;
+
+#define SCTM_OBSTACLE(X, i, n, x0, y0) \
+    X(obstacle_x_##n, "obstacle_x[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, x0, NONE, NONE, "m", set.obstacle_x[i], "X of obstacle centre " #n) \
+    X(obstacle_y_##n, "obstacle_y[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, y0, NONE, NONE, "m", set.obstacle_y[i], "Y of obstacle centre " #n)
+
+#define SCTM_LINK(X, i, n, name, a, b, check) \
+    X(ellipse_a_##n, "ellipse_a[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, a, 0.0, NONE, "m", set.ellipse_a[i], "Inflated major semi-axis a of the " name " ellipse, eq. (28) plus the margin d") \
+    X(ellipse_b_##n, "ellipse_b[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, b, 0.0, NONE, "m", set.ellipse_b[i], "Inflated minor semi-axis b of the " name " ellipse, eq. (28) plus the margin d") \
+    X(check_link_##n, "check_link[" #n "]", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, check, NONE, NONE, "", set.check_link[i], "Whether the " name " ellipse is penalised, eq. (31)")
+
+#define SCTM_SQ_ERR(X, i, n, what) \
+    X(sq_err_sum_##n, "sq_err_sum[" #n "]", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", cost.sq_err[i], "Sum over the sample instants so far of the squared error of " what)
+
+#define MODEL_VARIABLES(X) \
+    PPR_ROBOT_VARIABLES(X, set.robot) \
+    X(Kp_1, "Kp[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, NONE, "1/s2", set.Kp[0], "Position gain of x, eq. (7)") \
+    X(Kp_2, "Kp[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, NONE, "1/s2", set.Kp[1], "Position gain of y, eq. (7)") \
+    X(Kp_3, "Kp[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 15.0, 0.0, NONE, "1/s2", set.Kp[2], "Position gain of theta, eq. (7)") \
+    X(Kv_1, "Kv[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, NONE, "1/s", set.Kv[0], "Velocity gain of x, eq. (7)") \
+    X(Kv_2, "Kv[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, NONE, "1/s", set.Kv[1], "Velocity gain of y, eq. (7)") \
+    X(Kv_3, "Kv[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1.0, 0.0, NONE, "1/s", set.Kv[2], "Velocity gain of theta, eq. (7)") \
+    X(x_d, "x_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m", set.goal[0], "Goal X carriage position") \
+    X(y_d, "y_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m", set.goal[1], "Goal Y carriage position") \
+    X(theta_d, "theta_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "rad", set.goal[2], "Goal arm angle") \
+    X(vx_d, "vx_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m/s", set.goal[3], "Goal X carriage velocity") \
+    X(vy_d, "vy_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m/s", set.goal[4], "Goal Y carriage velocity") \
+    X(omega_d, "omega_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "rad/s", set.goal[5], "Goal arm angular velocity") \
+    X(f_max, "f_max", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 50.0, 0.0, NONE, "N", set.f_max, "Actuator force limit per carriage: each law's force is clipped to [-f_max, f_max]") \
+    X(det_min, "det_min", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1e-9, 0.0, NONE, "", set.det_min, "Singularity guard: where |det(Mc)| < det_min the law solves by damped least squares") \
+    X(sample_period, "sample_period", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.01, 0.0, NONE, "s", sample_period, "Period of the sample instants k*T at which the cost sums are accumulated (0: none)") \
+    X(n_obstacles, "n_obstacles", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 0, SCTM_MAX_OBSTACLES, "", set.n_obstacles, "Number of obstacles used of obstacle_x/obstacle_y") \
+    SCTM_OBSTACLE(X, 0, 1, 0.25, 0.25) SCTM_OBSTACLE(X, 1, 2, 0.0, 0.0) \
+    SCTM_OBSTACLE(X, 2, 3, 0.0, 0.0) SCTM_OBSTACLE(X, 3, 4, 0.0, 0.0) \
+    SCTM_OBSTACLE(X, 4, 5, 0.0, 0.0) SCTM_OBSTACLE(X, 5, 6, 0.0, 0.0) \
+    SCTM_OBSTACLE(X, 6, 7, 0.0, 0.0) SCTM_OBSTACLE(X, 7, 8, 0.0, 0.0) \
+    SCTM_LINK(X, 0, 1, "X carriage", 0.1707, 0.1354, 0) \
+    SCTM_LINK(X, 1, 2, "Y carriage", 0.1707, 0.1707, 0) \
+    SCTM_LINK(X, 2, 3, "arm", 0.34, 0.12, 1) \
+    X(arm_length, "arm_length", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.4, 0.0, NONE, "m", set.arm_length, "Arm length; its ellipse is centred at the arm's midpoint") \
+    X(controller, "controller", VT_INTEGER, CA_INPUT, VA_DISCRETE, IN_NONE, 1, 0, PPR_LAWS, "", controller, "Active law: 1 = (x, y), 2 = (y, theta), 3 = (x, theta) controlled; 0 = actuators off") \
+    PPR_STATE_OUTPUTS(X) \
+    X(fx, "fx", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "N", F[0], "Force on the X carriage at the current state") \
+    X(fy, "fy", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "N", F[1], "Force on the Y carriage at the current state") \
+    X(saturated, "saturated", VT_BOOLEAN, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", saturated, "A force was clipped to f_max during the last step") \
+    X(near_singular, "near_singular", VT_BOOLEAN, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", near_singular, "The active law was at its singularity (|det(Mc)| < det_min) during the last step") \
+    X(det_Mc, "det_Mc", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", det, "det(Mc) of the active law at the current state (0 for law 0)") \
+    SCTM_SQ_ERR(X, 0, 1, "x") SCTM_SQ_ERR(X, 1, 2, "y") SCTM_SQ_ERR(X, 2, 3, "theta") \
+    SCTM_SQ_ERR(X, 3, 4, "vx") SCTM_SQ_ERR(X, 4, 5, "vy") SCTM_SQ_ERR(X, 5, 6, "omega") \
+    X(penalty_sum, "penalty_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.penalty, "Sum over the sample instants so far of P_Total(k), eq. (31)") \
+    X(penalised_samples, "penalised_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.penalised_samples, "Number of sample instants so far with P_Total(k) > 0") \
+    X(sample_count, "sample_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.samples, "Number of sample instants so far")
+
+#endif

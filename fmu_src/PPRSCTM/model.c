@@ -1,0 +1,68 @@
+/* PPRSCTM equations: the manipulator closed by the active partly stable
+ * law, with the sampled cost sums. */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "model_hooks.h"
+#include "ppr_checks.h"
+#include "sctm.h"
+
+int model_validate(const ModelData *d, char *msg, size_t msg_len) {
+    if (ppr_check_params(&d->set.robot, msg, msg_len)) return -1;
+    for (int i = 0; i < PPR_N; i++) {
+        if (!(d->set.Kp[i] > 0.0) || !(d->set.Kv[i] > 0.0)) {
+            snprintf(msg, msg_len, "gains Kp[%d] = %g, Kv[%d] = %g are invalid: both must be > 0 "
+                     "for the PD servo of eq. (7) to be stable", i + 1, d->set.Kp[i], i + 1, d->set.Kv[i]);
+            return -1;
+        }
+    }
+    if (!(d->set.f_max > 0.0)) {
+        snprintf(msg, msg_len, "f_max = %g is invalid: the force limit must be > 0 N", d->set.f_max);
+        return -1;
+    }
+    if (!(d->set.det_min > 0.0)) {
+        snprintf(msg, msg_len, "det_min = %g is invalid: the singularity guard must be > 0 (e.g. 1e-9)",
+                 d->set.det_min);
+        return -1;
+    }
+    for (int i = 0; i < SCTM_LINKS; i++) {
+        if (d->set.check_link[i] && !(d->set.ellipse_a[i] > 0.0 && d->set.ellipse_b[i] > 0.0)) {
+            snprintf(msg, msg_len, "ellipse_a[%d] = %g, ellipse_b[%d] = %g: a checked link needs both "
+                     "semi-axes > 0", i + 1, d->set.ellipse_a[i], i + 1, d->set.ellipse_b[i]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static SCTMContext context(ModelData *d) {
+    SCTMContext ctx = {&d->set, d->controller, &d->cost, {0.0, 0, 0}, 0, 0};
+    return ctx;
+}
+
+void model_update_outputs(ModelData *d) {
+    SCTMContext ctx = context(d);
+    sctm_forces(&ctx, d->z, d->F);
+    d->det = ctx.info.det;
+}
+
+void model_initialize(ModelData *d) {
+    memcpy(d->z, d->z0, sizeof d->z);
+    memset(&d->cost, 0, sizeof d->cost);
+    d->sampler.t0 = d->time;
+    d->sampler.period = d->sample_period;
+    d->sampler.next = 1;
+    d->saturated = d->near_singular = 0;
+    model_update_outputs(d);
+}
+
+int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
+    SCTMContext ctx = context(d);
+    const int rc = ppr_integrate(sctm_derivative, &ctx, d->z, &d->time, t_end, d->step_size,
+                                 &d->sampler, sctm_sample, msg, msg_len);
+    d->saturated = ctx.any_saturated;
+    d->near_singular = ctx.any_near_singular;
+    model_update_outputs(d);
+    return rc;
+}

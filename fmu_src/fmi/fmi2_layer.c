@@ -1,0 +1,573 @@
+/* The FMI 2.0 Co-Simulation layer shared by every model here.  It knows a
+ * model only through config.h (ModelData, the variable table) and the hooks
+ * of model_hooks.h.  It checks the calling sequence against a state mask,
+ * validates every argument, and says why it refuses through the logger.
+ * All state lives in one allocated Instance: several run side by side. */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "model_hooks.h"
+
+enum { MODEL_VARIABLES(MODEL_VR_ENUM) N_VARIABLES };
+static const VarInfo VARIABLES[N_VARIABLES] = {MODEL_VARIABLES(MODEL_VAR_INFO)};
+
+typedef enum {
+    ST_INSTANTIATED = 1 << 0,
+    ST_INIT = 1 << 1,
+    ST_STEP_COMPLETE = 1 << 2,
+    ST_STEP_FAILED = 1 << 3,
+    ST_TERMINATED = 1 << 4,
+    ST_ERROR = 1 << 5,
+} State;
+
+#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#define ST_GET (ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#define ST_SET (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
+
+/* Log categories, in the order of modelDescription.xml. */
+static const char *const CATEGORIES[] = {"logStatusError", "logStatusWarning", "logCalls"};
+#define N_CATEGORIES (sizeof CATEGORIES / sizeof CATEGORIES[0])
+enum { CAT_ERROR = 0, CAT_WARNING = 1, CAT_CALLS = 2 };
+
+/* What fmi2Reset restores and an FMU state captures: values only. */
+typedef struct {
+    State state;
+    int stop_defined;
+    double stop_time;
+    ModelData data;
+} Run;
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char instance_name[128];
+    int logging_on_at_start;
+    int logging_on;
+    unsigned categories;    /* bit i: CATEGORIES[i] enabled */
+    Run run;
+} Instance;
+
+#define SNAPSHOT_MAGIC "PPRFMUS"
+#define SNAPSHOT_VERSION 1u
+
+typedef struct {
+    char magic[8];
+    uint32_t version;
+    uint32_t size;
+    char guid[40];
+    Run run;
+} Snapshot;
+
+/* ------------------------------------------------------------------ */
+/* Logging and state checks                                            */
+
+static void vlog(Instance *c, fmi2Status status, int cat, const char *fmt, va_list ap) {
+    if (!c->cb.logger) return;
+    if (cat != CAT_ERROR && !(c->logging_on && (c->categories & (1u << cat)))) return;
+    char raw[1024], msg[2048];
+    vsnprintf(raw, sizeof raw, fmt, ap);
+    /* The logger treats its message as a format: escape '%'. */
+    size_t j = 0;
+    for (size_t i = 0; raw[i] && j + 2 < sizeof msg; i++) {
+        msg[j++] = raw[i];
+        if (raw[i] == '%') msg[j++] = '%';
+    }
+    msg[j] = '\0';
+    c->cb.logger(c->cb.componentEnvironment, c->instance_name, status, CATEGORIES[cat], msg);
+}
+
+static void log_calls(Instance *c, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c, fmi2OK, CAT_CALLS, fmt, ap);
+    va_end(ap);
+}
+
+/* Logs why, enters the error state and returns fmi2Error. */
+static fmi2Status fail(Instance *c, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c, fmi2Error, CAT_ERROR, fmt, ap);
+    va_end(ap);
+    c->run.state = ST_ERROR;
+    return fmi2Error;
+}
+
+static const char *state_name(State s) {
+    switch (s) {
+    case ST_INSTANTIATED: return "Instantiated";
+    case ST_INIT: return "InitializationMode";
+    case ST_STEP_COMPLETE: return "StepComplete";
+    case ST_STEP_FAILED: return "StepFailed";
+    case ST_TERMINATED: return "Terminated";
+    case ST_ERROR: return "Error (call fmi2Reset or fmi2SetFMUstate to recover)";
+    }
+    return "?";
+}
+
+/* Opens an FMI call: a NULL instance gets fmi2Error (nobody to log to); a
+ * call the state machine forbids is logged and refused. */
+#define BEGIN(fname, allowed)                                                          \
+    Instance *c = (Instance *)comp;                                                    \
+    if (!c) return fmi2Error;                                                          \
+    if (!(c->run.state & (allowed)))                                                   \
+        return fail(c, fname " is not allowed in state %s", state_name(c->run.state)); \
+    log_calls(c, fname)
+
+#define REQUIRE(cond, ...) \
+    do { if (!(cond)) return fail(c, __VA_ARGS__); } while (0)
+
+/* ------------------------------------------------------------------ */
+/* Variables                                                           */
+
+static void set_start_values(ModelData *d) {
+    memset(d, 0, sizeof *d);
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VarInfo *v = &VARIABLES[i];
+        if (isnan(v->start)) continue;
+        char *p = (char *)d + v->offset;
+        if (v->type == VT_REAL) *(double *)p = v->start;
+        else *(int *)p = (int)v->start;
+    }
+}
+
+static const char *type_name(VarType t) {
+    return t == VT_REAL ? "Real" : t == VT_INTEGER ? "Integer" : "Boolean";
+}
+
+/* Checks that vr[i] exists and is of the called type. */
+static fmi2Status check_vrs(Instance *c, const char *fname, const fmi2ValueReference vr[],
+                            size_t nvr, const void *values, VarType type) {
+    if (nvr == 0) return fmi2OK;
+    REQUIRE(vr && values, "%s: vr and value must not be NULL when nvr = %zu", fname, nvr);
+    for (size_t i = 0; i < nvr; i++) {
+        REQUIRE(vr[i] < N_VARIABLES, "%s: value reference %u does not exist (this FMU has 0 .. %d)",
+                fname, (unsigned)vr[i], N_VARIABLES - 1);
+        const VarInfo *v = &VARIABLES[vr[i]];
+        REQUIRE(v->type == type, "%s: value reference %u is '%s', a %s variable: use fmi2Get/Set%s",
+                fname, (unsigned)vr[i], v->name, type_name(v->type), type_name(v->type));
+    }
+    return fmi2OK;
+}
+
+/* Whether variable v may be set in the current state; logs why not. */
+static fmi2Status check_settable(Instance *c, const char *fname, const VarInfo *v) {
+    REQUIRE(v->causality != CA_OUTPUT, "%s: '%s' is an output and cannot be set", fname, v->name);
+    if (v->causality == CA_PARAMETER && v->variability == VA_FIXED)
+        REQUIRE(c->run.state & (ST_INSTANTIATED | ST_INIT),
+                "%s: '%s' is a fixed parameter: set it before fmi2ExitInitializationMode "
+                "(or call fmi2Reset first)", fname, v->name);
+    return fmi2OK;
+}
+
+static fmi2Status check_range(Instance *c, const char *fname, const VarInfo *v, double x) {
+    REQUIRE(!(x < v->min) && !(x > v->max),
+            "%s: '%s' = %.17g is outside its range [%g, %g] (%s)", fname, v->name, x, v->min,
+            v->max, v->description);
+    return fmi2OK;
+}
+
+/* Outputs in initialisation mode follow from the parameters set so far. */
+static void refresh_outputs(Instance *c) {
+    if (c->run.state == ST_INIT) model_initialize(&c->run.data);
+}
+
+/* ------------------------------------------------------------------ */
+/* Inquiry, creation and destruction                                   */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    BEGIN("fmi2SetDebugLogging", ST_ANY);
+    REQUIRE(nCategories == 0 || categories, "fmi2SetDebugLogging: categories is NULL but nCategories = %zu",
+            nCategories);
+    unsigned mask = 0;
+    for (size_t i = 0; i < nCategories; i++) {
+        REQUIRE(categories[i], "fmi2SetDebugLogging: categories[%zu] is NULL", i);
+        size_t k = 0;
+        while (k < N_CATEGORIES && strcmp(categories[i], CATEGORIES[k]) != 0) k++;
+        REQUIRE(k < N_CATEGORIES, "fmi2SetDebugLogging: unknown log category '%s' (known: "
+                "logStatusError, logStatusWarning, logCalls)", categories[i]);
+        mask |= 1u << k;
+    }
+    c->logging_on = loggingOn ? 1 : 0;
+    c->categories = nCategories == 0 ? ~0u : mask;
+    return fmi2OK;
+}
+
+static void reset_run(Instance *c) {
+    memset(&c->run, 0, sizeof c->run);
+    c->run.state = ST_INSTANTIATED;
+    set_start_values(&c->run.data);
+    c->logging_on = c->logging_on_at_start;
+    c->categories = ~0u;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (!functions || !functions->allocateMemory || !functions->freeMemory) return NULL;
+    Instance probe;   /* for logging before the instance exists */
+    memset(&probe, 0, sizeof probe);
+    probe.cb = *functions;
+    snprintf(probe.instance_name, sizeof probe.instance_name, "%s", instanceName ? instanceName : "?");
+    if (!instanceName || !*instanceName) {
+        fail(&probe, "fmi2Instantiate: instanceName must be a non-empty string");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        fail(&probe, "fmi2Instantiate: " MODEL_NAME " supports Co-Simulation only (fmuType = %d)", (int)fmuType);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        fail(&probe, "fmi2Instantiate: GUID '%s' does not match this binary's " MODEL_GUID
+             " (the modelDescription.xml and the binary come from different builds)", fmuGUID ? fmuGUID : "(null)");
+        return NULL;
+    }
+    Instance *c = (Instance *)functions->allocateMemory(1, sizeof(Instance));
+    if (!c) {
+        fail(&probe, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    memcpy(c, &probe, sizeof probe);
+    c->logging_on_at_start = loggingOn ? 1 : 0;
+    reset_run(c);
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    Instance *c = (Instance *)comp;
+    if (!c) return;
+    log_calls(c, "fmi2FreeInstance");
+    c->cb.freeMemory(c);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    BEGIN("fmi2SetupExperiment", ST_INSTANTIATED);
+    (void)toleranceDefined;
+    (void)tolerance;   /* fixed-step RK4: the step is the parameter step_size */
+    REQUIRE(isfinite(startTime), "fmi2SetupExperiment: startTime = %g must be finite", startTime);
+    if (stopTimeDefined)
+        REQUIRE(isfinite(stopTime) && stopTime >= startTime,
+                "fmi2SetupExperiment: stopTime = %g must be finite and >= startTime = %g", stopTime, startTime);
+    c->run.data.time = startTime;
+    c->run.stop_defined = stopTimeDefined ? 1 : 0;
+    c->run.stop_time = stopTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    BEGIN("fmi2EnterInitializationMode", ST_INSTANTIATED);
+    c->run.state = ST_INIT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    BEGIN("fmi2ExitInitializationMode", ST_INIT);
+    char msg[512];
+    if (model_validate(&c->run.data, msg, sizeof msg) != 0)
+        return fail(c, "fmi2ExitInitializationMode: %s", msg);
+    model_initialize(&c->run.data);
+    c->run.state = ST_STEP_COMPLETE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp) {
+    BEGIN("fmi2Terminate", ST_STEP_COMPLETE | ST_STEP_FAILED);
+    c->run.state = ST_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    BEGIN("fmi2Reset", ST_ANY);
+    reset_run(c);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ */
+/* Getting and setting values                                          */
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    BEGIN("fmi2GetReal", ST_GET);
+    if (check_vrs(c, "fmi2GetReal", vr, nvr, value, VT_REAL) != fmi2OK) return fmi2Error;
+    refresh_outputs(c);
+    for (size_t i = 0; i < nvr; i++)
+        value[i] = *(const double *)((const char *)&c->run.data + VARIABLES[vr[i]].offset);
+    return fmi2OK;
+}
+
+static fmi2Status get_ints(Instance *c, const char *fname, const fmi2ValueReference vr[], size_t nvr,
+                           int value[], VarType type) {
+    if (check_vrs(c, fname, vr, nvr, value, type) != fmi2OK) return fmi2Error;
+    refresh_outputs(c);
+    for (size_t i = 0; i < nvr; i++)
+        value[i] = *(const int *)((const char *)&c->run.data + VARIABLES[vr[i]].offset);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    BEGIN("fmi2GetInteger", ST_GET);
+    return get_ints(c, "fmi2GetInteger", vr, nvr, value, VT_INTEGER);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    BEGIN("fmi2GetBoolean", ST_GET);
+    return get_ints(c, "fmi2GetBoolean", vr, nvr, value, VT_BOOLEAN);
+}
+
+fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    BEGIN("fmi2GetString", ST_GET);
+    (void)value;
+    REQUIRE(nvr == 0, "fmi2GetString: " MODEL_NAME " has no String variables (value reference %u)",
+            vr ? (unsigned)vr[0] : 0u);
+    return fmi2OK;
+}
+
+/* After a set: inputs change the outputs that depend on them. */
+static fmi2Status after_set(Instance *c, int input_changed) {
+    if (input_changed && c->run.state == ST_STEP_COMPLETE) model_update_outputs(&c->run.data);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    BEGIN("fmi2SetReal", ST_SET);
+    if (check_vrs(c, "fmi2SetReal", vr, nvr, value, VT_REAL) != fmi2OK) return fmi2Error;
+    int input = 0;
+    for (size_t i = 0; i < nvr; i++) {   /* all or nothing: check first */
+        const VarInfo *v = &VARIABLES[vr[i]];
+        if (check_settable(c, "fmi2SetReal", v) != fmi2OK) return fmi2Error;
+        REQUIRE(isfinite(value[i]), "fmi2SetReal: '%s' = %g is not a finite number", v->name, value[i]);
+        if (check_range(c, "fmi2SetReal", v, value[i]) != fmi2OK) return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = &VARIABLES[vr[i]];
+        *(double *)((char *)&c->run.data + v->offset) = value[i];
+        input |= v->causality == CA_INPUT;
+    }
+    return after_set(c, input);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    BEGIN("fmi2SetInteger", ST_SET);
+    if (check_vrs(c, "fmi2SetInteger", vr, nvr, value, VT_INTEGER) != fmi2OK) return fmi2Error;
+    int input = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = &VARIABLES[vr[i]];
+        if (check_settable(c, "fmi2SetInteger", v) != fmi2OK) return fmi2Error;
+        if (check_range(c, "fmi2SetInteger", v, (double)value[i]) != fmi2OK) return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = &VARIABLES[vr[i]];
+        *(int *)((char *)&c->run.data + v->offset) = value[i];
+        input |= v->causality == CA_INPUT;
+    }
+    return after_set(c, input);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    BEGIN("fmi2SetBoolean", ST_SET);
+    if (check_vrs(c, "fmi2SetBoolean", vr, nvr, value, VT_BOOLEAN) != fmi2OK) return fmi2Error;
+    int input = 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (check_settable(c, "fmi2SetBoolean", &VARIABLES[vr[i]]) != fmi2OK) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = &VARIABLES[vr[i]];
+        *(int *)((char *)&c->run.data + v->offset) = value[i] ? fmi2True : fmi2False;
+        input |= v->causality == CA_INPUT;
+    }
+    return after_set(c, input);
+}
+
+fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    BEGIN("fmi2SetString", ST_SET);
+    (void)value;
+    REQUIRE(nvr == 0, "fmi2SetString: " MODEL_NAME " has no String variables (value reference %u)",
+            vr ? (unsigned)vr[0] : 0u);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ */
+/* FMU state: a copy of the Run values, serialised byte for byte        */
+
+static Snapshot *as_snapshot(fmi2FMUstate s) {
+    Snapshot *p = (Snapshot *)s;
+    if (!p || memcmp(p->magic, SNAPSHOT_MAGIC, sizeof p->magic) != 0 || p->version != SNAPSHOT_VERSION ||
+        p->size != sizeof(Snapshot) || strcmp(p->guid, MODEL_GUID) != 0)
+        return NULL;
+    return p;
+}
+
+static void fill_snapshot(Snapshot *s, const Run *run) {
+    memset(s, 0, sizeof *s);
+    memcpy(s->magic, SNAPSHOT_MAGIC, sizeof s->magic);
+    s->version = SNAPSHOT_VERSION;
+    s->size = sizeof(Snapshot);
+    snprintf(s->guid, sizeof s->guid, "%s", MODEL_GUID);
+    s->run = *run;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2GetFMUstate", ST_ANY);
+    REQUIRE(FMUstate, "fmi2GetFMUstate: FMUstate must not be NULL");
+    Snapshot *s = (Snapshot *)*FMUstate;
+    if (s) {
+        REQUIRE(as_snapshot(s), "fmi2GetFMUstate: *FMUstate is neither NULL nor a state of " MODEL_NAME);
+    } else {
+        s = (Snapshot *)c->cb.allocateMemory(1, sizeof(Snapshot));
+        REQUIRE(s, "fmi2GetFMUstate: out of memory");
+    }
+    fill_snapshot(s, &c->run);
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
+    BEGIN("fmi2SetFMUstate", ST_ANY);
+    const Snapshot *s = as_snapshot(FMUstate);
+    REQUIRE(s, "fmi2SetFMUstate: not a state of " MODEL_NAME " (NULL, freed, or from another FMU)");
+    c->run = s->run;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2FreeFMUstate", ST_ANY);
+    REQUIRE(FMUstate, "fmi2FreeFMUstate: FMUstate must not be NULL");
+    if (!*FMUstate) return fmi2OK;
+    Snapshot *s = as_snapshot(*FMUstate);
+    REQUIRE(s, "fmi2FreeFMUstate: not a state of " MODEL_NAME);
+    memset(s->magic, 0, sizeof s->magic);   /* a second free is caught, not a crash */
+    c->cb.freeMemory(s);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
+    BEGIN("fmi2SerializedFMUstateSize", ST_ANY);
+    REQUIRE(size, "fmi2SerializedFMUstateSize: size must not be NULL");
+    REQUIRE(as_snapshot(FMUstate), "fmi2SerializedFMUstateSize: not a state of " MODEL_NAME);
+    *size = sizeof(Snapshot);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    BEGIN("fmi2SerializeFMUstate", ST_ANY);
+    const Snapshot *s = as_snapshot(FMUstate);
+    REQUIRE(s, "fmi2SerializeFMUstate: not a state of " MODEL_NAME);
+    REQUIRE(serializedState, "fmi2SerializeFMUstate: serializedState must not be NULL");
+    REQUIRE(size >= sizeof(Snapshot), "fmi2SerializeFMUstate: buffer of %zu bytes is too small (need %zu, "
+            "see fmi2SerializedFMUstateSize)", size, sizeof(Snapshot));
+    memcpy(serializedState, s, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2DeSerializeFMUstate", ST_ANY);
+    REQUIRE(serializedState && FMUstate, "fmi2DeSerializeFMUstate: serializedState and FMUstate must not be NULL");
+    REQUIRE(size == sizeof(Snapshot), "fmi2DeSerializeFMUstate: %zu bytes is not a serialised state of "
+            MODEL_NAME " (expected %zu)", size, sizeof(Snapshot));
+    Snapshot tmp;
+    memcpy(&tmp, serializedState, sizeof tmp);
+    REQUIRE(as_snapshot(&tmp), "fmi2DeSerializeFMUstate: the bytes are not a state of this " MODEL_NAME
+            " build (wrong magic, version or GUID)");
+    REQUIRE(tmp.run.state & ST_ANY, "fmi2DeSerializeFMUstate: the serialised state is corrupt");
+    Snapshot *s = (Snapshot *)*FMUstate;
+    if (s) {
+        REQUIRE(as_snapshot(s), "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a state of " MODEL_NAME);
+    } else {
+        s = (Snapshot *)c->cb.allocateMemory(1, sizeof(Snapshot));
+        REQUIRE(s, "fmi2DeSerializeFMUstate: out of memory");
+    }
+    memcpy(s, &tmp, sizeof tmp);
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    BEGIN("fmi2GetDirectionalDerivative", ST_ANY);
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    return fail(c, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative = false)");
+}
+
+/* ------------------------------------------------------------------ */
+/* Co-Simulation                                                       */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    BEGIN("fmi2SetRealInputDerivatives", ST_ANY);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return fail(c, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false)");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    BEGIN("fmi2GetRealOutputDerivatives", ST_ANY);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return fail(c, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
+}
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    BEGIN("fmi2DoStep", ST_STEP_COMPLETE);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    ModelData *d = &c->run.data;
+    const double t = currentCommunicationPoint, h = communicationStepSize;
+    REQUIRE(isfinite(h) && h > 0.0, "fmi2DoStep: communicationStepSize = %g must be finite and > 0", h);
+    REQUIRE(isfinite(t) && fabs(t - d->time) <= PPR_TIME_EPS * fmax(1.0, fabs(t)),
+            "fmi2DoStep: currentCommunicationPoint = %.17g, but the FMU is at t = %.17g", t, d->time);
+    REQUIRE(!c->run.stop_defined || t + h <= c->run.stop_time + PPR_TIME_EPS * fmax(1.0, fabs(t)),
+            "fmi2DoStep: t + h = %.17g is past the stopTime %.17g given to fmi2SetupExperiment",
+            t + h, c->run.stop_time);
+    char msg[512];
+    if (model_do_step(d, t + h, msg, sizeof msg) != 0) return fail(c, "fmi2DoStep: %s", msg);
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) {
+    BEGIN("fmi2CancelStep", ST_ANY);
+    return fail(c, "fmi2CancelStep: fmi2DoStep always completes synchronously; there is nothing to cancel");
+}
+
+fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
+    BEGIN("fmi2GetStatus", ST_GET);
+    (void)s; (void)value;
+    return fmi2Discard;   /* no asynchronous doStep, so no pending status */
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    BEGIN("fmi2GetRealStatus", ST_GET);
+    REQUIRE(value, "fmi2GetRealStatus: value must not be NULL");
+    if (s != fmi2LastSuccessfulTime) return fmi2Discard;
+    *value = c->run.data.time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
+    BEGIN("fmi2GetIntegerStatus", ST_GET);
+    (void)s; (void)value;
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
+    BEGIN("fmi2GetBooleanStatus", ST_GET);
+    REQUIRE(value, "fmi2GetBooleanStatus: value must not be NULL");
+    if (s != fmi2Terminated) return fmi2Discard;
+    *value = fmi2False;   /* the model never asks to stop */
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
+    BEGIN("fmi2GetStringStatus", ST_GET);
+    (void)s; (void)value;
+    return fmi2Discard;
+}

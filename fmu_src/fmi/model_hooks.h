@@ -1,0 +1,24 @@
+/* The equations side of a model, called by the shared FMI layer.  Each
+ * model.c implements these on its own ModelData (config.h). */
+#ifndef MODEL_HOOKS_H
+#define MODEL_HOOKS_H
+
+#include <stddef.h>
+#include "config.h"
+
+/* Checks the parameters before the run starts; 0 if valid, else writes
+ * the reason to msg. */
+int model_validate(const ModelData *d, char *msg, size_t msg_len);
+
+/* Sets the state from the start parameters and computes the outputs
+ * (entering and leaving initialisation mode). */
+void model_initialize(ModelData *d);
+
+/* Recomputes the outputs that depend on inputs (after an input is set). */
+void model_update_outputs(ModelData *d);
+
+/* Advances from d->time to t_end; 0 on success, else writes why to msg and
+ * leaves d at the last good state. */
+int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len);
+
+#endif

@@ -1,0 +1,113 @@
+/* Switched computed-torque task (see sctm.h).  No FMI in here. */
+#include "sctm.h"
+
+#include <math.h>
+
+const PSCLaw SCTM_LAWS[PPR_LAWS] = {
+    {PPR_N, PPR_M_U, {0, 1}},  /* law 1: x, y */
+    {PPR_N, PPR_M_U, {1, 2}},  /* law 2: y, theta (singular where sin(theta) = 0) */
+    {PPR_N, PPR_M_U, {0, 2}},  /* law 3: x, theta (singular where cos(theta) = 0) */
+};
+
+/* M^-1 and h at z. */
+static void inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
+                             double Minv[PPR_N * PPR_N], double h[PPR_N]) {
+    double M[PPR_N * PPR_N];
+    ppr_mass_matrix(p, z[2], M);
+    dense_inverse(PPR_N, M, Minv);   /* M is positive definite for valid parameters */
+    ppr_bias(p, z, h);
+}
+
+static void law_forces(SCTMContext *ctx, const double z[PPR_NZ], const double Minv[PPR_N * PPR_N],
+                       const double h[PPR_N], double F[PPR_M_U]) {
+    if (ctx->law < 1 || ctx->law > PPR_LAWS) {
+        F[0] = F[1] = 0.0;
+        ctx->info.det = 0.0; ctx->info.near_singular = 0; ctx->info.saturated = 0;
+        return;
+    }
+    const SCTMSettings *s = ctx->set;
+    const PSCLaw *law = &SCTM_LAWS[ctx->law - 1];
+    double sdd[PPR_M_U];
+    for (int i = 0; i < PPR_M_U; i++) {
+        const int j = law->controlled[i];
+        /* eq. (7) with a set-point: s''_d = 0 */
+        sdd[i] = s->Kv[j] * (s->goal[PPR_N + j] - z[PPR_N + j]) + s->Kp[j] * (s->goal[j] - z[j]);
+    }
+    psc_force(law, Minv, h, sdd, s->det_min, s->f_max, F, &ctx->info);
+    ctx->any_saturated |= ctx->info.saturated;
+    ctx->any_near_singular |= ctx->info.near_singular;
+}
+
+void sctm_forces(SCTMContext *ctx, const double z[PPR_NZ], double F[PPR_M_U]) {
+    double Minv[PPR_N * PPR_N], h[PPR_N];
+    inverse_and_bias(&ctx->set->robot, z, Minv, h);
+    law_forces(ctx, z, Minv, h, F);
+}
+
+void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
+    SCTMContext *ctx = (SCTMContext *)vctx;
+    double Minv[PPR_N * PPR_N], h[PPR_N], F[PPR_M_U];
+    inverse_and_bias(&ctx->set->robot, z, Minv, h);
+    law_forces(ctx, z, Minv, h, F);
+    const double r[PPR_N] = {F[0] - h[0], F[1] - h[1], -h[2]};
+    for (int i = 0; i < PPR_N; i++) {
+        dz[i] = z[PPR_N + i];
+        dz[PPR_N + i] = Minv[i * PPR_N] * r[0] + Minv[i * PPR_N + 1] * r[1] + Minv[i * PPR_N + 2] * r[2];
+    }
+}
+
+void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
+                          const double z[PPR_NZ], double dz[PPR_NZ]) {
+    double M[PPR_N * PPR_N], h[PPR_N], r[PPR_N], qdd[PPR_N];
+    ppr_mass_matrix(p, z[2], M);
+    ppr_bias(p, z, h);
+    r[0] = F[0] - h[0]; r[1] = F[1] - h[1]; r[2] = -h[2];
+    dense_solve(PPR_N, M, r, qdd);
+    for (int i = 0; i < PPR_N; i++) { dz[i] = z[PPR_N + i]; dz[PPR_N + i] = qdd[i]; }
+}
+
+/* Eq. (29) coefficients of an ellipse with centre (xc, yc), angle th and
+ * semi-axes a, b, evaluated at (x, y): negative inside. */
+static double ellipse_value(double xc, double yc, double th, double a, double b, double x, double y) {
+    const double s = sin(th), c = cos(th), a2 = a * a, b2 = b * b;
+    const double A = c * c / a2 + s * s / b2;
+    const double B = 2.0 * c * s / a2 - 2.0 * c * s / b2;
+    const double C = c * c / b2 + s * s / a2;
+    const double D = -2.0 * (xc * c * c + yc * s * c) / a2 - 2.0 * (xc * s * s - yc * s * c) / b2;
+    const double E = -2.0 * (yc * s * s + xc * s * c) / a2 - 2.0 * (yc * c * c - xc * s * c) / b2;
+    const double F = (xc * xc * c * c + yc * yc * s * s + 2.0 * xc * yc * s * c) / a2
+                   + (yc * yc * c * c + xc * xc * s * s - 2.0 * xc * yc * s * c) / b2 - 1.0;
+    return A * x * x + B * x * y + C * y * y + D * x + E * y + F;
+}
+
+int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ]) {
+    /* Link poses: X carriage at (x, 0), Y carriage at (x, y), both at angle
+     * 0; the arm's ellipse sits at the bar's midpoint, along theta. */
+    const double half = 0.5 * s->arm_length;
+    const double xc[SCTM_LINKS] = {z[0], z[0], z[0] + half * cos(z[2])};
+    const double yc[SCTM_LINKS] = {0.0, z[1], z[1] + half * sin(z[2])};
+    const double th[SCTM_LINKS] = {0.0, 0.0, z[2]};
+    int p = 0;
+    for (int i = 0; i < SCTM_LINKS; i++) {
+        if (!s->check_link[i]) continue;
+        for (int o = 0; o < s->n_obstacles; o++)
+            if (ellipse_value(xc[i], yc[i], th[i], s->ellipse_a[i], s->ellipse_b[i],
+                              s->obstacle_x[o], s->obstacle_y[o]) < 0.0)
+                p++;
+    }
+    return p;
+}
+
+void sctm_sample(void *vctx, long k, const double z[PPR_NZ]) {
+    SCTMContext *ctx = (SCTMContext *)vctx;
+    SCTMCost *c = ctx->cost;
+    (void)k;
+    for (int i = 0; i < PPR_NZ; i++) {
+        const double e = ctx->set->goal[i] - z[i];
+        c->sq_err[i] += e * e;
+    }
+    const int p = sctm_penalty(ctx->set, z);
+    c->penalty += p;
+    c->penalised_samples += (p > 0);
+    c->samples++;
+}

@@ -1,0 +1,66 @@
+/* The switched computed-torque task on the PPR robot: the three partly
+ * stable controllers, the law switch, and the sampled cost of eq. (30)-(31)
+ * accumulated as running sums.  Free of FMI (used by the PPRSCTM FMU and by
+ * the native benchmark driver). */
+#ifndef SCTM_H
+#define SCTM_H
+
+#include "ppr.h"
+
+#define SCTM_MAX_OBSTACLES 8
+#define SCTM_LINKS 3     /* X carriage, Y carriage, arm */
+
+/* Controller and cost settings (all plain values, no pointers). */
+typedef struct {
+    PPRParams robot;
+    double Kp[PPR_N], Kv[PPR_N];   /* PD servo of eq. (7), per coordinate */
+    double goal[PPR_NZ];           /* x_d = (q_d, q'_d) */
+    double f_max;                  /* actuator limit per carriage [N] */
+    double det_min;                /* singularity guard on det(Mc) */
+    /* Obstacle penalty (eq. 29, 31): obstacle centres, the inflated ellipse
+     * semi-axes a, b of each link, and which links are checked. */
+    int n_obstacles;
+    double obstacle_x[SCTM_MAX_OBSTACLES], obstacle_y[SCTM_MAX_OBSTACLES];
+    double ellipse_a[SCTM_LINKS], ellipse_b[SCTM_LINKS];
+    int check_link[SCTM_LINKS];
+    double arm_length;
+} SCTMSettings;
+
+/* Running sums over the sample instants k = 1, 2, ... */
+typedef struct {
+    double sq_err[PPR_NZ];   /* sum_k (x_d,i - x_i(k))^2 */
+    double penalty;          /* sum_k P_Total(k) */
+    int penalised_samples;   /* samples with P_Total(k) > 0 */
+    int samples;
+} SCTMCost;
+
+/* Everything one evaluation of the right-hand side needs. */
+typedef struct {
+    const SCTMSettings *set;
+    int law;                 /* 0 = actuators off, 1..3 = control law */
+    SCTMCost *cost;
+    PSCInfo info;            /* of the last controller evaluation */
+    int any_saturated, any_near_singular;  /* during the current step */
+} SCTMContext;
+
+/* Controlled coordinates of law k (1-based as in the paper): 1 = (x, y),
+ * 2 = (y, theta), 3 = (x, theta). */
+extern const PSCLaw SCTM_LAWS[PPR_LAWS];
+
+/* Carriage forces of the active law at state z (zero for law 0). */
+void sctm_forces(SCTMContext *ctx, const double z[PPR_NZ], double F[PPR_M_U]);
+
+/* z' of the closed loop (a DerivFn). */
+void sctm_derivative(void *ctx, const double z[PPR_NZ], double dz[PPR_NZ]);
+
+/* Adds sample k to the running sums (a SampleFn). */
+void sctm_sample(void *ctx, long k, const double z[PPR_NZ]);
+
+/* P_Total at state z: obstacle centres inside the checked links' ellipses. */
+int sctm_penalty(const SCTMSettings *set, const double z[PPR_NZ]);
+
+/* z' of the open-loop plant under carriage forces F (PPRPlant). */
+void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
+                          const double z[PPR_NZ], double dz[PPR_NZ]);
+
+#endif

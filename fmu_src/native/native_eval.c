@@ -1,0 +1,56 @@
+/* The native limit: evaluates a switching sequence with the same model and
+ * controller code as PPRSCTM.fmu, with no FMI boundary.  It integrates
+ * between the same communication points as the Python evaluator (each law
+ * switch, the weight switch, the end), so the fitness is bit-identical. */
+#include <string.h>
+
+#include "sctm.h"
+
+#if defined(_WIN32)
+#define EXPORT __declspec(dllexport)
+#else
+#define EXPORT __attribute__((visibility("default")))
+#endif
+
+/* Fitness of eq. (30): the squared errors weighted by w before t_split and
+ * by w_star after it, plus zeta times the summed penalty.  Returns 0, or -1
+ * if the state became non-finite (then *fitness is untouched). */
+EXPORT int sctm_native_fitness(const SCTMSettings *set, const double z0[PPR_NZ], double step_size,
+                               double sample_period, const int *genes, int n_genes, double gene_dt,
+                               double t_split, const double w[PPR_NZ], const double w_star[PPR_NZ],
+                               double zeta, double *fitness, int *collisions) {
+    double z[PPR_NZ], t = 0.0;
+    char msg[256];
+    SCTMCost cost, split;
+    memset(&cost, 0, sizeof cost);
+    memcpy(z, z0, sizeof z);
+    Sampler sampler = {0.0, sample_period, 1};
+    SCTMContext ctx = {set, 0, &cost, {0.0, 0, 0}, 0, 0};
+    memset(&split, 0, sizeof split);
+    int split_done = !(t_split > 0.0);   /* t_split = 0: every sample has the w_star weights */
+    int j = 0;
+    while (j < n_genes) {
+        ctx.law = genes[j];
+        int k = j + 1;
+        while (k < n_genes && genes[k] == genes[j]) k++;
+        const double t_next = (double)k * gene_dt;
+        if (!split_done && t_split <= t_next) {
+            if (ppr_integrate(sctm_derivative, &ctx, z, &t, t_split, step_size, &sampler, sctm_sample,
+                              msg, sizeof msg))
+                return -1;
+            split = cost;
+            split_done = 1;
+        }
+        if (ppr_integrate(sctm_derivative, &ctx, z, &t, t_next, step_size, &sampler, sctm_sample, msg,
+                          sizeof msg))
+            return -1;
+        j = k;
+    }
+    double f = zeta * cost.penalty;
+    for (int i = 0; i < PPR_NZ; i++) f += w[i] * split.sq_err[i] + w_star[i] * (cost.sq_err[i] - split.sq_err[i]);
+    *fitness = f;
+    *collisions = cost.penalised_samples;
+    return 0;
+}
+
+EXPORT int sctm_native_settings_size(void) { return (int)sizeof(SCTMSettings); }

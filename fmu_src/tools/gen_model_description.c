@@ -1,0 +1,146 @@
+/* Writes a model's modelDescription.xml from its config.h, so that the
+ * variable table is the single declaration of names, value references,
+ * types, start values, units and descriptions.  Built and run by CMake;
+ * SOURCE_FILES is the list for <SourceFiles>.
+ * Usage: gen_model_description OUT.xml */
+#include <stdio.h>
+#include <string.h>
+
+#include "config.h"
+
+#ifndef SOURCE_FILES
+#error "define SOURCE_FILES as a space-separated list of the FMU's .c files"
+#endif
+
+#define STR2(x) #x
+#define STR(x) STR2(x)
+
+static const VarInfo VARIABLES[] = {MODEL_VARIABLES(MODEL_VAR_INFO)};
+#define N_VARIABLES ((int)(sizeof VARIABLES / sizeof VARIABLES[0]))
+
+/* SI base-unit exponents of every unit the tables use. */
+static const struct { const char *name; int kg, m, s, rad; } UNITS[] = {
+    {"m", 0, 1, 0, 0},       {"m/s", 0, 1, -1, 0},   {"rad", 0, 0, 0, 1},
+    {"rad/s", 0, 0, -1, 1},  {"N", 1, 1, -2, 0},     {"kg", 1, 0, 0, 0},
+    {"kg.m2", 1, 2, 0, 0},   {"N.s/m", 1, 0, -1, 0}, {"N.m.s/rad", 1, 2, -1, -1},
+    {"s", 0, 0, 1, 0},       {"1/s2", 0, 0, -2, 0},  {"1/s", 0, 0, -1, 0},
+};
+#define N_UNITS ((int)(sizeof UNITS / sizeof UNITS[0]))
+
+static const char *causality(Causality c) {
+    return c == CA_PARAMETER ? "parameter" : c == CA_INPUT ? "input" : "output";
+}
+static const char *variability(Variability v) {
+    return v == VA_FIXED ? "fixed" : v == VA_TUNABLE ? "tunable" : v == VA_DISCRETE ? "discrete" : "continuous";
+}
+
+/* Writes text as an XML attribute value. */
+static void attr_text(FILE *f, const char *s) {
+    for (; *s; s++) {
+        switch (*s) {
+        case '<': fputs("&lt;", f); break;
+        case '>': fputs("&gt;", f); break;
+        case '&': fputs("&amp;", f); break;
+        case '"': fputs("&quot;", f); break;
+        default: fputc(*s, f);
+        }
+    }
+}
+
+static int unit_used(const char *u) {
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (strcmp(VARIABLES[i].unit, u) == 0) return 1;
+    return 0;
+}
+
+static void number(FILE *f, const char *attr, double x, VarType t) {
+    if (isnan(x)) return;
+    if (t == VT_REAL) fprintf(f, " %s=\"%.17g\"", attr, x);
+    else if (t == VT_INTEGER) fprintf(f, " %s=\"%d\"", attr, (int)x);
+    else fprintf(f, " %s=\"%s\"", attr, x != 0.0 ? "true" : "false");
+}
+
+int main(int argc, char **argv) {
+    if (argc != 2) {
+        fprintf(stderr, "usage: %s OUT.xml\n", argv[0]);
+        return 2;
+    }
+    for (int i = 0; i < N_VARIABLES; i++) {
+        int known = VARIABLES[i].unit[0] == '\0';
+        for (int k = 0; k < N_UNITS; k++) known |= strcmp(VARIABLES[i].unit, UNITS[k].name) == 0;
+        if (!known) {
+            fprintf(stderr, "variable %s: unit '%s' has no base-unit entry in %s\n", VARIABLES[i].name,
+                    VARIABLES[i].unit, __FILE__);
+            return 1;
+        }
+    }
+    FILE *f = fopen(argv[1], "w");
+    if (!f) {
+        perror(argv[1]);
+        return 1;
+    }
+    fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    fprintf(f, "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"%s\" guid=\"%s\"\n", MODEL_NAME, MODEL_GUID);
+    fprintf(f, "  description=\"");
+    attr_text(f, MODEL_DESCRIPTION);
+    fprintf(f, "\"\n");
+    fprintf(f, "  generationTool=\"sctm-cosim gen_model_description\" variableNamingConvention=\"structured\"\n");
+    fprintf(f, "  numberOfEventIndicators=\"0\">\n");
+    fprintf(f, "  <CoSimulation modelIdentifier=\"%s\" canHandleVariableCommunicationStepSize=\"true\"\n",
+            STR(MODEL_IDENTIFIER));
+    fprintf(f, "    canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" canNotUseMemoryManagementFunctions=\"false\"\n");
+    fprintf(f, "    canInterpolateInputs=\"false\" maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\"\n");
+    fprintf(f, "    canBeInstantiatedOnlyOncePerProcess=\"false\" providesDirectionalDerivative=\"false\">\n");
+    fprintf(f, "    <SourceFiles>\n");
+    {
+        char list[] = SOURCE_FILES;
+        for (char *tok = strtok(list, " "); tok; tok = strtok(NULL, " "))
+            fprintf(f, "      <File name=\"%s\"/>\n", tok);
+    }
+    fprintf(f, "    </SourceFiles>\n  </CoSimulation>\n");
+    fprintf(f, "  <UnitDefinitions>\n");
+    for (int k = 0; k < N_UNITS; k++) {
+        if (!unit_used(UNITS[k].name)) continue;
+        fprintf(f, "    <Unit name=\"%s\"><BaseUnit", UNITS[k].name);
+        if (UNITS[k].kg) fprintf(f, " kg=\"%d\"", UNITS[k].kg);
+        if (UNITS[k].m) fprintf(f, " m=\"%d\"", UNITS[k].m);
+        if (UNITS[k].s) fprintf(f, " s=\"%d\"", UNITS[k].s);
+        if (UNITS[k].rad) fprintf(f, " rad=\"%d\"", UNITS[k].rad);
+        fprintf(f, "/></Unit>\n");
+    }
+    fprintf(f, "  </UnitDefinitions>\n");
+    fprintf(f, "  <LogCategories>\n");
+    fprintf(f, "    <Category name=\"logStatusError\" description=\"Why a call returned fmi2Error (always logged)\"/>\n");
+    fprintf(f, "    <Category name=\"logStatusWarning\" description=\"Warnings\"/>\n");
+    fprintf(f, "    <Category name=\"logCalls\" description=\"Every FMI call\"/>\n");
+    fprintf(f, "  </LogCategories>\n");
+    fprintf(f, "  <DefaultExperiment startTime=\"0\" stopTime=\"%g\" stepSize=\"%g\"/>\n", MODEL_STOP_TIME,
+            MODEL_STEP_SIZE);
+    fprintf(f, "  <ModelVariables>\n");
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VarInfo *v = &VARIABLES[i];
+        fprintf(f, "    <!-- %d --><ScalarVariable name=\"%s\" valueReference=\"%d\" description=\"", i + 1,
+                v->name, i);
+        attr_text(f, v->description);
+        fprintf(f, "\"\n");
+        fprintf(f, "      causality=\"%s\" variability=\"%s\"", causality(v->causality), variability(v->variability));
+        if (v->initial == IN_EXACT) fprintf(f, " initial=\"exact\"");
+        else if (v->initial == IN_CALCULATED) fprintf(f, " initial=\"calculated\"");
+        fprintf(f, ">\n      <%s", v->type == VT_REAL ? "Real" : v->type == VT_INTEGER ? "Integer" : "Boolean");
+        if (v->type == VT_REAL && v->unit[0]) fprintf(f, " unit=\"%s\"", v->unit);
+        if (v->type != VT_BOOLEAN) {
+            number(f, "min", v->min, v->type);
+            number(f, "max", v->max, v->type);
+        }
+        number(f, "start", v->start, v->type);
+        fprintf(f, "/>\n    </ScalarVariable>\n");
+    }
+    fprintf(f, "  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n");
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (VARIABLES[i].causality == CA_OUTPUT) fprintf(f, "      <Unknown index=\"%d\"/>\n", i + 1);
+    fprintf(f, "    </Outputs>\n    <InitialUnknowns>\n");
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (VARIABLES[i].causality == CA_OUTPUT) fprintf(f, "      <Unknown index=\"%d\"/>\n", i + 1);
+    fprintf(f, "    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n");
+    return fclose(f) == 0 ? 0 : 1;
+}
