@@ -1,0 +1,256 @@
+"""Evaluate a switching sequence through PPRSCTM.fmu: fitness of eq. (30)
+and full trajectories.
+
+The fast path crosses the FMI boundary once per law switch: the FMU
+accumulates the squared errors and the obstacle penalty at every sample
+instant, and the evaluator weights those running sums (eq. 32 switches the
+weights once, so the sums are read at the switch and at the end).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .fmus import FMUError, FMUInstance, fmu_path
+from .scenario import Scenario
+
+STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
+SQ_ERR_NAMES = tuple(f"sq_err_sum[{i}]" for i in range(1, 7))
+LAWS = (1, 2, 3)
+"""Gene values: law numbers exactly as the FMU's `controller` input takes them."""
+MAX_OBSTACLES = 8
+FAILED_FITNESS = math.inf
+"""Fitness of a candidate whose simulation failed (the worst possible)."""
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Fitness of one candidate and its parts (eq. 30)."""
+
+    total: float
+    tracking: float
+    penalty: float
+    collisions: int  # sample instants with P_Total(k) > 0
+    final_state: tuple[float, ...]
+    switches: int
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A simulated run at t = 0 and every sample instant (and every switch)."""
+
+    time: np.ndarray      # (T,)
+    states: np.ndarray    # (T, 6): x, y, theta, vx, vy, omega
+    forces: np.ndarray    # (T, 2): fx, fy at that state under the active law
+    law: np.ndarray       # (T,): law active during the step that ended there
+    sample: np.ndarray    # (T,) bool: the row is a sample instant k >= 1
+    saturated: np.ndarray  # (T,) bool: a force hit f_max during the step
+
+    def at_samples(self) -> np.ndarray:
+        """States at the sample instants k = 1..N, for the fitness."""
+        return self.states[self.sample]
+
+
+def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
+    """The PPRSCTM parameters and start values that a scenario sets."""
+    r, c = s.robot, s.controller
+    if len(s.obstacles) > MAX_OBSTACLES:
+        raise ValueError(f"{s.source}: {len(s.obstacles)} obstacles; PPRSCTM.fmu takes at most {MAX_OBSTACLES}")
+    v: dict[str, float | int | bool] = {
+        "m_x": r.m_x, "m_y": r.m_y, "m": r.m, "l_g": r.l_g, "I": r.I,
+        "d_x": r.d_x, "d_y": r.d_y, "d_theta": r.d_theta,
+        "f_max": c.f_max, "det_min": c.det_min,
+        "step_size": s.timing.integrator_step, "sample_period": s.timing.sample_period,
+        "n_obstacles": len(s.obstacles), "arm_length": s.links[2].length,
+    }
+    for name, value in zip(("x0", "y0", "theta0", "vx0", "vy0", "omega0"), (*s.q0, *s.qd0)):
+        v[name] = value
+    for name, value in zip(("x_d", "y_d", "theta_d", "vx_d", "vy_d", "omega_d"), (*s.goal_q, *s.goal_qd)):
+        v[name] = value
+    for i in range(3):
+        v[f"Kp[{i + 1}]"] = c.Kp[i]
+        v[f"Kv[{i + 1}]"] = c.Kv[i]
+    for i, link in enumerate(s.links):
+        a, b = link.semi_axes(s.penalty.margin)
+        v[f"ellipse_a[{i + 1}]"], v[f"ellipse_b[{i + 1}]"] = a, b
+        v[f"check_link[{i + 1}]"] = bool(link.checked)
+    for i, o in enumerate(s.obstacles):
+        v[f"obstacle_x[{i + 1}]"], v[f"obstacle_y[{i + 1}]"] = o.x, o.y
+    return v
+
+
+def switch_points(genes: np.ndarray, gene_duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """Start times and laws of the runs of equal genes."""
+    starts = np.flatnonzero(np.r_[True, genes[1:] != genes[:-1]])
+    return starts * gene_duration, genes[starts]
+
+
+class Evaluator:
+    """Holds one PPRSCTM instance for a scenario and evaluates candidates on it.
+
+    Each candidate starts from fmi2Reset, so evaluations are independent and
+    repeatable.  Use as a context manager, or call close().
+    """
+
+    def __init__(self, scenario: Scenario, fmu: str | Path | None = None) -> None:
+        self.scenario = scenario
+        self._start_values = fmu_start_values(scenario)
+        self.fmu = FMUInstance(fmu or fmu_path("PPRSCTM"), instance_name=f"sctm_{scenario.name}")
+        f = self.fmu
+        t = scenario.timing
+        self.t_end = t.t_end
+        self.n_samples = t.n_samples
+        self.gene_duration = scenario.gene_duration
+        self.t_split = (scenario.weights.switch_sample - 1) * t.sample_period
+        self._w = tuple(float(x) for x in scenario.weights.w)
+        self._w_star = tuple(float(x) for x in scenario.weights.w_star)
+        self._zeta = float(scenario.penalty.zeta)
+        self._controller_vr = f.vrs(["controller"])
+        self._law = (ctypes.c_int * 1)()
+        self._sums_vr = f.vrs([*SQ_ERR_NAMES, "penalty_sum"])
+        self._sums_split = (ctypes.c_double * 7)()
+        self._sums_end = (ctypes.c_double * 7)()
+        self._state_vr = f.vrs(STATE_NAMES)
+        self._state = (ctypes.c_double * 6)()
+        self._counts_vr = f.vrs(["penalised_samples", "sample_count"])
+        self._counts = (ctypes.c_int * 2)()
+        self._traj_vr = f.vrs([*STATE_NAMES, "fx", "fy"])
+        self._traj_out = (ctypes.c_double * 8)()
+        self._sat_vr = f.vrs(["saturated"])
+        self._sat = (ctypes.c_int * 1)()
+
+    # -- candidates -------------------------------------------------------
+    def check_genes(self, genes: Sequence[int]) -> np.ndarray:
+        """Genes as an int array; refuses a wrong length or a law number out of 0..3."""
+        g = np.asarray(genes)
+        n = self.scenario.gene_count
+        if g.ndim != 1 or g.shape[0] != n:
+            raise ValueError(f"a candidate needs {n} genes (scenario {self.scenario.name}), got shape {g.shape}")
+        if not np.issubdtype(g.dtype, np.integer):
+            if not np.all(np.isfinite(g)) or np.any(g != np.round(g)):
+                raise ValueError("genes must be whole law numbers 1, 2, 3 (0 = actuators off)")
+            g = g.astype(np.int64)
+        bad = np.flatnonzero((g < 0) | (g > 3))
+        if bad.size:
+            raise ValueError(
+                f"gene {bad[0]} is {g[bad[0]]}: a gene is a law number 1 = (x, y), 2 = (y, theta), "
+                "3 = (x, theta), or 0 = actuators off"
+            )
+        return g.astype(np.int64, copy=False)
+
+    def _start(self) -> None:
+        self.fmu.start(self._start_values, stop_time=self.t_end)
+
+    def evaluate(self, genes: Sequence[int]) -> Evaluation:
+        """Fitness of eq. (30) for one switching sequence.
+
+        A failing simulation (FMU error, non-finite state) gives FAILED_FITNESS
+        with the FMU's reason in `error`; it never raises for a valid sequence.
+        """
+        g = self.check_genes(genes)
+        times, laws = switch_points(g, self.gene_duration)
+        f = self.fmu
+        comp = f.component
+        try:
+            self._start()
+            do_step, set_int, get_real = f.do_step_raw, f.set_integer_raw, f.get_real_raw
+            law, law_vr = self._law, self._controller_vr
+            t_split, split_done = self.t_split, self.t_split <= 0.0
+            if split_done:
+                ctypes.memset(self._sums_split, 0, ctypes.sizeof(self._sums_split))
+            bounds = [*times[1:].tolist(), self.t_end]
+            t = 0.0
+            for t_next, k in zip(bounds, laws.tolist()):
+                law[0] = k
+                if set_int(comp, law_vr, 1, law) > 1:
+                    raise FMUError(f"fmi2SetInteger(controller = {k}): {f.log.take()}")
+                if not split_done and t_split <= t_next:
+                    if t_split > t and do_step(comp, t, t_split - t, 1) > 1:
+                        raise FMUError(f"fmi2DoStep at t = {t}: {f.log.take()}")
+                    t = max(t, t_split)
+                    f.check(get_real(comp, self._sums_vr, 7, self._sums_split), "fmi2GetReal")
+                    split_done = True
+                if t_next > t and do_step(comp, t, t_next - t, 1) > 1:
+                    raise FMUError(f"fmi2DoStep at t = {t}: {f.log.take()}")
+                t = t_next
+            f.check(get_real(comp, self._sums_vr, 7, self._sums_end), "fmi2GetReal")
+            f.check(get_real(comp, self._state_vr, 6, self._state), "fmi2GetReal")
+            f.check(f.get_integer_raw(comp, self._counts_vr, 2, self._counts), "fmi2GetInteger")
+        except FMUError as exc:
+            return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0,
+                              (math.nan,) * 6, len(times) - 1, error=str(exc))
+        if self._counts[1] != self.n_samples:
+            raise RuntimeError(f"the FMU took {self._counts[1]} samples, expected {self.n_samples}")
+        s1, s2 = self._sums_split, self._sums_end
+        penalty = self._zeta * s2[6]
+        tracking = 0.0
+        total = penalty
+        for i in range(6):
+            part = self._w[i] * s1[i] + self._w_star[i] * (s2[i] - s1[i])
+            tracking += part
+            total += part
+        return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state),
+                          len(times) - 1)
+
+    def simulate(self, genes: Sequence[int]) -> Trajectory:
+        """The trajectory of one switching sequence at every sample instant.
+
+        Raises FMUError if the simulation fails (with the FMU's reason).
+        """
+        g = self.check_genes(genes)
+        times, laws = switch_points(g, self.gene_duration)
+        ts = self.scenario.timing.sample_period
+        sample_times = np.arange(1, self.n_samples + 1) * ts
+        points = np.union1d(sample_times, times[1:])
+        is_sample = np.isin(points, sample_times)
+        f = self.fmu
+        comp = f.component
+        self._start()
+        out = [self._read_row(0, False)]
+        law_at = np.searchsorted(times, points, side="left") - 1   # law active on (t_prev, t]
+        t = 0.0
+        current = None
+        for t_next, sample, li in zip(points.tolist(), is_sample.tolist(), law_at.tolist()):
+            k = int(laws[max(li, 0)])
+            if k != current:
+                self._law[0] = k
+                f.check(f.set_integer_raw(comp, self._controller_vr, 1, self._law), f"fmi2SetInteger(controller = {k})")
+                current = k
+            f.check(f.do_step_raw(comp, t, t_next - t, 1), f"fmi2DoStep at t = {t}")
+            t = t_next
+            out.append(self._read_row(k, sample))
+        arr = np.array([row[0] for row in out])
+        return Trajectory(
+            time=np.r_[0.0, points],
+            states=arr[:, :6],
+            forces=arr[:, 6:8],
+            law=np.array([row[1] for row in out], dtype=np.int64),
+            sample=np.array([row[2] for row in out], dtype=bool),
+            saturated=np.array([row[3] for row in out], dtype=bool),
+        )
+
+    def _read_row(self, law: int, sample: bool) -> tuple[list[float], int, bool, bool]:
+        f = self.fmu
+        f.check(f.get_real_raw(f.component, self._traj_vr, 8, self._traj_out), "fmi2GetReal")
+        f.check(f.get_boolean_raw(f.component, self._sat_vr, 1, self._sat), "fmi2GetBoolean")
+        return list(self._traj_out), law, sample, bool(self._sat[0])
+
+    def close(self) -> None:
+        self.fmu.close()
+
+    def __enter__(self) -> "Evaluator":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,67 @@
+"""Reference fitness of eq. (30)-(32) in numpy, independent of the FMU evaluator.
+
+fitness = sum_k ||x_d - x(k)||^2_W(k) + zeta * sum_k P_Total(k), k = 1..N, t_k = k * sample_period.
+P_Total(k) counts the (obstacle, checked link) pairs whose obstacle centre lies strictly
+inside the link's inflated ellipse, f_i(x_o, y_o) < 0 with f_i from eq. (29).
+Angles are not wrapped: the paper's error is the plain difference theta_d - theta.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .geometry import ellipse_coefficients, ellipse_value, link_ellipses
+from .scenario import Scenario
+
+
+def weight_matrix(scenario: Scenario) -> np.ndarray:
+    """(N, 6) weights W(k) for k = 1..N: w before switch_sample, w_star from it on (eq. 32)."""
+    n = scenario.timing.n_samples
+    k = np.arange(1, n + 1)[:, None]
+    return np.where(k < scenario.weights.switch_sample,
+                    np.asarray(scenario.weights.w, dtype=float),
+                    np.asarray(scenario.weights.w_star, dtype=float))
+
+
+def _check_states(states: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """The states as an (N, 6) float array, or ValueError saying what shape was expected."""
+    states = np.asarray(states, dtype=float)
+    n = scenario.timing.n_samples
+    if states.shape != (n, 6):
+        raise ValueError(f"states_at_samples must have shape ({n}, 6) for samples k = 1..{n}, "
+                         f"got {states.shape}")
+    return states
+
+
+def penalty_counts(states_at_samples, scenario: Scenario) -> np.ndarray:
+    """P_Total(k) for each sample: number of (obstacle, checked link) pairs with f_i(x_o, y_o) < 0."""
+    states = np.asarray(states_at_samples, dtype=float)
+    counts = np.zeros(states.shape[:-1], dtype=np.int64)
+    if not scenario.obstacles:
+        return counts
+    ellipses = link_ellipses(states, scenario)
+    for link in scenario.links:
+        if not link.checked:
+            continue
+        coeffs = ellipse_coefficients(*ellipses[link.name])
+        for obstacle in scenario.obstacles:
+            counts += ellipse_value(coeffs, obstacle.x, obstacle.y) < 0
+    return counts
+
+
+def reference_fitness(states_at_samples, scenario: Scenario) -> dict:
+    """Eq. (30) for states at samples k = 1..N ((N, 6): x, y, theta, vx, vy, omega).
+
+    Returns total, tracking, penalty (floats) and collisions (samples with P_Total > 0).
+    """
+    states = _check_states(states_at_samples, scenario)
+    desired = np.asarray(scenario.goal_q + scenario.goal_qd, dtype=float)
+    tracking = float(np.sum(weight_matrix(scenario) * (desired - states) ** 2))
+    counts = penalty_counts(states, scenario)
+    penalty = float(scenario.penalty.zeta * counts.sum())
+    return {
+        "total": tracking + penalty,
+        "tracking": tracking,
+        "penalty": penalty,
+        "collisions": int(np.count_nonzero(counts)),
+    }

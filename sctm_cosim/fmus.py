@@ -1,0 +1,225 @@
+"""Where the bundled FMUs are, and a thin, fast handle on one FMU instance.
+
+The FMUs are built by CMake during ``pip install`` and shipped inside the
+package (``sctm_cosim/fmus``).  Value references are never written here: they
+are read from each FMU's modelDescription.xml.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2StepFinishedTYPE,
+)
+
+FMU_NAMES = ("PPRPlant", "PPRSCTM")
+_FMU_DIR = Path(__file__).resolve().parent / "fmus"
+
+
+class FMUError(RuntimeError):
+    """An FMI call returned an error; the message carries the FMU's own log."""
+
+
+def fmu_path(name: str) -> Path:
+    """Path of a bundled FMU (``PPRPlant`` or ``PPRSCTM``)."""
+    if name not in FMU_NAMES:
+        raise ValueError(f"unknown FMU {name!r}: choose one of {', '.join(FMU_NAMES)}")
+    path = _FMU_DIR / f"{name}.fmu"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{path} is missing: the FMUs are built by CMake when the package is installed; "
+            "run `pip install .` in the repository (an in-place checkout has no FMUs)"
+        )
+    return path
+
+
+def export_fmus(directory: str | Path, overwrite: bool = False) -> list[Path]:
+    """Copy both FMUs into ``directory`` for use in other FMI tools."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    targets = [out / f"{n}.fmu" for n in FMU_NAMES]
+    existing = [t for t in targets if t.exists()]
+    if existing and not overwrite:
+        raise FileExistsError(
+            f"{', '.join(map(str, existing))} already exist; pass --force to overwrite"
+        )
+    for name, target in zip(FMU_NAMES, targets):
+        shutil.copyfile(fmu_path(name), target)
+    return targets
+
+
+@dataclass
+class LogBuffer:
+    """Keeps the FMU's recent log messages so an error can say why."""
+
+    messages: list[str] = field(default_factory=list)
+    limit: int = 50
+
+    def add(self, status: int, category: str, message: str) -> None:
+        self.messages.append(f"[{category}] {message}")
+        del self.messages[: -self.limit]
+
+    def take(self) -> str:
+        text = "; ".join(self.messages)
+        self.messages.clear()
+        return text
+
+
+class FMUInstance:
+    """One co-simulation instance with prepared ctypes calls.
+
+    The ``*_raw`` attributes are fmpy's ctypes functions (argument types set);
+    calling them directly skips fmpy's per-call Python wrapper, which matters
+    in the per-candidate evaluation loop.
+    """
+
+    def __init__(self, path: str | Path, instance_name: str = "sctm") -> None:
+        self.path = Path(path)
+        self.model_description = read_model_description(str(self.path))
+        self._unzipdir = extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix="sctm_fmu_"))
+        self.variables = {v.name: v for v in self.model_description.modelVariables}
+        self.log = LogBuffer()
+        self._fmu = FMU2Slave(
+            guid=self.model_description.guid,
+            unzipDirectory=self._unzipdir,
+            modelIdentifier=self.model_description.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self._callbacks = self._make_callbacks()
+        try:
+            self._fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
+        except Exception as exc:  # fmpy raises a bare Exception
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            raise FMUError(f"cannot instantiate {self.path.name}: {self.log.take() or exc}") from exc
+        self.component = self._fmu.component
+        dll = self._fmu.dll
+        self.do_step_raw = dll.fmi2DoStep
+        self.set_real_raw = dll.fmi2SetReal
+        self.set_integer_raw = dll.fmi2SetInteger
+        self.set_boolean_raw = dll.fmi2SetBoolean
+        self.get_real_raw = dll.fmi2GetReal
+        self.get_integer_raw = dll.fmi2GetInteger
+        self.get_boolean_raw = dll.fmi2GetBoolean
+        self._closed = False
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        log = self.log
+
+        def logger(env, instance, status, category, message):  # noqa: ANN001 (ctypes callback)
+            log.add(status, (category or b"").decode(errors="replace"), (message or b"").decode(errors="replace"))
+
+        cb = fmi2CallbackFunctions()
+        self._logger_ref = fmi2CallbackLoggerTYPE(logger)
+        cb.logger = self._logger_ref
+        libc = ctypes.CDLL(None)
+        libc.calloc.restype = ctypes.c_void_p
+        libc.calloc.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
+        libc.free.argtypes = [ctypes.c_void_p]
+        self._alloc_ref = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
+        self._free_ref = fmi2CallbackFreeMemoryTYPE(libc.free)
+        cb.allocateMemory = self._alloc_ref
+        cb.freeMemory = self._free_ref
+        cb.stepFinished = fmi2StepFinishedTYPE()
+        cb.componentEnvironment = None
+        return cb
+
+    def vr(self, name: str) -> int:
+        """Value reference of a variable, by name."""
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise KeyError(f"{self.path.name} has no variable {name!r}") from None
+
+    def vrs(self, names: Iterable[str]) -> ctypes.Array:
+        """A prepared ctypes array of value references."""
+        refs = [self.vr(n) for n in names]
+        return (ctypes.c_uint * len(refs))(*refs)
+
+    def check(self, status: int, what: str) -> None:
+        """Raise FMUError with the FMU's log if status is worse than fmi2Warning."""
+        if status > 1:
+            raise FMUError(f"{what} returned status {status}: {self.log.take() or 'no message logged'}")
+
+    # Convenience wrappers for the cold path (setup, parameters).
+    def set_values(self, values: dict[str, float | int | bool]) -> None:
+        """Set variables of any type by name."""
+        groups: dict[str, list[tuple[int, object]]] = {"Real": [], "Integer": [], "Boolean": []}
+        for name, value in values.items():
+            v = self.variables.get(name)
+            if v is None:
+                raise KeyError(f"{self.path.name} has no variable {name!r}")
+            groups[v.type].append((v.valueReference, value))
+        for kind, items in groups.items():
+            if not items:
+                continue
+            refs = (ctypes.c_uint * len(items))(*[r for r, _ in items])
+            if kind == "Real":
+                vals = (ctypes.c_double * len(items))(*[float(x) for _, x in items])
+                self.check(self.set_real_raw(self.component, refs, len(items), vals), "fmi2SetReal")
+            elif kind == "Integer":
+                vals = (ctypes.c_int * len(items))(*[int(x) for _, x in items])
+                self.check(self.set_integer_raw(self.component, refs, len(items), vals), "fmi2SetInteger")
+            else:
+                vals = (ctypes.c_int * len(items))(*[1 if x else 0 for _, x in items])
+                self.check(self.set_boolean_raw(self.component, refs, len(items), vals), "fmi2SetBoolean")
+
+    def get_reals(self, names: Sequence[str]) -> list[float]:
+        """Read Real variables by name."""
+        refs = self.vrs(names)
+        out = (ctypes.c_double * len(names))()
+        self.check(self.get_real_raw(self.component, refs, len(names), out), "fmi2GetReal")
+        return list(out)
+
+    def get_integers(self, names: Sequence[str]) -> list[int]:
+        """Read Integer variables by name."""
+        refs = self.vrs(names)
+        out = (ctypes.c_int * len(names))()
+        self.check(self.get_integer_raw(self.component, refs, len(names), out), "fmi2GetInteger")
+        return list(out)
+
+    def start(self, values: dict[str, float | int | bool], stop_time: float | None = None) -> None:
+        """Reset, set parameters and start values, and initialise at t = 0."""
+        f = self._fmu
+        self.check(f.dll.fmi2Reset(self.component), "fmi2Reset")
+        self.check(
+            f.dll.fmi2SetupExperiment(self.component, 0, 0.0, 0.0, 1 if stop_time is not None else 0,
+                                      float(stop_time or 0.0)),
+            "fmi2SetupExperiment",
+        )
+        self.set_values(values)
+        self.check(f.dll.fmi2EnterInitializationMode(self.component), "fmi2EnterInitializationMode")
+        self.check(f.dll.fmi2ExitInitializationMode(self.component), "fmi2ExitInitializationMode")
+
+    def close(self) -> None:
+        """Free the instance and remove the unpacked FMU."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._fmu.freeInstance()
+        finally:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+
+    def __enter__(self) -> "FMUInstance":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass

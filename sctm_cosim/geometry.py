@@ -1,0 +1,183 @@
+"""Link ellipses (eq. 28-29), link rectangles and exact link-to-obstacle clearance.
+
+The ellipses are what the paper's penalty (eq. 30-31) uses; the rectangles are the links'
+actual shapes and give the exact clearance check.  The placement of each link follows the
+convention documented in ``sctm_cosim.scenario``:
+
+* ``x_carriage``: centre (x, 0), angle 0;
+* ``y_carriage``: centre (x, y), angle 0;
+* ``arm``: centre (x + L/2 cos theta, y + L/2 sin theta), angle theta (L = arm length).
+
+All functions take a single state or an array of states (last axis = state vector; only the
+first three entries x, y, theta are used) and broadcast.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .scenario import Scenario
+
+class EllipseCoefficients(NamedTuple):
+    """A, B, C, D, E, F of eq. (29)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+
+
+class LinkEllipse(NamedTuple):
+    """A link's ellipse: centre, angle (rad, CCW from X) and semi-axes a (along), b (across)."""
+
+    xc: np.ndarray
+    yc: np.ndarray
+    angle: np.ndarray
+    a: float
+    b: float
+
+
+class LinkRectangle(NamedTuple):
+    """A link's rectangle: centre, angle and half-sides (half_l along, half_w across)."""
+
+    xc: np.ndarray
+    yc: np.ndarray
+    angle: np.ndarray
+    half_l: float
+    half_w: float
+
+
+def ellipse_coefficients(xc, yc, theta, a, b) -> EllipseCoefficients:
+    """Eq. (29) exactly as printed: the conic A x^2 + B xy + C y^2 + D x + E y + F of a rotated ellipse."""
+    xc, yc, theta, a, b = (np.asarray(v, dtype=float) for v in (xc, yc, theta, a, b))
+    c, s = np.cos(theta), np.sin(theta)
+    a2, b2 = a * a, b * b
+    A = c**2 / a2 + s**2 / b2
+    B = 2 * c * s / a2 - 2 * c * s / b2
+    C = c**2 / b2 + s**2 / a2
+    D = -2 * (xc * c**2 + yc * s * c) / a2 - 2 * (xc * s**2 - yc * s * c) / b2
+    E = -2 * (yc * s**2 + xc * s * c) / a2 - 2 * (yc * c**2 - xc * s * c) / b2
+    F = ((xc**2 * c**2 + yc**2 * s**2 + 2 * xc * yc * s * c) / a2
+         + (yc**2 * c**2 + xc**2 * s**2 - 2 * xc * yc * s * c) / b2 - 1)
+    return EllipseCoefficients(A, B, C, D, E, F)
+
+
+def ellipse_value(coeffs, x, y) -> np.ndarray:
+    """f(x, y) = A x^2 + B x y + C y^2 + D x + E y + F; negative inside the ellipse (eq. 31)."""
+    A, B, C, D, E, F = coeffs
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    return A * x * x + B * x * y + C * y * y + D * x + E * y + F
+
+
+def _pose(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split a state (or array of states) into x, y, theta arrays."""
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1] < 3:
+        raise ValueError(f"state must have at least 3 entries (x, y, theta), got shape {q.shape}")
+    return q[..., 0], q[..., 1], q[..., 2]
+
+
+def _placements(q, scenario: Scenario) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Centre and angle of each link for the state(s) q, per the module's convention."""
+    x, y, theta = _pose(q)
+    zero = np.zeros_like(x)
+    half_arm = scenario.link("arm").a_hat
+    return {
+        "x_carriage": (x, zero, zero),
+        "y_carriage": (x, y, zero.copy()),
+        "arm": (x + half_arm * np.cos(theta), y + half_arm * np.sin(theta), theta),
+    }
+
+
+def link_ellipses(q, scenario: Scenario) -> dict[str, LinkEllipse]:
+    """Each link's inflated ellipse (semi-axes with the scenario's margin d), keyed by link name."""
+    places = _placements(q, scenario)
+    out = {}
+    for link in scenario.links:
+        a, b = link.semi_axes(scenario.penalty.margin)
+        out[link.name] = LinkEllipse(*places[link.name], a, b)
+    return out
+
+
+def link_rectangles(q, scenario: Scenario) -> dict[str, LinkRectangle]:
+    """Each link's actual rectangle, keyed by link name."""
+    places = _placements(q, scenario)
+    return {link.name: LinkRectangle(*places[link.name], link.a_hat, link.b_hat) for link in scenario.links}
+
+
+def rectangle_disc_distance(centre, angle, half_l, half_w, disc_xy, r) -> np.ndarray:
+    """Signed distance between a rotated rectangle and a disc: > 0 gap, 0 touching, < 0 overlap.
+
+    A negative value is minus the penetration depth (the shortest move that separates them).
+    ``centre`` and ``disc_xy`` have a last axis of length 2; everything broadcasts.
+    """
+    centre = np.asarray(centre, dtype=float)
+    disc_xy = np.asarray(disc_xy, dtype=float)
+    angle = np.asarray(angle, dtype=float)
+    dx = disc_xy[..., 0] - centre[..., 0]
+    dy = disc_xy[..., 1] - centre[..., 1]
+    c, s = np.cos(angle), np.sin(angle)
+    # disc centre in the rectangle's frame, folded into the first quadrant
+    u = np.abs(c * dx + s * dy) - half_l
+    v = np.abs(-s * dx + c * dy) - half_w
+    outside = np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0))
+    inside = np.minimum(np.maximum(u, v), 0.0)
+    return outside + inside - np.asarray(r, dtype=float)
+
+
+@dataclass(frozen=True)
+class LinkClearance:
+    """Smallest clearance of one link to any obstacle, when it happens and to which obstacle."""
+
+    min_clearance: float
+    time: float | None
+    obstacle: int | None
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """Exact clearance of a trajectory: headline over CHECKED links, plus every link in per_link."""
+
+    min_clearance: float
+    time: float | None
+    link: str | None
+    obstacle: int | None
+    collision_free: bool
+    per_link: dict[str, LinkClearance]
+
+
+def clearance(times, states, scenario: Scenario) -> Clearance:
+    """Minimum distance between each link's rectangle and each obstacle disc over the trajectory.
+
+    ``times`` is (N,), ``states`` (N, >=3).  The headline fields cover the checked links only;
+    ``collision_free`` is True when that minimum is > 0 (inf with no obstacles or checked links).
+    """
+    times = np.asarray(times, dtype=float).reshape(-1)
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    if states.shape[0] != times.shape[0]:
+        raise ValueError(f"times has {times.shape[0]} entries but states has {states.shape[0]} rows")
+    rects = link_rectangles(states, scenario)
+    per_link: dict[str, LinkClearance] = {}
+    for name, rect in rects.items():
+        best = LinkClearance(math.inf, None, None)
+        if scenario.obstacles and times.size:
+            centre = np.stack([rect.xc, rect.yc], axis=-1)[:, None, :]          # (N, 1, 2)
+            discs = np.array([[o.x, o.y] for o in scenario.obstacles])[None]    # (1, M, 2)
+            radii = np.array([o.r for o in scenario.obstacles])[None]           # (1, M)
+            dist = rectangle_disc_distance(centre, rect.angle[:, None], rect.half_l, rect.half_w,
+                                           discs, radii)                       # (N, M)
+            k, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+            best = LinkClearance(float(dist[k, j]), float(times[k]), int(j))
+        per_link[name] = best
+    checked = [link.name for link in scenario.links if link.checked]
+    worst = min(checked, key=lambda n: per_link[n].min_clearance, default=None)
+    if worst is None or per_link[worst].obstacle is None:
+        return Clearance(math.inf, None, None, None, True, per_link)
+    head = per_link[worst]
+    return Clearance(head.min_clearance, head.time, worst, head.obstacle, head.min_clearance > 0, per_link)
