@@ -6,28 +6,23 @@
 #include <stdio.h>
 #include <string.h>
 
-void ppr_mass_matrix(const PPRParams *p, double theta, double M[PPR_N * PPR_N]) {
-    const double s = sin(theta), c = cos(theta);
+void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
+                          double Minv[PPR_N * PPR_N], double h[PPR_N]) {
+    const double s = sin(z[2]), c = cos(z[2]);
     const double mlg = p->m * p->l_g;
-    M[0] = p->m_x + p->m_y + p->m; M[1] = 0.0;            M[2] = -mlg * s;
-    M[3] = 0.0;                    M[4] = p->m_y + p->m;  M[5] = mlg * c;
-    M[6] = -mlg * s;               M[7] = mlg * c;        M[8] = p->m * p->l_g * p->l_g + p->I;
-}
-
-void ppr_bias(const PPRParams *p, const double z[PPR_NZ], double h[PPR_N]) {
-    const double mlg = p->m * p->l_g;
+    const double a = p->m_x + p->m_y + p->m, b = p->m_y + p->m, e = p->m * p->l_g * p->l_g + p->I;
+    const double m13 = -mlg * s, m23 = mlg * c;   /* M12 = 0 */
+    /* Cofactors of the symmetric M (eq. 12) and D = det(M). */
+    const double c11 = b * e - m23 * m23, c12 = m23 * m13, c13 = -m13 * b;
+    const double c22 = a * e - m13 * m13, c23 = -a * m23, c33 = a * b;
+    const double inv_d = 1.0 / (a * c11 + m13 * c13);
+    Minv[0] = c11 * inv_d; Minv[1] = c12 * inv_d; Minv[2] = c13 * inv_d;
+    Minv[3] = Minv[1];     Minv[4] = c22 * inv_d; Minv[5] = c23 * inv_d;
+    Minv[6] = Minv[2];     Minv[7] = Minv[5];     Minv[8] = c33 * inv_d;
     const double w2 = z[5] * z[5];
-    h[0] = -mlg * cos(z[2]) * w2 + p->d_x * z[3];
-    h[1] = -mlg * sin(z[2]) * w2 + p->d_y * z[4];
+    h[0] = -mlg * c * w2 + p->d_x * z[3];
+    h[1] = -mlg * s * w2 + p->d_y * z[4];
     h[2] = p->d_theta * z[5];
-}
-
-double ppr_kinetic_energy(const PPRParams *p, const double z[PPR_NZ]) {
-    double M[PPR_N * PPR_N], e = 0.0;
-    ppr_mass_matrix(p, z[2], M);
-    for (int i = 0; i < PPR_N; i++)
-        for (int j = 0; j < PPR_N; j++) e += z[3 + i] * M[i * PPR_N + j] * z[3 + j];
-    return 0.5 * e;
 }
 
 double dense_solve(int n, double *A, double *b, double *x) {
@@ -55,18 +50,6 @@ double dense_solve(int n, double *A, double *b, double *x) {
         double s = b[i];
         for (int j = i + 1; j < n; j++) s -= A[i * n + j] * x[j];
         x[i] = s / A[i * n + i];
-    }
-    return det;
-}
-
-double dense_inverse(int n, const double *A, double *Ainv) {
-    double work[PSC_MAX_N * PSC_MAX_N], e[PSC_MAX_N], col[PSC_MAX_N], det = 0.0;
-    for (int j = 0; j < n; j++) {
-        memcpy(work, A, sizeof(double) * (size_t)(n * n));
-        for (int i = 0; i < n; i++) e[i] = (i == j) ? 1.0 : 0.0;
-        det = dense_solve(n, work, e, col);
-        if (det == 0.0) return 0.0;
-        for (int i = 0; i < n; i++) Ainv[i * n + j] = col[i];
     }
     return det;
 }

@@ -18,22 +18,15 @@ typedef struct {
     double d_x, d_y, d_theta;
 } PPRParams;
 
-/* M(q) of eq. (9): row-major 3x3. */
-void ppr_mass_matrix(const PPRParams *p, double theta, double M[PPR_N * PPR_N]);
-
-/* h(q, q') of eq. (10): Coriolis/centrifugal and viscous damping terms. */
-void ppr_bias(const PPRParams *p, const double z[PPR_NZ], double h[PPR_N]);
-
-/* Kinetic energy 1/2 q'^T M q', for invariant checks. */
-double ppr_kinetic_energy(const PPRParams *p, const double z[PPR_NZ]);
+/* M^-1 of M(q), eq. (9), through the adjugate as in eq. (2), and h(q, q')
+ * of eq. (10), at state z (one sin/cos pair). */
+void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
+                          double Minv[PPR_N * PPR_N], double h[PPR_N]);
 
 /* Solve A x = b (A is n x n row-major, destroyed) by Gaussian elimination
  * with partial pivoting; returns the determinant of A (0 when singular, then
  * x is left untouched). */
 double dense_solve(int n, double *A, double *b, double *x);
-
-/* Inverse of an n x n matrix (row-major); returns its determinant. */
-double dense_inverse(int n, const double *A, double *Ainv);
 
 /* A partly stable controller: which m_u of the n coordinates it servoes.
  * The actuators sit on joints 0 .. m_u-1 (eq. 4-6). */

@@ -9,15 +9,6 @@ const PSCLaw SCTM_LAWS[PPR_LAWS] = {
     {PPR_N, PPR_M_U, {0, 2}},  /* law 3: x, theta (singular where cos(theta) = 0) */
 };
 
-/* M^-1 and h at z. */
-static void inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
-                             double Minv[PPR_N * PPR_N], double h[PPR_N]) {
-    double M[PPR_N * PPR_N];
-    ppr_mass_matrix(p, z[2], M);
-    dense_inverse(PPR_N, M, Minv);   /* M is positive definite for valid parameters */
-    ppr_bias(p, z, h);
-}
-
 static void law_forces(SCTMContext *ctx, const double z[PPR_NZ], const double Minv[PPR_N * PPR_N],
                        const double h[PPR_N], double F[PPR_M_U]) {
     if (ctx->law < 1 || ctx->law > PPR_LAWS) {
@@ -40,14 +31,14 @@ static void law_forces(SCTMContext *ctx, const double z[PPR_NZ], const double Mi
 
 void sctm_forces(SCTMContext *ctx, const double z[PPR_NZ], double F[PPR_M_U]) {
     double Minv[PPR_N * PPR_N], h[PPR_N];
-    inverse_and_bias(&ctx->set->robot, z, Minv, h);
+    ppr_inverse_and_bias(&ctx->set->robot, z, Minv, h);
     law_forces(ctx, z, Minv, h, F);
 }
 
 void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
     SCTMContext *ctx = (SCTMContext *)vctx;
     double Minv[PPR_N * PPR_N], h[PPR_N], F[PPR_M_U];
-    inverse_and_bias(&ctx->set->robot, z, Minv, h);
+    ppr_inverse_and_bias(&ctx->set->robot, z, Minv, h);
     law_forces(ctx, z, Minv, h, F);
     const double r[PPR_N] = {F[0] - h[0], F[1] - h[1], -h[2]};
     for (int i = 0; i < PPR_N; i++) {
@@ -58,12 +49,13 @@ void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
 
 void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
                           const double z[PPR_NZ], double dz[PPR_NZ]) {
-    double M[PPR_N * PPR_N], h[PPR_N], r[PPR_N], qdd[PPR_N];
-    ppr_mass_matrix(p, z[2], M);
-    ppr_bias(p, z, h);
-    r[0] = F[0] - h[0]; r[1] = F[1] - h[1]; r[2] = -h[2];
-    dense_solve(PPR_N, M, r, qdd);
-    for (int i = 0; i < PPR_N; i++) { dz[i] = z[PPR_N + i]; dz[PPR_N + i] = qdd[i]; }
+    double Minv[PPR_N * PPR_N], h[PPR_N];
+    ppr_inverse_and_bias(p, z, Minv, h);
+    const double r[PPR_N] = {F[0] - h[0], F[1] - h[1], -h[2]};
+    for (int i = 0; i < PPR_N; i++) {
+        dz[i] = z[PPR_N + i];
+        dz[PPR_N + i] = Minv[i * PPR_N] * r[0] + Minv[i * PPR_N + 1] * r[1] + Minv[i * PPR_N + 2] * r[2];
+    }
 }
 
 /* Eq. (29) coefficients of an ellipse with centre (xc, yc), angle th and

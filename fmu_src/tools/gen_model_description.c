@@ -4,6 +4,7 @@
  * SOURCE_FILES is the list for <SourceFiles>.
  * Usage: gen_model_description OUT.xml */
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "config.h"
@@ -55,7 +56,15 @@ static int unit_used(const char *u) {
 
 static void number(FILE *f, const char *attr, double x, VarType t) {
     if (isnan(x)) return;
-    if (t == VT_REAL) fprintf(f, " %s=\"%.17g\"", attr, x);
+    if (t == VT_REAL) {
+        /* the shortest text that reads back as the same double */
+        char buf[32];
+        for (int digits = 1; digits <= 17; digits++) {
+            snprintf(buf, sizeof buf, "%.*g", digits, x);
+            if (strtod(buf, NULL) == x) break;
+        }
+        fprintf(f, " %s=\"%s\"", attr, buf);
+    }
     else if (t == VT_INTEGER) fprintf(f, " %s=\"%d\"", attr, (int)x);
     else fprintf(f, " %s=\"%s\"", attr, x != 0.0 ? "true" : "false");
 }

@@ -1,0 +1,88 @@
+"""ctypes binding of the native driver (libsctm_native): the same C model and
+controller as PPRSCTM.fmu with no FMI boundary, the limit to compare against."""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+
+import sctm_cosim
+from sctm_cosim.scenario import Scenario
+
+MAX_OBSTACLES = 8
+
+
+class PPRParams(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("m_x", "m_y", "m", "l_g", "I", "d_x", "d_y", "d_theta")]
+
+
+class SCTMSettings(ctypes.Structure):
+    """Mirror of SCTMSettings in fmu_src/model/sctm.h (size checked at load)."""
+
+    _fields_ = [
+        ("robot", PPRParams),
+        ("Kp", ctypes.c_double * 3), ("Kv", ctypes.c_double * 3), ("goal", ctypes.c_double * 6),
+        ("f_max", ctypes.c_double), ("det_min", ctypes.c_double),
+        ("n_obstacles", ctypes.c_int),
+        ("obstacle_x", ctypes.c_double * MAX_OBSTACLES), ("obstacle_y", ctypes.c_double * MAX_OBSTACLES),
+        ("ellipse_a", ctypes.c_double * 3), ("ellipse_b", ctypes.c_double * 3),
+        ("check_link", ctypes.c_int * 3),
+        ("arm_length", ctypes.c_double),
+    ]
+
+
+def library_path() -> Path:
+    return Path(sctm_cosim.__file__).resolve().parent / "native" / "libsctm_native.so"
+
+
+class NativeEvaluator:
+    """Fitness of eq. (30) computed entirely in C, for the same candidates."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        lib = ctypes.CDLL(str(library_path()))
+        if lib.sctm_native_settings_size() != ctypes.sizeof(SCTMSettings):
+            raise RuntimeError("SCTMSettings mirror does not match the C struct: update benchmarks/native.py")
+        f = lib.sctm_native_fitness
+        f.restype = ctypes.c_int
+        dp = ctypes.POINTER(ctypes.c_double)
+        f.argtypes = [ctypes.POINTER(SCTMSettings), dp, ctypes.c_double, ctypes.c_double,
+                      ctypes.POINTER(ctypes.c_int), ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                      dp, dp, ctypes.c_double, dp, ctypes.POINTER(ctypes.c_int)]
+        self._f = f
+        s = scenario
+        r = s.robot
+        st = SCTMSettings()
+        st.robot = PPRParams(r.m_x, r.m_y, r.m, r.l_g, r.I, r.d_x, r.d_y, r.d_theta)
+        st.Kp[:] = list(s.controller.Kp)
+        st.Kv[:] = list(s.controller.Kv)
+        st.goal[:] = [*s.goal_q, *s.goal_qd]
+        st.f_max, st.det_min = s.controller.f_max, s.controller.det_min
+        st.n_obstacles = len(s.obstacles)
+        for i, o in enumerate(s.obstacles):
+            st.obstacle_x[i], st.obstacle_y[i] = o.x, o.y
+        for i, link in enumerate(s.links):
+            st.ellipse_a[i], st.ellipse_b[i] = link.semi_axes(s.penalty.margin)
+            st.check_link[i] = int(link.checked)
+        st.arm_length = s.links[2].length
+        self._settings = st
+        self._z0 = (ctypes.c_double * 6)(*s.q0, *s.qd0)
+        self._w = (ctypes.c_double * 6)(*s.weights.w)
+        self._ws = (ctypes.c_double * 6)(*s.weights.w_star)
+        self._args = (s.timing.integrator_step, s.timing.sample_period)
+        self._n = s.gene_count
+        self._gd = s.gene_duration
+        self._t_split = (s.weights.switch_sample - 1) * s.timing.sample_period
+        self._zeta = s.penalty.zeta
+        self._genes = (ctypes.c_int * self._n)()
+        self._out = ctypes.c_double()
+        self._coll = ctypes.c_int()
+
+    def evaluate(self, genes) -> tuple[float, int]:
+        """(fitness, collisions) of one switching sequence; inf if it failed."""
+        self._genes[:] = np.asarray(genes, dtype=np.int64).tolist()
+        rc = self._f(ctypes.byref(self._settings), self._z0, self._args[0], self._args[1], self._genes,
+                     self._n, self._gd, self._t_split, self._w, self._ws, self._zeta,
+                     ctypes.byref(self._out), ctypes.byref(self._coll))
+        return (self._out.value if rc == 0 else float("inf")), self._coll.value
