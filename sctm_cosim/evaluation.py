@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -90,6 +91,30 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
     return v
 
 
+_MASTER = None
+
+
+def load_master():
+    """The C master loop (native/libsctm_master), built with the FMUs."""
+    global _MASTER
+    if _MASTER is None:
+        lib = ctypes.CDLL(str(Path(__file__).resolve().parent / "native" / _shared_name("sctm_master")))
+        fn = lib.sctm_master_run
+        fn.restype = ctypes.c_int
+        vp = ctypes.c_void_p
+        fn.argtypes = [vp, vp, vp, vp, ctypes.c_uint, ctypes.c_int, vp, vp, ctypes.c_int,
+                       ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.POINTER(ctypes.c_uint),
+                       ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
+        _MASTER = fn
+    return _MASTER
+
+
+def _shared_name(base: str) -> str:
+    if sys.platform == "win32":
+        return f"{base}.dll"
+    return f"lib{base}.dylib" if sys.platform == "darwin" else f"lib{base}.so"
+
+
 def switch_points(genes: np.ndarray, gene_duration: float) -> tuple[np.ndarray, np.ndarray]:
     """Start times and laws of the runs of equal genes."""
     starts = np.flatnonzero(np.r_[True, genes[1:] != genes[:-1]])
@@ -103,7 +128,7 @@ class Evaluator:
     repeatable.  Use as a context manager, or call close().
     """
 
-    def __init__(self, scenario: Scenario, fmu: str | Path | None = None) -> None:
+    def __init__(self, scenario: Scenario, fmu: str | Path | None = None, master: str = "c") -> None:
         self.scenario = scenario
         self._start_values = fmu_start_values(scenario)
         self.fmu = FMUInstance(fmu or fmu_path("PPRSCTM"), instance_name=f"sctm_{scenario.name}")
@@ -119,8 +144,19 @@ class Evaluator:
         self._controller_vr = f.vrs(["controller"])
         self._law = (ctypes.c_int * 1)()
         self._sums_vr = f.vrs([*SQ_ERR_NAMES, "penalty_sum"])
-        self._sums_split = (ctypes.c_double * 7)()
-        self._sums_end = (ctypes.c_double * 7)()
+        # The running sums are read at the weight switch (if inside the run) and the end.
+        self._read_times = (ctypes.c_double * (2 if self.t_split > 0 else 1))(
+            *([self.t_split] if self.t_split > 0 else []), self.t_end)
+        self._reads_c = (ctypes.c_double * (7 * len(self._read_times)))()
+        self._reads: list = []
+        if master not in ("c", "python"):
+            raise ValueError(f"master = {master!r}: choose 'c' (the C loop) or 'python'")
+        self._master = load_master() if master == "c" else None
+        if self._master is not None:
+            dll = f._fmu.dll
+            self._fn_do_step = ctypes.cast(dll.fmi2DoStep, ctypes.c_void_p)
+            self._fn_set_integer = ctypes.cast(dll.fmi2SetInteger, ctypes.c_void_p)
+            self._fn_get_real = ctypes.cast(dll.fmi2GetReal, ctypes.c_void_p)
         self._state_vr = f.vrs(STATE_NAMES)
         self._state = (ctypes.c_double * 6)()
         self._counts_vr = f.vrs(["penalised_samples", "sample_count"])
@@ -162,37 +198,23 @@ class Evaluator:
         times, laws = switch_points(g, self.gene_duration)
         f = self.fmu
         comp = f.component
+        bounds = np.append(times, self.t_end)
         try:
             self._start()
-            do_step, set_int, get_real = f.do_step_raw, f.set_integer_raw, f.get_real_raw
-            law, law_vr = self._law, self._controller_vr
-            t_split, split_done = self.t_split, self.t_split <= 0.0
-            if split_done:
-                ctypes.memset(self._sums_split, 0, ctypes.sizeof(self._sums_split))
-            bounds = [*times[1:].tolist(), self.t_end]
-            t = 0.0
-            for t_next, k in zip(bounds, laws.tolist()):
-                law[0] = k
-                if set_int(comp, law_vr, 1, law) > 1:
-                    raise FMUError(f"fmi2SetInteger(controller = {k}): {f.log.take()}")
-                if not split_done and t_split <= t_next:
-                    if t_split > t and do_step(comp, t, t_split - t, 1) > 1:
-                        raise FMUError(f"fmi2DoStep at t = {t}: {f.log.take()}")
-                    t = max(t, t_split)
-                    f.check(get_real(comp, self._sums_vr, 7, self._sums_split), "fmi2GetReal")
-                    split_done = True
-                if t_next > t and do_step(comp, t, t_next - t, 1) > 1:
-                    raise FMUError(f"fmi2DoStep at t = {t}: {f.log.take()}")
-                t = t_next
-            f.check(get_real(comp, self._sums_vr, 7, self._sums_end), "fmi2GetReal")
-            f.check(get_real(comp, self._state_vr, 6, self._state), "fmi2GetReal")
+            if self._master is not None:
+                self._run_c(bounds, laws)
+            else:
+                self._run_python(bounds, laws)
+            f.check(f.get_real_raw(comp, self._state_vr, 6, self._state), "fmi2GetReal")
             f.check(f.get_integer_raw(comp, self._counts_vr, 2, self._counts), "fmi2GetInteger")
         except FMUError as exc:
             return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0,
                               (math.nan,) * 6, len(times) - 1, error=str(exc))
         if self._counts[1] != self.n_samples:
             raise RuntimeError(f"the FMU took {self._counts[1]} samples, expected {self.n_samples}")
-        s1, s2 = self._sums_split, self._sums_end
+        reads = self._reads
+        s2 = reads[-1]
+        s1 = reads[0] if len(reads) == 2 else [0.0] * 7
         penalty = self._zeta * s2[6]
         tracking = 0.0
         total = penalty
@@ -202,6 +224,49 @@ class Evaluator:
             total += part
         return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state),
                           len(times) - 1)
+
+    def _run_c(self, bounds: np.ndarray, laws: np.ndarray) -> None:
+        """The switch loop in C (native/libsctm_master), same FMI calls as _run_python."""
+        n = len(laws)
+        t = np.ascontiguousarray(bounds, dtype=np.float64)
+        v = np.ascontiguousarray(laws, dtype=np.int32)
+        failed_at = ctypes.c_double()
+        st = self._master(
+            self.fmu.component, self._fn_do_step, self._fn_set_integer, self._fn_get_real,
+            self._controller_vr[0], n, t.ctypes.data, v.ctypes.data,
+            len(self._read_times), self._read_times, 7, self._sums_vr, self._reads_c, ctypes.byref(failed_at))
+        if st > 1:
+            raise FMUError(f"FMI call at t = {failed_at.value} returned {st}: {self.fmu.log.take()}")
+        self._reads = [self._reads_c[i * 7:(i + 1) * 7] for i in range(len(self._read_times))]
+
+    def _run_python(self, bounds: np.ndarray, laws: np.ndarray) -> None:
+        """The switch loop in Python through fmpy's ctypes functions."""
+        f = self.fmu
+        comp = f.component
+        do_step, set_int, get_real = f.do_step_raw, f.set_integer_raw, f.get_real_raw
+        law, law_vr = self._law, self._controller_vr
+        read_times = list(self._read_times)
+        reads: list[list[float]] = []
+        out = (ctypes.c_double * 7)()
+        t = float(bounds[0])
+        j = 0
+        for end, k in zip(bounds[1:].tolist(), laws.tolist()):
+            law[0] = k
+            if set_int(comp, law_vr, 1, law) > 1:
+                raise FMUError(f"fmi2SetInteger(controller = {k}): {f.log.take()}")
+            while j < len(read_times) and read_times[j] <= end:
+                if read_times[j] > t:
+                    if do_step(comp, t, read_times[j] - t, 1) > 1:
+                        raise FMUError(f"fmi2DoStep at t = {t}: {f.log.take()}")
+                    t = read_times[j]
+                f.check(get_real(comp, self._sums_vr, 7, out), "fmi2GetReal")
+                reads.append(list(out))
+                j += 1
+            if end > t:
+                if do_step(comp, t, end - t, 1) > 1:
+                    raise FMUError(f"fmi2DoStep at t = {t}: {f.log.take()}")
+                t = end
+        self._reads = reads
 
     def simulate(self, genes: Sequence[int]) -> Trajectory:
         """The trajectory of one switching sequence at every sample instant.

@@ -8,6 +8,7 @@ are read from each FMU's modelDescription.xml.
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass, field
@@ -26,6 +27,8 @@ from fmpy.fmi2 import (
 
 FMU_NAMES = ("PPRPlant", "PPRSCTM")
 _FMU_DIR = Path(__file__).resolve().parent / "fmus"
+FMU_DIR_ENV = "SCTM_COSIM_FMU_DIR"
+"""Environment variable naming another folder of FMUs (e.g. a sanitizer build)."""
 
 
 class FMUError(RuntimeError):
@@ -36,7 +39,10 @@ def fmu_path(name: str) -> Path:
     """Path of a bundled FMU (``PPRPlant`` or ``PPRSCTM``)."""
     if name not in FMU_NAMES:
         raise ValueError(f"unknown FMU {name!r}: choose one of {', '.join(FMU_NAMES)}")
-    path = _FMU_DIR / f"{name}.fmu"
+    override = os.environ.get(FMU_DIR_ENV)
+    path = (Path(override) if override else _FMU_DIR) / f"{name}.fmu"
+    if override and not path.is_file():
+        raise FileNotFoundError(f"{path} is missing ({FMU_DIR_ENV} = {override})")
     if not path.is_file():
         raise FileNotFoundError(
             f"{path} is missing: the FMUs are built by CMake when the package is installed; "

@@ -59,8 +59,8 @@ void model_initialize(ModelData *d) {
 
 int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
     SCTMContext ctx = context(d);
-    const int rc = ppr_integrate(sctm_derivative, &ctx, d->z, &d->time, t_end, d->step_size,
-                                 &d->sampler, sctm_sample, msg, msg_len);
+    const int rc = sctm_integrate(&ctx, d->z, &d->time, t_end, d->step_size,
+                                 &d->sampler, msg, msg_len);
     d->saturated = ctx.any_saturated;
     d->near_singular = ctx.any_near_singular;
     model_update_outputs(d);

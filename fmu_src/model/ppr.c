@@ -1,6 +1,7 @@
 /* PPR manipulator equations (see ppr.h).  No FMI in here. */
 #include "ppr.h"
 #include "ppr_checks.h"
+#include "integrate.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -25,133 +26,10 @@ void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
     h[2] = p->d_theta * z[5];
 }
 
-double dense_solve(int n, double *A, double *b, double *x) {
-    double det = 1.0;
-    for (int k = 0; k < n; k++) {
-        int piv = k;
-        for (int i = k + 1; i < n; i++)
-            if (fabs(A[i * n + k]) > fabs(A[piv * n + k])) piv = i;
-        if (A[piv * n + k] == 0.0) return 0.0;
-        if (piv != k) {
-            for (int j = 0; j < n; j++) {
-                double t = A[k * n + j]; A[k * n + j] = A[piv * n + j]; A[piv * n + j] = t;
-            }
-            double t = b[k]; b[k] = b[piv]; b[piv] = t;
-            det = -det;
-        }
-        det *= A[k * n + k];
-        for (int i = k + 1; i < n; i++) {
-            const double f = A[i * n + k] / A[k * n + k];
-            for (int j = k; j < n; j++) A[i * n + j] -= f * A[k * n + j];
-            b[i] -= f * b[k];
-        }
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = b[i];
-        for (int j = i + 1; j < n; j++) s -= A[i * n + j] * x[j];
-        x[i] = s / A[i * n + i];
-    }
-    return det;
-}
-
-void psc_force(const PSCLaw *law, const double *Minv, const double *h,
-               const double *sdd_star, double det_min, double f_max,
-               double *F, PSCInfo *info) {
-    const int n = law->n, mu = law->m_u;
-    double Mc[PSC_MAX_N * PSC_MAX_N], rhs[PSC_MAX_N];
-    for (int i = 0; i < mu; i++) {
-        const double *row = Minv + law->controlled[i] * n;
-        double Nh = 0.0;
-        for (int j = 0; j < n; j++) Nh += row[j] * h[j];
-        rhs[i] = sdd_star[i] + Nh;
-        for (int j = 0; j < mu; j++) Mc[i * mu + j] = row[j];
-    }
-    double A[PSC_MAX_N * PSC_MAX_N], b[PSC_MAX_N];
-    memcpy(A, Mc, sizeof(double) * (size_t)(mu * mu));
-    memcpy(b, rhs, sizeof(double) * (size_t)mu);
-    const double det = dense_solve(mu, A, b, F);
-    info->det = det;
-    info->near_singular = !(fabs(det) >= det_min);
-    if (info->near_singular) {
-        /* Damped least squares: F = Mc^T (Mc Mc^T + lambda^2 I)^-1 rhs. */
-        const double lambda = pow(det_min, 1.0 / mu);
-        double y[PSC_MAX_N];
-        for (int i = 0; i < mu; i++)
-            for (int j = 0; j < mu; j++) {
-                double s = (i == j) ? lambda * lambda : 0.0;
-                for (int k = 0; k < mu; k++) s += Mc[i * mu + k] * Mc[j * mu + k];
-                A[i * mu + j] = s;
-            }
-        memcpy(b, rhs, sizeof(double) * (size_t)mu);
-        dense_solve(mu, A, b, y);
-        for (int j = 0; j < mu; j++) {
-            double s = 0.0;
-            for (int i = 0; i < mu; i++) s += Mc[i * mu + j] * y[i];
-            F[j] = s;
-        }
-    }
-    info->saturated = 0;
-    for (int j = 0; j < mu; j++) {
-        if (F[j] > f_max) { F[j] = f_max; info->saturated = 1; }
-        else if (F[j] < -f_max) { F[j] = -f_max; info->saturated = 1; }
-    }
-}
-
-static void rk4_step(DerivFn f, void *ctx, double z[PPR_NZ], double h) {
-    double k1[PPR_NZ], k2[PPR_NZ], k3[PPR_NZ], k4[PPR_NZ], y[PPR_NZ];
-    f(ctx, z, k1);
-    for (int i = 0; i < PPR_NZ; i++) y[i] = z[i] + 0.5 * h * k1[i];
-    f(ctx, y, k2);
-    for (int i = 0; i < PPR_NZ; i++) y[i] = z[i] + 0.5 * h * k2[i];
-    f(ctx, y, k3);
-    for (int i = 0; i < PPR_NZ; i++) y[i] = z[i] + h * k3[i];
-    f(ctx, y, k4);
-    for (int i = 0; i < PPR_NZ; i++) z[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-}
-
-static int all_finite(const double z[PPR_NZ]) {
-    for (int i = 0; i < PPR_NZ; i++)
-        if (!isfinite(z[i])) return 0;
-    return 1;
-}
-
 int ppr_integrate(DerivFn f, void *ctx, double z[PPR_NZ], double *t, double t_end,
                   double h_max, Sampler *sampler, SampleFn on_sample,
                   char *msg, size_t msg_len) {
-    const int sampling = sampler && sampler->period > 0.0;
-    double now = *t;
-    /* A sample instant at (or, after a state restore, before) the start. */
-    while (sampling && sampler->t0 + (double)sampler->next * sampler->period <= now + PPR_TIME_EPS) {
-        if (fabs(sampler->t0 + (double)sampler->next * sampler->period - now) <= PPR_TIME_EPS && on_sample)
-            on_sample(ctx, sampler->next, z);
-        sampler->next++;
-    }
-    while (t_end - now > PPR_TIME_EPS) {
-        double stop = t_end;
-        double t_sample = sampling ? sampler->t0 + (double)sampler->next * sampler->period : INFINITY;
-        if (t_sample < stop) stop = t_sample;
-        const double h = (stop - now < h_max) ? stop - now : h_max;
-        double saved[PPR_NZ];
-        memcpy(saved, z, sizeof saved);
-        rk4_step(f, ctx, z, h);
-        if (!all_finite(z)) {
-            memcpy(z, saved, sizeof saved);
-            snprintf(msg, msg_len,
-                     "the state became non-finite in the RK4 step from t = %.17g to t = %.17g "
-                     "(state before the step: x = %g, y = %g, theta = %g, vx = %g, vy = %g, omega = %g)",
-                     now, now + h, z[0], z[1], z[2], z[3], z[4], z[5]);
-            *t = now;
-            return -1;
-        }
-        now = (fabs(stop - (now + h)) <= PPR_TIME_EPS) ? stop : now + h;
-        if (sampling && fabs(now - t_sample) <= PPR_TIME_EPS) {
-            now = t_sample;
-            if (on_sample) on_sample(ctx, sampler->next, z);
-            sampler->next++;
-        }
-    }
-    *t = t_end;
-    return 0;
+    return rk4_integrate(f, ctx, z, t, t_end, h_max, sampler, on_sample, msg, msg_len);
 }
 
 int ppr_check_params(const PPRParams *p, char *msg, size_t msg_len) {

@@ -23,11 +23,6 @@ typedef struct {
 void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
                           double Minv[PPR_N * PPR_N], double h[PPR_N]);
 
-/* Solve A x = b (A is n x n row-major, destroyed) by Gaussian elimination
- * with partial pivoting; returns the determinant of A (0 when singular, then
- * x is left untouched). */
-double dense_solve(int n, double *A, double *b, double *x);
-
 /* A partly stable controller: which m_u of the n coordinates it servoes.
  * The actuators sit on joints 0 .. m_u-1 (eq. 4-6). */
 typedef struct {
@@ -41,15 +36,6 @@ typedef struct {
     int near_singular;  /* |det| < det_min: damped least squares was used */
     int saturated;      /* a force was clipped to +-f_max */
 } PSCInfo;
-
-/* Eq. (6): F = Mc^-1 (s*'' + N h) with N = rows `controlled` of M^-1 and
- * Mc = the actuated columns of N.  Minv is n x n, sdd_star has m_u entries.
- * Where |det(Mc)| < det_min the solve is replaced by damped least squares
- * (damping det_min^(1/m_u)), so the force stays finite; each force is then
- * clipped to [-f_max, f_max]. */
-void psc_force(const PSCLaw *law, const double *Minv, const double *h,
-               const double *sdd_star, double det_min, double f_max,
-               double *F, PSCInfo *info);
 
 /* Right-hand side z' = f(z) for the integrator. */
 typedef void (*DerivFn)(void *ctx, const double z[PPR_NZ], double dz[PPR_NZ]);

@@ -1,5 +1,7 @@
 /* Switched computed-torque task (see sctm.h).  No FMI in here. */
 #include "sctm.h"
+#include "psc.h"
+#include "integrate.h"
 
 #include <math.h>
 
@@ -24,7 +26,7 @@ static void law_forces(SCTMContext *ctx, const double z[PPR_NZ], const double Mi
         /* eq. (7) with a set-point: s''_d = 0 */
         sdd[i] = s->Kv[j] * (s->goal[PPR_N + j] - z[PPR_N + j]) + s->Kp[j] * (s->goal[j] - z[j]);
     }
-    psc_force(law, Minv, h, sdd, s->det_min, s->f_max, F, &ctx->info);
+    psc_force(PPR_N, PPR_M_U, law->controlled, Minv, h, sdd, s->det_min, s->f_max, F, &ctx->info);
     ctx->any_saturated |= ctx->info.saturated;
     ctx->any_near_singular |= ctx->info.near_singular;
 }
@@ -58,10 +60,12 @@ void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
     }
 }
 
-/* Eq. (29) coefficients of an ellipse with centre (xc, yc), angle th and
- * semi-axes a, b, evaluated at (x, y): negative inside. */
-static double ellipse_value(double xc, double yc, double th, double a, double b, double x, double y) {
-    const double s = sin(th), c = cos(th), a2 = a * a, b2 = b * b;
+/* Eq. (29) coefficients of an ellipse with centre (xc, yc), angle th
+ * (s = sin th, c = cos th) and semi-axes a, b, evaluated at (x, y):
+ * negative inside. */
+static double ellipse_value(double xc, double yc, double s, double c, double a, double b,
+                            double x, double y) {
+    const double a2 = a * a, b2 = b * b;
     const double A = c * c / a2 + s * s / b2;
     const double B = 2.0 * c * s / a2 - 2.0 * c * s / b2;
     const double C = c * c / b2 + s * s / a2;
@@ -75,15 +79,15 @@ static double ellipse_value(double xc, double yc, double th, double a, double b,
 int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ]) {
     /* Link poses: X carriage at (x, 0), Y carriage at (x, y), both at angle
      * 0; the arm's ellipse sits at the bar's midpoint, along theta. */
-    const double half = 0.5 * s->arm_length;
-    const double xc[SCTM_LINKS] = {z[0], z[0], z[0] + half * cos(z[2])};
-    const double yc[SCTM_LINKS] = {0.0, z[1], z[1] + half * sin(z[2])};
-    const double th[SCTM_LINKS] = {0.0, 0.0, z[2]};
+    const double half = 0.5 * s->arm_length, sn = sin(z[2]), cs = cos(z[2]);
+    const double xc[SCTM_LINKS] = {z[0], z[0], z[0] + half * cs};
+    const double yc[SCTM_LINKS] = {0.0, z[1], z[1] + half * sn};
+    const double sin_th[SCTM_LINKS] = {0.0, 0.0, sn}, cos_th[SCTM_LINKS] = {1.0, 1.0, cs};
     int p = 0;
     for (int i = 0; i < SCTM_LINKS; i++) {
         if (!s->check_link[i]) continue;
         for (int o = 0; o < s->n_obstacles; o++)
-            if (ellipse_value(xc[i], yc[i], th[i], s->ellipse_a[i], s->ellipse_b[i],
+            if (ellipse_value(xc[i], yc[i], sin_th[i], cos_th[i], s->ellipse_a[i], s->ellipse_b[i],
                               s->obstacle_x[o], s->obstacle_y[o]) < 0.0)
                 p++;
     }
@@ -102,4 +106,9 @@ void sctm_sample(void *vctx, long k, const double z[PPR_NZ]) {
     c->penalty += p;
     c->penalised_samples += (p > 0);
     c->samples++;
+}
+
+int sctm_integrate(SCTMContext *ctx, double z[PPR_NZ], double *t, double t_end, double h_max,
+                   Sampler *sampler, char *msg, size_t msg_len) {
+    return rk4_integrate(sctm_derivative, ctx, z, t, t_end, h_max, sampler, sctm_sample, msg, msg_len);
 }

@@ -59,6 +59,10 @@ void sctm_sample(void *ctx, long k, const double z[PPR_NZ]);
 /* P_Total at state z: obstacle centres inside the checked links' ellipses. */
 int sctm_penalty(const SCTMSettings *set, const double z[PPR_NZ]);
 
+/* ppr_integrate of the closed loop with the sampled cost (inlined RHS). */
+int sctm_integrate(SCTMContext *ctx, double z[PPR_NZ], double *t, double t_end, double h_max,
+                   Sampler *sampler, char *msg, size_t msg_len);
+
 /* z' of the open-loop plant under carriage forces F (PPRPlant). */
 void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
                           const double z[PPR_NZ], double dz[PPR_NZ]);

@@ -35,13 +35,13 @@ EXPORT int sctm_native_fitness(const SCTMSettings *set, const double z0[PPR_NZ],
         while (k < n_genes && genes[k] == genes[j]) k++;
         const double t_next = (double)k * gene_dt;
         if (!split_done && t_split <= t_next) {
-            if (ppr_integrate(sctm_derivative, &ctx, z, &t, t_split, step_size, &sampler, sctm_sample,
+            if (sctm_integrate(&ctx, z, &t, t_split, step_size, &sampler,
                               msg, sizeof msg))
                 return -1;
             split = cost;
             split_done = 1;
         }
-        if (ppr_integrate(sctm_derivative, &ctx, z, &t, t_next, step_size, &sampler, sctm_sample, msg,
+        if (sctm_integrate(&ctx, z, &t, t_next, step_size, &sampler, msg,
                           sizeof msg))
             return -1;
         j = k;

@@ -1,0 +1,58 @@
+/* A minimal co-simulation master loop in C, called from Python through
+ * ctypes with the function pointers of an FMU that fmpy has loaded: it
+ * drives one FMI 2.0 instance through a piecewise-constant Integer input
+ * and reads Real outputs at given times.  The FMI calls are the same ones
+ * the Python loop would make; only the interpreter overhead per call goes. */
+#include <stddef.h>
+
+#include "fmi2FunctionTypes.h"
+
+#if defined(_WIN32)
+#define EXPORT __declspec(dllexport)
+#else
+#define EXPORT __attribute__((visibility("default")))
+#endif
+
+/* On [t[i], t[i+1]) the Integer input input_vr holds values[i]
+ * (i = 0 .. n_segments-1; it is set only where it changes).  At each
+ * read_times[j] (ascending, inside [t[0], t[n_segments]]) the n_read_vrs
+ * Reals read_vrs are read into out[j * n_read_vrs ...]; a read time that is
+ * not a segment bound becomes an extra communication point.  Returns
+ * fmi2OK, or the status of the first call worse than fmi2Warning, with the
+ * time of that call in *failed_at. */
+EXPORT int sctm_master_run(fmi2Component comp, fmi2DoStepTYPE *do_step,
+                           fmi2SetIntegerTYPE *set_integer, fmi2GetRealTYPE *get_real,
+                           fmi2ValueReference input_vr, int n_segments, const double *t,
+                           const int *values, int n_reads, const double *read_times,
+                           int n_read_vrs, const fmi2ValueReference *read_vrs, double *out,
+                           double *failed_at) {
+    double now = t[0];
+    int j = 0, have_value = 0;
+    fmi2Integer current = 0;
+    fmi2Status st;
+    for (int i = 0; i < n_segments; i++) {
+        if (!have_value || values[i] != current) {
+            current = values[i];
+            have_value = 1;
+            if ((st = set_integer(comp, &input_vr, 1, &current)) > fmi2Warning) goto failed;
+        }
+        const double end = t[i + 1];
+        while (j < n_reads && read_times[j] <= end) {
+            if (read_times[j] > now) {
+                if ((st = do_step(comp, now, read_times[j] - now, fmi2True)) > fmi2Warning) goto failed;
+                now = read_times[j];
+            }
+            if ((st = get_real(comp, read_vrs, (size_t)n_read_vrs, out + (size_t)j * (size_t)n_read_vrs)) > fmi2Warning)
+                goto failed;
+            j++;
+        }
+        if (end > now) {
+            if ((st = do_step(comp, now, end - now, fmi2True)) > fmi2Warning) goto failed;
+            now = end;
+        }
+    }
+    return fmi2OK;
+failed:
+    *failed_at = now;
+    return (int)st;
+}

@@ -1,0 +1,69 @@
+/* The fixed-step RK4 integrator behind ppr_integrate (see ppr.h), inline
+ * so that a caller with a known right-hand side gets it inlined. */
+#ifndef INTEGRATE_H
+#define INTEGRATE_H
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "ppr.h"
+
+static inline void rk4_step(DerivFn f, void *ctx, double z[PPR_NZ], double h) {
+    double k1[PPR_NZ], k2[PPR_NZ], k3[PPR_NZ], k4[PPR_NZ], y[PPR_NZ];
+    f(ctx, z, k1);
+    for (int i = 0; i < PPR_NZ; i++) y[i] = z[i] + 0.5 * h * k1[i];
+    f(ctx, y, k2);
+    for (int i = 0; i < PPR_NZ; i++) y[i] = z[i] + 0.5 * h * k2[i];
+    f(ctx, y, k3);
+    for (int i = 0; i < PPR_NZ; i++) y[i] = z[i] + h * k3[i];
+    f(ctx, y, k4);
+    for (int i = 0; i < PPR_NZ; i++) z[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+}
+
+static inline int all_finite(const double z[PPR_NZ]) {
+    for (int i = 0; i < PPR_NZ; i++)
+        if (!isfinite(z[i])) return 0;
+    return 1;
+}
+
+static inline int rk4_integrate(DerivFn f, void *ctx, double z[PPR_NZ], double *t, double t_end,
+                                double h_max, Sampler *sampler, SampleFn on_sample,
+                                char *msg, size_t msg_len) {
+    const int sampling = sampler && sampler->period > 0.0;
+    double now = *t;
+    /* A sample instant at (or, after a state restore, before) the start. */
+    while (sampling && sampler->t0 + (double)sampler->next * sampler->period <= now + PPR_TIME_EPS) {
+        if (fabs(sampler->t0 + (double)sampler->next * sampler->period - now) <= PPR_TIME_EPS && on_sample)
+            on_sample(ctx, sampler->next, z);
+        sampler->next++;
+    }
+    while (t_end - now > PPR_TIME_EPS) {
+        double stop = t_end;
+        double t_sample = sampling ? sampler->t0 + (double)sampler->next * sampler->period : INFINITY;
+        if (t_sample < stop) stop = t_sample;
+        const double h = (stop - now < h_max) ? stop - now : h_max;
+        double saved[PPR_NZ];
+        memcpy(saved, z, sizeof saved);
+        rk4_step(f, ctx, z, h);
+        if (!all_finite(z)) {
+            memcpy(z, saved, sizeof saved);
+            snprintf(msg, msg_len,
+                     "the state became non-finite in the RK4 step from t = %.17g to t = %.17g "
+                     "(state before the step: x = %g, y = %g, theta = %g, vx = %g, vy = %g, omega = %g)",
+                     now, now + h, z[0], z[1], z[2], z[3], z[4], z[5]);
+            *t = now;
+            return -1;
+        }
+        now = (fabs(stop - (now + h)) <= PPR_TIME_EPS) ? stop : now + h;
+        if (sampling && fabs(now - t_sample) <= PPR_TIME_EPS) {
+            now = t_sample;
+            if (on_sample) on_sample(ctx, sampler->next, z);
+            sampler->next++;
+        }
+    }
+    *t = t_end;
+    return 0;
+}
+
+#endif
