@@ -1,0 +1,483 @@
+"""The run folder: where one SCTM run's results are written, and how they are read back.
+
+A run folder holds (``RESULT_FILES``)::
+
+    scenario.toml       the resolved scenario (Scenario.to_toml()), loadable again
+    best_sequence.csv   gene, t_start, t_end, law: one row per gene (gene = 0-based index)
+    trajectory.csv      t, x, y, theta, vx, vy, omega, fx, fy, law, saturated, sample
+    logbook.csv         one row per GA generation (header = the rows' keys); empty without a GA
+    summary.json        fitness, final errors, clearance, timing, versions (see write_run)
+
+and, once plotted, the figures of ``sctm_cosim.plotting`` (``FIGURE_FILES``).
+
+Completeness rule: every file is written atomically (temp file in the same folder,
+fsync, ``os.replace``) and ``summary.json`` is written LAST.  A folder that contains
+``summary.json`` is therefore complete; one without it is a run that did not finish
+(or is still being written).  ``write_run`` removes a stale ``summary.json`` before
+it writes anything else, so replacing a run's results (``--force``) never leaves a
+folder that looks complete while it is half old, half new.
+
+Floats are written with 17 significant digits, so they read back bit for bit.
+Non-finite floats in ``summary.json`` are written as ``null`` (never ``NaN``/``Infinity``
+tokens, which are not JSON): for example ``min_clearance`` is null with no obstacles.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import importlib.metadata
+import io
+import json
+import math
+import os
+import platform
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+from .evaluation import STATE_NAMES, Evaluation, Trajectory
+from .scenario import Scenario, ScenarioError, parse_scenario
+
+SCENARIO_FILE = "scenario.toml"
+SUMMARY_FILE = "summary.json"
+SEQUENCE_FILE = "best_sequence.csv"
+TRAJECTORY_FILE = "trajectory.csv"
+LOGBOOK_FILE = "logbook.csv"
+RESULT_FILES = (SCENARIO_FILE, SEQUENCE_FILE, TRAJECTORY_FILE, LOGBOOK_FILE, SUMMARY_FILE)
+"""The files write_run writes, summary.json last."""
+FIGURE_FILES = ("states.png", "velocities.png", "xy.png", "fitness.png", "laws.png")
+"""The figures plotting.plot_run draws into a run folder."""
+KNOWN_FILES = RESULT_FILES + FIGURE_FILES
+"""Everything that --force may replace in an existing folder; nothing else is touched."""
+
+TRAJECTORY_COLUMNS = ("t", *STATE_NAMES, "fx", "fy", "law", "saturated", "sample")
+SEQUENCE_COLUMNS = ("gene", "t_start", "t_end", "law")
+SUMMARY_FORMAT = 1
+
+
+class RunDirError(ValueError):
+    """A run folder that cannot be created or read; the message says why and what to do."""
+
+
+class RunDirExistsError(RunDirError, FileExistsError):
+    """An explicit output path that already exists (without --force, or as a file)."""
+
+
+# --------------------------------------------------------------------------- folders
+
+
+def _timestamp() -> str:
+    """Local time as YYYYmmdd-HHMMSS (a function so tests can pin it)."""
+    return _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def _safe_name(name: str) -> str:
+    """A scenario name usable as part of a folder name."""
+    cleaned = re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("._")
+    return cleaned or "run"
+
+
+def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str | None = None) -> Path:
+    """Create and return the folder for a new run.
+
+    Without ``name``: ``base/<scenario>-<YYYYmmdd-HHMMSS>``, or with ``-2``, ``-3``, ... appended
+    when that already exists (each candidate is created with ``mkdir(exist_ok=False)``, so two
+    runs started in the same second never share a folder and nothing is overwritten).
+
+    With ``name``: the folder ``base / name`` (an absolute ``name`` is used as is).  If it exists
+    it is refused with RunDirExistsError unless ``force``; with ``force`` its known result
+    files (``KNOWN_FILES``) are removed so they can be replaced, and nothing else is deleted.
+    """
+    base = Path(base)
+    if name is not None:
+        folder = base / name
+        if folder.exists() or folder.is_symlink():
+            if not folder.is_dir():
+                raise RunDirExistsError(f"{folder} exists and is not a folder; choose another --out")
+            if not force:
+                raise RunDirExistsError(
+                    f"run folder {folder} already exists; pass --force to replace its results "
+                    "or choose another --out"
+                )
+            # summary.json first: from here on the folder reads as incomplete
+            for known in (SUMMARY_FILE, *(f for f in KNOWN_FILES if f != SUMMARY_FILE)):
+                target = folder / known
+                if target.is_file() or target.is_symlink():
+                    target.unlink()
+            return folder
+        try:
+            folder.mkdir(parents=True, exist_ok=False)
+        except FileExistsError:  # created by someone else since the check
+            if not force:
+                raise RunDirExistsError(
+                    f"run folder {folder} already exists; pass --force to replace its results "
+                    "or choose another --out"
+                ) from None
+        return folder
+
+    base.mkdir(parents=True, exist_ok=True)
+    stem = f"{_safe_name(scenario_name)}-{_timestamp()}"
+    for n in range(1, 10_000):
+        folder = base / (stem if n == 1 else f"{stem}-{n}")
+        try:
+            folder.mkdir(exist_ok=False)
+        except FileExistsError:
+            continue
+        return folder
+    raise RunDirError(f"could not find a free run folder name for {base / stem}")
+
+
+# --------------------------------------------------------------------------- atomic writes
+
+
+def _fsync_dir(directory: Path) -> None:
+    """Make a rename durable (best effort; not every platform can open a folder)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: temp file in the same folder, fsync, os.replace.
+
+    Readers see either the old file or the complete new one, never a partial file.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    _fsync_dir(path.parent)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write UTF-8 ``text`` to ``path`` atomically (see atomic_write_bytes); newlines as given."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _num(value: float) -> str:
+    """A float as text that reads back exactly (17 significant digits; nan/inf as such)."""
+    return format(float(value), ".17g")
+
+
+def _csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with numpy scalars/arrays, tuples and Paths made plain, non-finite floats -> None."""
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        number = float(value)
+        return number if math.isfinite(number) else None
+    if isinstance(value, Path):
+        return str(value)
+    if value is None or isinstance(value, str):
+        return value
+    if hasattr(value, "__dataclass_fields__"):
+        import dataclasses
+
+        return json_safe(dataclasses.asdict(value))
+    return str(value)
+
+
+def _version(dist: str, module: str | None = None) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    if module is not None:
+        try:
+            mod = __import__(module)
+            return str(getattr(mod, "__version__", "unknown"))
+        except ImportError:
+            return "not installed"
+    return "dev"
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of sctm_cosim ("dev" when not installed), fmpy, numpy, deap and python."""
+    return {
+        "sctm_cosim": _version("sctm-cosim"),
+        "fmpy": _version("fmpy", "fmpy"),
+        "numpy": _version("numpy", "numpy"),
+        "deap": _version("deap", "deap"),
+        "python": platform.python_version(),
+    }
+
+
+def _clearance_dict(clearance: Any) -> dict[str, Any] | None:
+    if clearance is None:
+        return None
+    per_link = {
+        name: {"min_clearance": lc.min_clearance, "time": lc.time, "obstacle": lc.obstacle}
+        for name, lc in clearance.per_link.items()
+    }
+    return {
+        "min_clearance": clearance.min_clearance,
+        "collision_free": bool(clearance.collision_free),
+        "time": clearance.time,
+        "link": clearance.link,
+        "obstacle": clearance.obstacle,
+        "per_link": per_link,
+    }
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], evaluation: Evaluation,
+              trajectory: Trajectory, logbook_rows: list[dict] | None, summary_extra: dict,
+              clearance: Any) -> dict:
+    """Write a run's result files into ``run_dir`` and return the summary that was written.
+
+    ``clearance`` is a ``geometry.Clearance`` (or None if not computed).  ``summary_extra`` is
+    merged into the summary last (its keys win); these keys are used when present:
+    ``wall_time_s`` (float), ``evaluations`` (int; then ``evaluations_per_second`` is derived
+    unless given) and ``seed`` (default: the scenario's ga.seed).
+
+    summary.json keys: format, scenario, description, fitness {total, tracking, penalty},
+    collisions, error, switches, genes, final_state {x..omega}, goal, final_position_error
+    {x, y, theta} = |q - q_d|, final_velocity {vx, vy, omega} = |q'|, clearance {min_clearance,
+    collision_free, time, link, obstacle, per_link}, min_clearance, collision_free,
+    wall_time_s, evaluations, evaluations_per_second, seed, versions, files, created.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise RunDirError(f"run folder {run_dir} does not exist (create it with new_run_dir)")
+    stale = run_dir / SUMMARY_FILE
+    if stale.exists():
+        stale.unlink()
+        _fsync_dir(run_dir)
+
+    g = np.asarray(genes).astype(np.int64).reshape(-1)
+    if g.shape[0] != scenario.gene_count:
+        raise ValueError(f"{g.shape[0]} genes given but scenario {scenario.name} has {scenario.gene_count}")
+    duration = scenario.gene_duration
+
+    atomic_write_text(run_dir / SCENARIO_FILE, scenario.to_toml())
+
+    atomic_write_text(run_dir / SEQUENCE_FILE, _csv_text(
+        SEQUENCE_COLUMNS,
+        ((i, _num(i * duration), _num((i + 1) * duration), int(law)) for i, law in enumerate(g)),
+    ))
+
+    tr = trajectory
+    traj_rows = (
+        (_num(t), *(_num(v) for v in state), _num(force[0]), _num(force[1]),
+         int(law), int(bool(sat)), int(bool(smp)))
+        for t, state, force, law, sat, smp in zip(tr.time, tr.states, tr.forces, tr.law,
+                                                   tr.saturated, tr.sample)
+    )
+    atomic_write_text(run_dir / TRAJECTORY_FILE, _csv_text(TRAJECTORY_COLUMNS, traj_rows))
+
+    rows = list(logbook_rows or [])
+    if rows:
+        header: list[str] = []
+        for row in rows:
+            for key in row:
+                if key not in header:
+                    header.append(str(key))
+        values = ([_cell(row.get(key, "")) for key in header] for row in rows)
+        atomic_write_text(run_dir / LOGBOOK_FILE, _csv_text(header, values))
+    else:
+        atomic_write_text(run_dir / LOGBOOK_FILE, "")
+
+    final = tuple(float(v) for v in evaluation.final_state)
+    if len(final) != 6 or not all(math.isfinite(v) for v in final):
+        final = tuple(float(v) for v in tr.states[-1]) if len(tr.time) else (math.nan,) * 6
+    goal = (*scenario.goal_q, *scenario.goal_qd)
+    summary: dict[str, Any] = {
+        "format": SUMMARY_FORMAT,
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "fitness": {"total": evaluation.total, "tracking": evaluation.tracking,
+                    "penalty": evaluation.penalty},
+        "collisions": evaluation.collisions,
+        "error": evaluation.error,
+        "switches": evaluation.switches,
+        "genes": int(g.shape[0]),
+        "final_state": dict(zip(STATE_NAMES, final)),
+        "goal": dict(zip(STATE_NAMES, goal)),
+        "final_position_error": {n: abs(final[i] - goal[i]) for i, n in enumerate(STATE_NAMES[:3])},
+        "final_velocity": {n: abs(final[i]) for i, n in enumerate(STATE_NAMES[3:], start=3)},
+        "clearance": _clearance_dict(clearance),
+        "min_clearance": None if clearance is None else clearance.min_clearance,
+        "collision_free": None if clearance is None else bool(clearance.collision_free),
+        "wall_time_s": None,
+        "evaluations": None,
+        "evaluations_per_second": None,
+        "seed": scenario.ga.seed,
+        "versions": package_versions(),
+        "files": list(RESULT_FILES),
+        "created": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+    }
+    extra = dict(summary_extra or {})
+    summary.update(extra)
+    if "evaluations_per_second" not in extra:
+        wall, evals = summary.get("wall_time_s"), summary.get("evaluations")
+        if isinstance(wall, (int, float)) and isinstance(evals, (int, float)) and wall > 0:
+            summary["evaluations_per_second"] = evals / wall
+    safe = json_safe(summary)
+    atomic_write_text(run_dir / SUMMARY_FILE,
+                      json.dumps(safe, indent=2, allow_nan=False, ensure_ascii=False) + "\n")
+    return safe
+
+
+def _cell(value: Any) -> Any:
+    if isinstance(value, (bool, np.bool_)):
+        return str(bool(value))
+    if isinstance(value, (float, np.floating)):
+        return _num(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+# --------------------------------------------------------------------------- reading
+
+
+@dataclass(frozen=True)
+class RunData:
+    """Everything read back from a complete run folder."""
+
+    run_dir: Path
+    scenario: Scenario
+    genes: np.ndarray           # (gene_count,) int64 laws
+    trajectory: Trajectory
+    logbook: list[dict]         # numbers parsed back to int/float where they look like numbers
+    summary: dict
+
+
+def _parse_cell(text: str) -> Any:
+    if text == "":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    if text in ("True", "False"):
+        return text == "True"
+    return text
+
+
+def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    with path.open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    if not rows:
+        return [], []
+    return rows[0], rows[1:]
+
+
+def read_run(run_dir: str | Path) -> RunData:
+    """Read a run folder written by write_run; RunDirError says what is missing or broken."""
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise RunDirError(f"{run_dir}: no such run folder")
+    if not run_dir.is_dir():
+        raise RunDirError(f"{run_dir}: not a folder (expected a run folder with {SUMMARY_FILE})")
+    summary_path = run_dir / SUMMARY_FILE
+    if not summary_path.is_file():
+        raise RunDirError(
+            f"{run_dir}: no {SUMMARY_FILE}: the run did not finish (or is still running); "
+            "its results are incomplete. Rerun it, or pass a complete run folder"
+        )
+    missing = [name for name in RESULT_FILES if not (run_dir / name).is_file()]
+    if missing:
+        raise RunDirError(f"{run_dir}: incomplete run folder, missing {', '.join(missing)}")
+    try:
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise RunDirError(f"{summary_path}: not valid JSON ({exc})") from None
+
+    scenario_path = run_dir / SCENARIO_FILE
+    try:
+        scenario = parse_scenario(tomllib.loads(scenario_path.read_text(encoding="utf-8")),
+                                  str(scenario_path))
+    except tomllib.TOMLDecodeError as exc:
+        raise RunDirError(f"{scenario_path}: TOML syntax error: {exc}") from None
+    except ScenarioError as exc:
+        raise RunDirError(f"{scenario_path}: not a valid scenario: {exc}") from None
+
+    header, rows = _read_csv(run_dir / SEQUENCE_FILE)
+    if tuple(header) != SEQUENCE_COLUMNS:
+        raise RunDirError(f"{run_dir / SEQUENCE_FILE}: expected columns {', '.join(SEQUENCE_COLUMNS)}, "
+                          f"got {', '.join(header) or 'none'}")
+    try:
+        pairs = sorted((int(r[0]), int(r[3])) for r in rows)
+    except (ValueError, IndexError) as exc:
+        raise RunDirError(f"{run_dir / SEQUENCE_FILE}: bad row ({exc})") from None
+    genes = np.array([law for _, law in pairs], dtype=np.int64)
+    if [i for i, _ in pairs] != list(range(len(pairs))) or len(genes) != scenario.gene_count:
+        raise RunDirError(f"{run_dir / SEQUENCE_FILE}: expected genes 0..{scenario.gene_count - 1}, "
+                          f"got {len(pairs)} rows")
+
+    header, rows = _read_csv(run_dir / TRAJECTORY_FILE)
+    if tuple(header) != TRAJECTORY_COLUMNS:
+        raise RunDirError(f"{run_dir / TRAJECTORY_FILE}: expected columns {', '.join(TRAJECTORY_COLUMNS)}, "
+                          f"got {', '.join(header) or 'none'}")
+    try:
+        data = np.array([[float(v) for v in r] for r in rows], dtype=float).reshape(-1, len(header))
+    except ValueError as exc:
+        raise RunDirError(f"{run_dir / TRAJECTORY_FILE}: bad row ({exc})") from None
+    trajectory = Trajectory(
+        time=data[:, 0].copy(),
+        states=data[:, 1:7].copy(),
+        forces=data[:, 7:9].copy(),
+        law=data[:, 9].astype(np.int64),
+        saturated=data[:, 10] != 0,
+        sample=data[:, 11] != 0,
+    )
+
+    header, rows = _read_csv(run_dir / LOGBOOK_FILE)
+    logbook = [dict(zip(header, (_parse_cell(v) for v in r))) for r in rows]
+
+    return RunData(run_dir=run_dir, scenario=scenario, genes=genes, trajectory=trajectory,
+                   logbook=logbook, summary=summary)
