@@ -52,7 +52,7 @@ endif()
 set(MODEL_DIR "${CMAKE_CURRENT_SOURCE_DIR}/model")
 set(FMI_DIR "${CMAKE_CURRENT_SOURCE_DIR}/fmi")
 set(MODEL_SOURCES "${MODEL_DIR}/ppr.c" "${MODEL_DIR}/sctm.c")
-file(GLOB MODEL_HEADERS "${MODEL_DIR}/*.h")
+file(GLOB MODEL_HEADERS CONFIGURE_DEPENDS "${MODEL_DIR}/*.h")
 set(FMI_HEADERS "${FMI_DIR}/model_api.h" "${FMI_DIR}/model_hooks.h")
 
 set(SCTM_FMUS "")

@@ -43,8 +43,8 @@ typedef struct {
     X(ellipse_b_##n, "ellipse_b[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, b, 0.0, NONE, "m", set.ellipse_b[i], "Inflated minor semi-axis b of the " name " ellipse, eq. (28) plus the margin d") \
     X(check_link_##n, "check_link[" #n "]", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, check, NONE, NONE, "", set.check_link[i], "Whether the " name " ellipse is penalised, eq. (31)")
 
-#define SCTM_SQ_ERR(X, i, n, what) \
-    X(sq_err_sum_##n, "sq_err_sum[" #n "]", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", cost.sq_err[i], "Sum over the sample instants so far of the squared error of " what)
+#define SCTM_SQ_ERR(X, i, n, what, u) \
+    X(sq_err_sum_##n, "sq_err_sum[" #n "]", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, u, cost.sq_err[i], "Sum over the sample instants so far of the squared error of " what)
 
 #define MODEL_VARIABLES(X) \
     PPR_ROBOT_VARIABLES(X, set.robot) \
@@ -79,9 +79,9 @@ typedef struct {
     X(saturated, "saturated", VT_BOOLEAN, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", saturated, "A force was clipped to f_max during the last step") \
     X(near_singular, "near_singular", VT_BOOLEAN, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", near_singular, "The active law was at its singularity (|det(Mc)| < det_min) during the last step") \
     X(det_Mc, "det_Mc", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", det, "det(Mc) of the active law at the current state (0 for law 0)") \
-    SCTM_SQ_ERR(X, 0, 1, "x") SCTM_SQ_ERR(X, 1, 2, "y") SCTM_SQ_ERR(X, 2, 3, "theta") \
-    SCTM_SQ_ERR(X, 3, 4, "vx") SCTM_SQ_ERR(X, 4, 5, "vy") SCTM_SQ_ERR(X, 5, 6, "omega") \
-    X(penalty_sum, "penalty_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.penalty, "Sum over the sample instants so far of P_Total(k), eq. (31)") \
+    SCTM_SQ_ERR(X, 0, 1, "x", "m2") SCTM_SQ_ERR(X, 1, 2, "y", "m2") SCTM_SQ_ERR(X, 2, 3, "theta", "rad2") \
+    SCTM_SQ_ERR(X, 3, 4, "vx", "m2/s2") SCTM_SQ_ERR(X, 4, 5, "vy", "m2/s2") SCTM_SQ_ERR(X, 5, 6, "omega", "rad2/s2") \
+    X(penalty_sum, "penalty_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "1", cost.penalty, "Sum over the sample instants so far of P_Total(k), eq. (31)") \
     X(penalised_samples, "penalised_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.penalised_samples, "Number of sample instants so far with P_Total(k) > 0") \
     X(sample_count, "sample_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.samples, "Number of sample instants so far")
 

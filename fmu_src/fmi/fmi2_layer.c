@@ -276,6 +276,12 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     if (model_validate(&c->run.data, msg, sizeof msg) != 0)
         return fail(c, "fmi2ExitInitializationMode: %s", msg);
     model_initialize(&c->run.data);
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VarInfo *v = &VARIABLES[i];
+        if (v->causality == CA_OUTPUT && v->type == VT_REAL)
+            REQUIRE(isfinite(*(const double *)((const char *)&c->run.data + v->offset)),
+                    "fmi2ExitInitializationMode: output '%s' is not finite at the initial state", v->name);
+    }
     c->run.state = ST_STEP_COMPLETE;
     return fmi2OK;
 }
@@ -479,6 +485,14 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     REQUIRE(as_snapshot(&tmp), "fmi2DeSerializeFMUstate: the bytes are not a state of this " MODEL_NAME
             " build (wrong magic, version or GUID)");
     REQUIRE(tmp.run.state & ST_ANY, "fmi2DeSerializeFMUstate: the serialised state is corrupt");
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VarInfo *v = &VARIABLES[i];
+        if (v->causality == CA_OUTPUT) continue;
+        const char *p = (const char *)&tmp.run.data + v->offset;
+        const double x = v->type == VT_REAL ? *(const double *)p : (double)*(const int *)p;
+        REQUIRE(isfinite(x) && !(x < v->min) && !(x > v->max),
+                "fmi2DeSerializeFMUstate: the serialised state is corrupt: '%s' = %g is invalid", v->name, x);
+    }
     Snapshot *s = (Snapshot *)*FMUstate;
     if (s) {
         REQUIRE(as_snapshot(s), "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a state of " MODEL_NAME);

@@ -30,6 +30,10 @@ static inline int all_finite(const double z[PPR_NZ]) {
 static inline int rk4_integrate(DerivFn f, void *ctx, double z[PPR_NZ], double *t, double t_end,
                                 double h_max, Sampler *sampler, SampleFn on_sample,
                                 char *msg, size_t msg_len) {
+    if (!(h_max > 0.0) || !isfinite(t_end)) {
+        snprintf(msg, msg_len, "the integrator step %g must be > 0 and the end time %g finite", h_max, t_end);
+        return -1;
+    }
     const int sampling = sampler && sampler->period > 0.0;
     double now = *t;
     /* A sample instant at (or, after a state restore, before) the start. */

@@ -25,6 +25,8 @@ static const struct { const char *name; int kg, m, s, rad; } UNITS[] = {
     {"rad/s", 0, 0, -1, 1},  {"N", 1, 1, -2, 0},     {"kg", 1, 0, 0, 0},
     {"kg.m2", 1, 2, 0, 0},   {"N.s/m", 1, 0, -1, 0}, {"N.m.s/rad", 1, 2, -1, -1},
     {"s", 0, 0, 1, 0},       {"1/s2", 0, 0, -2, 0},  {"1/s", 0, 0, -1, 0},
+    {"m2", 0, 2, 0, 0},      {"rad2", 0, 0, 0, 2},   {"m2/s2", 0, 2, -2, 0},
+    {"rad2/s2", 0, 0, -2, 2}, {"1", 0, 0, 0, 0},
 };
 #define N_UNITS ((int)(sizeof UNITS / sizeof UNITS[0]))
 

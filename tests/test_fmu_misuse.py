@@ -1,0 +1,517 @@
+"""Misuse of the FMI API: every refused call returns fmi2Error (3) and logs a
+message naming the problem, nothing crashes or hangs, and afterwards
+fmi2Reset makes the instance usable again (a rerun equals a fresh one bit
+for bit).
+
+Calls that pass NULL or foreign pointers, or restore corrupted states, run in
+a subprocess (``python -c``), so that a segfault or a hang shows up as a
+failing test instead of killing the session; those subprocesses run in
+parallel from one module fixture.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import FMU_NAMES, ROOT, TESTS, RawFMU, bits, fmi2ModelExchange, run
+
+fmi2Error = 3
+SWITCHES = {0: {"controller": 1}, 8: {"controller": 3}, 14: {"controller": 2}}
+
+
+def schedule_for(fmu: RawFMU):
+    return SWITCHES if fmu.name == "PPRSCTM" else {0: {"fx": 0.5}, 10: {"fy": -0.4}}
+
+
+_REFERENCE: dict[str, list] = {}
+
+
+def reference(fmu: RawFMU) -> list:
+    if fmu.name not in _REFERENCE:
+        with fmu.instantiate() as inst:
+            _REFERENCE[fmu.name] = bits(run(inst, {}, 0.01, 20, schedule=schedule_for(fmu)))
+    return _REFERENCE[fmu.name]
+
+
+def recovers(inst, fmu: RawFMU) -> bool:
+    """fmi2Reset, then a short run with input changes equals a fresh instance."""
+    if inst.reset() != 0:
+        return False
+    return bits(run(inst, {}, 0.01, 20, schedule=schedule_for(fmu))) == reference(fmu)
+
+
+def refused(inst, status: int, *words: str) -> None:
+    """status is fmi2Error and the log names the problem (all words, case-insensitive)."""
+    log = inst.take_log()
+    assert status == fmi2Error, f"status {status}, log: {log!r}"
+    assert log, "nothing was logged"
+    for w in words:
+        assert w.lower() in log.lower(), f"{w!r} not in the logged message {log!r}"
+
+
+def check_refused_then_recovers(inst, fmu, status, *words):
+    refused(inst, status, *words)
+    assert recovers(inst, fmu)
+
+
+@pytest.fixture(params=FMU_NAMES)
+def fmu(request):
+    return RawFMU(request.param)
+
+
+def vrs(*refs):
+    return (ctypes.c_uint * len(refs))(*refs)
+
+
+def reals(*xs):
+    return (ctypes.c_double * len(xs))(*xs)
+
+
+def ints(*xs):
+    return (ctypes.c_int * len(xs))(*xs)
+
+
+# ------------------------------------------------------------------ calling sequence
+
+def test_do_step_before_initialisation(fmu):
+    with fmu.instantiate() as inst:
+        check_refused_then_recovers(inst, fmu, inst.do_step(0.0, 0.01), "fmi2DoStep", "not allowed", "Instantiated")
+
+
+def test_do_step_in_initialisation_mode(fmu):
+    with fmu.instantiate() as inst:
+        assert inst.lib.fmi2EnterInitializationMode(inst.c) == 0
+        check_refused_then_recovers(inst, fmu, inst.do_step(0.0, 0.01), "fmi2DoStep", "InitializationMode")
+
+
+def test_refused_calls_leave_an_error_state_that_refuses_stepping(fmu):
+    with fmu.instantiate() as inst:
+        inst.ok_setup()
+        refused(inst, inst.do_step(0.0, -1.0), "communicationStepSize")
+        refused(inst, inst.do_step(0.0, 0.01), "not allowed", "Error")
+        assert recovers(inst, fmu)
+
+
+# ------------------------------------------------------------------ bad values
+
+@pytest.mark.parametrize("value", [7, -1, 4])
+@pytest.mark.parametrize("when", ["initialisation", "stepping"])
+def test_controller_out_of_range(sctm, value, when):
+    with sctm.instantiate() as inst:
+        if when == "initialisation":
+            assert inst.lib.fmi2EnterInitializationMode(inst.c) == 0
+        else:
+            inst.ok_setup()
+            inst.ok(inst.do_step(0.0, 0.01), "doStep")
+        st = inst.lib.fmi2SetInteger(inst.c, vrs(sctm.vr("controller")), 1, ints(value))
+        check_refused_then_recovers(inst, sctm, st, "controller", str(value))
+
+
+@pytest.mark.parametrize("param", ["m_x", "m", "I"])
+@pytest.mark.parametrize("value", [math.nan, -0.5, math.inf])
+def test_invalid_mass_refused_when_set(fmu, param, value):
+    """NaN, negative and infinite masses are refused by fmi2SetReal itself (the
+    variable has min = 0 and must be finite)."""
+    with fmu.instantiate() as inst:
+        st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(param)), 1, reals(value))
+        check_refused_then_recovers(inst, fmu, st, f"'{param}'")
+
+
+@pytest.mark.parametrize("param", ["m_x", "m_y", "m", "l_g", "I"])
+def test_zero_mass_refused_at_exit_initialisation(fmu, param):
+    with fmu.instantiate() as inst:
+        st = inst.setup({param: 0.0})
+        refused(inst, st, "fmi2ExitInitializationMode", param, "> 0")
+        assert recovers(inst, fmu)
+
+
+@pytest.mark.parametrize("h", [0.0, -0.01, math.nan, math.inf])
+def test_bad_communication_step(fmu, h):
+    with fmu.instantiate() as inst:
+        inst.ok_setup()
+        check_refused_then_recovers(inst, fmu, inst.do_step(0.0, h), "communicationStepSize")
+
+
+@pytest.mark.parametrize("t", [0.5, -0.01, 0.02, math.nan])
+def test_wrong_current_communication_point(fmu, t):
+    """The FMU is at t = 0.01 after one step."""
+    with fmu.instantiate() as inst:
+        inst.ok_setup()
+        inst.ok(inst.do_step(0.0, 0.01), "doStep")
+        check_refused_then_recovers(inst, fmu, inst.do_step(t, 0.01), "currentCommunicationPoint")
+
+
+def test_step_past_stop_time(fmu):
+    with fmu.instantiate() as inst:
+        inst.ok_setup(stop_time=0.05)
+        inst.ok(inst.do_step(0.0, 0.05), "doStep")
+        check_refused_then_recovers(inst, fmu, inst.do_step(0.05, 0.01), "stopTime")
+
+
+# ------------------------------------------------------------------ instantiation
+
+def test_wrong_guid_returns_null_and_logs(fmu):
+    inst = fmu.instantiate(guid="{00000000-0000-0000-0000-000000000000}")
+    assert not inst.c
+    log = inst.take_log()
+    assert "GUID" in log and "{00000000-0000-0000-0000-000000000000}" in log, log
+
+
+def test_model_exchange_type_returns_null_and_logs(fmu):
+    inst = fmu.instantiate(fmu_type=fmi2ModelExchange)
+    assert not inst.c
+    assert "Co-Simulation" in inst.take_log()
+
+
+def test_empty_instance_name_returns_null_and_logs(fmu):
+    inst = fmu.instantiate(instance_name="")
+    assert not inst.c
+    assert "instanceName" in inst.take_log()
+
+
+# ------------------------------------------------------------------ value references and types
+
+@pytest.mark.parametrize("fname", ["fmi2GetReal", "fmi2SetReal"])
+def test_value_reference_out_of_range(fmu, fname):
+    n = len(fmu.md.modelVariables)
+    with fmu.instantiate() as inst:
+        inst.ok_setup()
+        st = getattr(inst.lib, fname)(inst.c, vrs(0, n), 2, reals(0.5, 0.5))
+        check_refused_then_recovers(inst, fmu, st, fname, str(n), "does not exist")
+
+
+def test_wrong_type(sctm):
+    cases = [("fmi2GetInteger", "x", ints(0), "Real"),
+             ("fmi2GetReal", "controller", reals(0.0), "Integer"),
+             ("fmi2GetBoolean", "sample_count", ints(0), "Integer"),
+             ("fmi2SetBoolean", "m", ints(1), "Real"),
+             ("fmi2SetReal", "check_link[1]", reals(1.0), "Boolean"),
+             ("fmi2SetInteger", "fx", ints(1), "Real")]
+    for fname, var, buf, kind in cases:
+        with sctm.instantiate() as inst:
+            inst.ok_setup()
+            st = getattr(inst.lib, fname)(inst.c, vrs(sctm.vr(var)), 1, buf)
+            check_refused_then_recovers(inst, sctm, st, fname, f"'{var}'", kind)
+
+
+def test_wrong_type_plant(plant):
+    with plant.instantiate() as inst:
+        inst.ok_setup()
+        st = inst.lib.fmi2GetInteger(inst.c, vrs(plant.vr("vx")), 1, ints(0))
+        check_refused_then_recovers(inst, plant, st, "'vx'", "Real")
+
+
+@pytest.mark.parametrize("var", ["x", "omega"])
+def test_setting_an_output(fmu, var):
+    with fmu.instantiate() as inst:
+        inst.ok_setup()
+        st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(var)), 1, reals(0.1))
+        check_refused_then_recovers(inst, fmu, st, f"'{var}'", "output")
+
+
+def test_setting_sctm_integer_outputs(sctm):
+    with sctm.instantiate() as inst:
+        inst.ok_setup()
+        st = inst.lib.fmi2SetInteger(inst.c, vrs(sctm.vr("sample_count")), 1, ints(3))
+        check_refused_then_recovers(inst, sctm, st, "'sample_count'", "output")
+
+
+@pytest.mark.parametrize("var", ["m_x", "step_size", "x0"])
+def test_setting_a_fixed_parameter_after_initialisation(fmu, var):
+    with fmu.instantiate() as inst:
+        inst.ok_setup()
+        inst.ok(inst.do_step(0.0, 0.01), "doStep")
+        st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(var)), 1, reals(0.3))
+        check_refused_then_recovers(inst, fmu, st, f"'{var}'", "fixed parameter")
+
+
+def test_refused_set_changes_nothing(sctm):
+    """An all-or-nothing fmi2SetReal: a list with one bad value sets none."""
+    with sctm.instantiate() as inst:
+        st = inst.lib.fmi2SetReal(inst.c, vrs(sctm.vr("m"), sctm.vr("m_x")), 2, reals(0.9, -1.0))
+        refused(inst, st, "'m_x'")
+        assert inst.reset() == 0
+        assert inst.lib.fmi2EnterInitializationMode(inst.c) == 0
+        assert inst.get(["m"]) == [0.5]
+
+
+# ------------------------------------------------------------------ non-finite states
+
+def test_overflowing_force_gives_error_not_nan(plant):
+    """PPRPlant with fx = 1e300: the RK4 step overflows; fmi2DoStep returns
+    fmi2Error with the reason, and the outputs stay at the last finite state."""
+    with plant.instantiate() as inst:
+        inst.ok_setup({"fx": 1e300})
+        st = inst.do_step(0.0, 0.01)
+        refused(inst, st, "non-finite", "t = 0")
+        assert all(math.isfinite(v) for v in inst.get(["x", "y", "theta", "vx", "vy", "omega"]))
+        assert recovers(inst, plant)
+
+
+def test_state_growing_to_overflow_over_several_steps(plant):
+    """A large but finite force: every fmi2OK step has finite outputs; the first
+    step that overflows returns fmi2Error."""
+    with plant.instantiate() as inst:
+        inst.ok_setup({"fx": 1e150, "omega0": 1.0})
+        for k in range(200):
+            st = inst.do_step(k * 0.01, 0.01)
+            if st != 0:
+                refused(inst, st, "non-finite")
+                break
+            assert all(math.isfinite(v) for v in inst.get(["x", "y", "theta", "vx", "vy", "omega"])), k
+        else:
+            pytest.fail("the state never overflowed")
+
+
+def test_sctm_overflowing_state_gives_error_not_nan(sctm):
+    """PPRSCTM from omega0 = 1e150: h overflows inside the step; fmi2Error."""
+    with sctm.instantiate() as inst:
+        inst.ok_setup({"omega0": 1e150})
+        refused(inst, inst.do_step(0.0, 0.01), "non-finite")
+        assert recovers(inst, sctm)
+
+
+def test_sctm_no_nan_outputs_with_ok_at_initialisation(sctm):
+    """omega0 = 1e200 is finite and in range, but omega^2 overflows, so the
+    force outputs fx, fy are NaN.  fmi2ExitInitializationMode must refuse
+    (fmi2Error with a reason) or all outputs must be finite."""
+    with sctm.instantiate() as inst:
+        st = inst.setup({"omega0": 1e200})
+        if st == 0:
+            out = inst.outputs()
+            bad = {k: v for k, v in out.items() if isinstance(v, float) and not math.isfinite(v)}
+            assert bad == {}, f"fmi2OK but non-finite outputs {bad}"
+        else:
+            refused(inst, st)
+
+
+# ------------------------------------------------------------------ pointer misuse (subprocess)
+
+SUBPROCESS_CASES = {
+    # name: (FMUs, words the log must contain)
+    "getreal_null_vr": (FMU_NAMES, ["NULL"]),
+    "getreal_null_value": (FMU_NAMES, ["NULL"]),
+    "setreal_null_vr": (FMU_NAMES, ["NULL"]),
+    "setreal_null_value": (FMU_NAMES, ["NULL"]),
+    "getinteger_null_value": (("PPRSCTM",), ["NULL"]),
+    "setinteger_null_vr": (("PPRSCTM",), ["NULL"]),
+    "getboolean_null_value": (("PPRSCTM",), ["NULL"]),
+    "setboolean_null_vr": (("PPRSCTM",), ["NULL"]),
+    "setstate_null": (FMU_NAMES, ["fmi2SetFMUstate", "not a state"]),
+    "setstate_zero_buffer": (FMU_NAMES, ["fmi2SetFMUstate", "not a state"]),
+    "setstate_random_buffer": (FMU_NAMES, ["fmi2SetFMUstate", "not a state"]),
+    "setstate_other_fmu": (FMU_NAMES, ["fmi2SetFMUstate", "not a state"]),
+    "getstate_foreign_inout": (FMU_NAMES, ["fmi2GetFMUstate"]),
+    "freestate_foreign": (FMU_NAMES, ["fmi2FreeFMUstate"]),
+    "serialize_foreign": (FMU_NAMES, ["fmi2SerializeFMUstate"]),
+    "deserialize_garbage": (FMU_NAMES, ["fmi2DeSerializeFMUstate"]),
+    "deserialize_truncated": (FMU_NAMES, ["fmi2DeSerializeFMUstate", "bytes"]),
+    "deserialize_empty": (FMU_NAMES, ["fmi2DeSerializeFMUstate"]),
+    "deserialize_oversized": (FMU_NAMES, ["fmi2DeSerializeFMUstate"]),
+    "deserialize_other_fmu": (FMU_NAMES, ["fmi2DeSerializeFMUstate"]),
+    "deserialize_flipped_header": (FMU_NAMES, ["fmi2DeSerializeFMUstate"]),
+    "deserialize_null_buffer": (FMU_NAMES, ["fmi2DeSerializeFMUstate", "NULL"]),
+    "serialize_small_buffer": (FMU_NAMES, ["fmi2SerializeFMUstate", "too small"]),
+    # bytes with a valid header but a corrupted payload (a tuple: any of these words)
+    "deserialize_zero_step_size": (FMU_NAMES, [("step_size", "corrupt", "invalid")]),
+    "deserialize_negative_step_size": (FMU_NAMES, [("step_size", "corrupt", "invalid")]),
+    "deserialize_huge_n_obstacles": (("PPRSCTM",), [("n_obstacles", "corrupt", "invalid")]),
+}
+
+
+def _blob(fmu: RawFMU, values: dict) -> bytes:
+    with fmu.instantiate() as inst:
+        inst.ok_setup(values)
+        s = inst.get_state()
+        b = inst.serialize(s)
+        inst.free_state(s)
+    return b
+
+
+def _patch(fmu: RawFMU, name: str, a_val, b_val, new_val, fmt: str) -> bytes:
+    """A valid serialised state with the field holding parameter `name` set to
+    new_val; the field is found by diffing two states that differ only in it."""
+    a, b = _blob(fmu, {name: a_val}), _blob(fmu, {name: b_val})
+    pa, pb = struct.pack(fmt, a_val), struct.pack(fmt, b_val)
+    offs = [o for o in range(len(a) - len(pa) + 1) if a[o:o + len(pa)] == pa and b[o:o + len(pb)] == pb]
+    assert len(offs) == 1, offs
+    o = offs[0]
+    return a[:o] + struct.pack(fmt, new_val) + a[o + len(pa):]
+
+
+def run_case(case: str, fmu_name: str) -> None:
+    """Runs one pointer-misuse case (in a subprocess) and prints a JSON result."""
+    fmu = RawFMU(fmu_name)
+    other = RawFMU([n for n in FMU_NAMES if n != fmu_name][0])
+    inst = fmu.instantiate()
+    inst.ok_setup()
+    inst.ok(inst.do_step(0.0, 0.01), "doStep")
+    L = inst.lib
+    c = inst.c
+    real_vr = fmu.vr("x")
+    keep = []
+    extra = {}
+
+    def state_ptr_of(buf):
+        keep.append(buf)
+        return ctypes.cast(buf, ctypes.c_void_p).value
+
+    def deser(data: bytes):
+        st, p = inst.deserialize(data)
+        if st == 0:   # accepted: it must then restore and step sanely
+            extra["deserialize_accepted"] = True
+            st = inst.set_state(p)
+            if st == 0:
+                extra["set_accepted"] = True
+                st = inst.do_step(0.0, 0.01)   # the serialised states are at t = 0
+        return st
+
+    if case == "getreal_null_vr":
+        st = L.fmi2GetReal(c, None, 1, reals(0.0))
+    elif case == "getreal_null_value":
+        st = L.fmi2GetReal(c, vrs(real_vr), 1, None)
+    elif case == "setreal_null_vr":
+        st = L.fmi2SetReal(c, None, 1, reals(0.0))
+    elif case == "setreal_null_value":
+        st = L.fmi2SetReal(c, vrs(fmu.vr("vx0")), 1, None)
+    elif case == "getinteger_null_value":
+        st = L.fmi2GetInteger(c, vrs(fmu.vr("controller")), 1, None)
+    elif case == "setinteger_null_vr":
+        st = L.fmi2SetInteger(c, None, 1, ints(1))
+    elif case == "getboolean_null_value":
+        st = L.fmi2GetBoolean(c, vrs(fmu.vr("saturated")), 1, None)
+    elif case == "setboolean_null_vr":
+        st = L.fmi2SetBoolean(c, None, 1, ints(1))
+    elif case == "setstate_null":
+        st = L.fmi2SetFMUstate(c, None)
+    elif case == "setstate_zero_buffer":
+        st = L.fmi2SetFMUstate(c, state_ptr_of(ctypes.create_string_buffer(4096)))
+    elif case == "setstate_random_buffer":
+        data = np.random.default_rng(0).integers(0, 256, 4096, dtype=np.uint8).tobytes()
+        st = L.fmi2SetFMUstate(c, state_ptr_of(ctypes.create_string_buffer(data, 4096)))
+    elif case == "setstate_other_fmu":
+        o = other.instantiate()
+        o.ok_setup()
+        st = L.fmi2SetFMUstate(c, o.get_state())
+    elif case == "getstate_foreign_inout":
+        p = ctypes.c_void_p(state_ptr_of(ctypes.create_string_buffer(4096)))
+        st = L.fmi2GetFMUstate(c, ctypes.byref(p))
+    elif case == "freestate_foreign":
+        p = ctypes.c_void_p(state_ptr_of(ctypes.create_string_buffer(4096)))
+        st = L.fmi2FreeFMUstate(c, ctypes.byref(p))
+    elif case == "serialize_foreign":
+        buf = ctypes.create_string_buffer(100000)
+        st = L.fmi2SerializeFMUstate(c, state_ptr_of(ctypes.create_string_buffer(4096)), buf, 100000)
+    elif case == "serialize_small_buffer":
+        s = inst.get_state()
+        buf = ctypes.create_string_buffer(16)
+        st = L.fmi2SerializeFMUstate(c, s, buf, 16)
+    elif case == "deserialize_garbage":
+        n = len(_blob(fmu, {}))
+        st = deser(np.random.default_rng(1).integers(0, 256, n, dtype=np.uint8).tobytes())
+    elif case == "deserialize_truncated":
+        st = deser(_blob(fmu, {})[:-1])
+    elif case == "deserialize_empty":
+        st = deser(b"")
+    elif case == "deserialize_oversized":
+        st = deser(_blob(fmu, {}) + b"\0" * 8)
+    elif case == "deserialize_other_fmu":
+        st = deser(_blob(other, {}))
+    elif case == "deserialize_flipped_header":
+        b = bytearray(_blob(fmu, {}))
+        b[0] ^= 0xFF
+        st = deser(bytes(b))
+    elif case == "deserialize_null_buffer":
+        p = ctypes.c_void_p()
+        st = L.fmi2DeSerializeFMUstate(c, None, len(_blob(fmu, {})), ctypes.byref(p))
+    elif case == "deserialize_zero_step_size":
+        st = deser(_patch(fmu, "step_size", 0.01, 0.02, 0.0, "<d"))
+    elif case == "deserialize_negative_step_size":
+        st = deser(_patch(fmu, "step_size", 0.01, 0.02, -0.01, "<d"))
+    elif case == "deserialize_huge_n_obstacles":
+        st = deser(_patch(fmu, "n_obstacles", 1, 2, 1 << 30, "<i"))
+    else:
+        raise ValueError(case)
+    log = inst.take_log()
+    ok = recovers(inst, fmu)
+    print(json.dumps({"status": st, "log": log, "recovered": ok, **extra}), flush=True)
+
+
+def run_cases(keys: list[tuple[str, str]], alarm: float) -> None:
+    """Subprocess driver: runs cases in order, one JSON line before and after
+    each.  A case that hangs longer than `alarm` seconds is killed by SIGALRM
+    (default action: the C loop cannot be interrupted otherwise)."""
+    import signal
+
+    for case, fmu_name in keys:
+        print(json.dumps({"start": [case, fmu_name]}), flush=True)
+        signal.setitimer(signal.ITIMER_REAL, alarm)
+        run_case(case, fmu_name)
+        signal.setitimer(signal.ITIMER_REAL, 0)
+
+
+CASE_IDS = [(case, f) for case, (fmus, _) in SUBPROCESS_CASES.items() for f in fmus]
+HANG_TIMEOUT = 2.0   # s per case; a case takes a few ms once its process is up
+SCRIPT = ("import sys; sys.path.insert(0, {tests!r}); import test_fmu_misuse as m; "
+          "m.run_cases({keys!r}, {alarm!r})")
+
+
+@pytest.fixture(scope="module")
+def subprocess_results(tmp_path_factory):
+    """Runs the pointer-misuse cases in child processes (one batch per FMU,
+    in parallel).  A case that crashes or hangs ends its process: it is
+    recorded with the return code, and the rest of its batch goes on in a
+    new process."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS), str(ROOT), env.get("PYTHONPATH", "")])
+    env["TMPDIR"] = str(tmp_path_factory.mktemp("misuse"))   # killed children leave their unzipped FMUs here
+    results: dict[tuple[str, str], tuple] = {}
+    batches = [[k for k in CASE_IDS if k[1] == f] for f in FMU_NAMES]
+
+    def launch(keys):
+        return keys, subprocess.Popen(
+            [sys.executable, "-c", SCRIPT.format(tests=str(TESTS), keys=keys, alarm=HANG_TIMEOUT)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=str(ROOT))
+
+    running = [launch(b) for b in batches]
+    while running:
+        keys, p = running.pop(0)
+        out, err = p.communicate(timeout=HANG_TIMEOUT * len(keys) + 60)
+        current = None
+        for line in out.splitlines():
+            msg = json.loads(line)
+            if "start" in msg:
+                current = tuple(msg["start"])
+            else:
+                results[current] = (0, msg, "")
+                current = None
+        if current is not None:   # the process died inside this case
+            rc = "timeout" if p.returncode == -signal.SIGALRM else p.returncode
+            results[current] = (rc, None, err)
+        rest = [k for k in keys if k not in results]
+        if rest:
+            running.append(launch(rest))
+    return results
+
+
+@pytest.mark.parametrize("case, fmu_name", CASE_IDS, ids=[f"{c}-{f}" for c, f in CASE_IDS])
+def test_pointer_misuse_in_subprocess(subprocess_results, case, fmu_name):
+    rc, res, err = subprocess_results[(case, fmu_name)]
+    assert rc != "timeout", f"{case} on {fmu_name} hung (killed after {HANG_TIMEOUT} s)"
+    assert rc == 0, f"{case} on {fmu_name} crashed with return code {rc}: {err[-2000:]}"
+    assert res["status"] == fmi2Error, res
+    for w in SUBPROCESS_CASES[case][1]:
+        alternatives = w if isinstance(w, tuple) else (w,)
+        assert any(a.lower() in res["log"].lower() for a in alternatives), \
+            f"none of {alternatives} in the logged message {res['log']!r}"
+    assert res["recovered"], "fmi2Reset did not make the instance usable again"
