@@ -1,0 +1,567 @@
+"""The genetic algorithm of the SCTM (Table 2): DEAP, elitist "best 10", resumable.
+
+A chromosome is ``gene_count`` law numbers in ``LAWS`` = (1, 2, 3); its fitness is
+``Evaluation.total`` of eq. (30), minimised.  One generation (profile "paper"):
+
+1. the ``elite`` best individuals (``tools.selBest``) survive unchanged; they are not
+   evaluated again (their fitness stays valid);
+2. ``population - elite`` parents are drawn uniformly from the elite
+   (``tools.selRandom``; the paper's "selection criteria: best 10");
+3. ``algorithms.varAnd`` pairs them: each pair is crossed with probability
+   ``crossover_rate`` by ``tools.cxUniform`` (each gene swapped with probability
+   ``swap_probability``), then every child goes through ``tools.mutUniformInt(low=1,
+   up=3)`` with per-gene probability ``mutation_rate``;
+4. the children are evaluated; the population is elite + children.
+
+With ``elite = 0`` there is nothing to parent from, so parents are picked by
+2-tournaments over the whole population instead.  A candidate whose simulation failed
+(``Evaluation.error`` set, or a non-finite total) gets ``FAILED_FITNESS`` (inf, the worst)
+and is counted in the logbook's ``failed`` column and ``GAResult.failed``.
+
+Random numbers
+--------------
+Every draw of a run comes from ONE ``random.Random(seed)`` owned by the run: gene
+initialisation calls its ``choice``, and DEAP's operators (``cxUniform``,
+``mutUniformInt``, ``selRandom``, ``selTournament``, ``varAnd``) are used as *rebound
+copies*: the same code objects with a globals dictionary in which the name ``random``
+is the run's generator instead of the ``random`` module (``_bind_rng``).  The global
+``random`` module is never read nor reseeded.  This was preferred over swapping the
+global generator's state in and out (``random.setstate``) under a lock: a lock only
+excludes code that takes it, and Dask's client threads draw from the global generator
+at any time, so a swapped-in state could be consumed by them (breaking reproducibility)
+and theirs by us.  The rebound copies touch no shared state and need no lock.
+``_bind_rng`` checks that each operator really names ``random`` as a global, so a
+future DEAP that imports its functions differently fails loudly instead of silently
+using the global generator.  Evaluation order cannot matter either: a mapper returns
+results in submission order and evaluations are independent (fmi2Reset each time), so
+serial, pool and Dask runs with the same seed give identical results.
+
+Checkpoints and signals
+-----------------------
+With ``checkpoint=path`` the state after every ``checkpoint_every``-th generation
+(generation 0 included), after the last one, and when an error stops the run, is
+written atomically (see ``checkpoint.py``).  While ``run_ga`` runs in the main thread it handles SIGINT and
+SIGTERM (the previous handlers are restored on return): the first signal lets the
+current generation finish, then the checkpoint of that (last complete) generation is
+written and ``GAInterrupted`` (a ``KeyboardInterrupt``) is raised carrying its path; a
+second signal abandons the current generation at once and writes the checkpoint of the
+generation before it.  ``resume=True`` continues from the checkpoint to exactly the
+result an uninterrupted run would have given.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+import math
+import random
+import signal
+import sys
+import threading
+import time
+import types
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from deap import algorithms, base, creator, tools
+
+from .checkpoint import CheckpointData, CheckpointError, load_checkpoint, save_checkpoint, scenario_fingerprint
+from .evaluation import FAILED_FITNESS, LAWS, Evaluation
+from .parallel import Mapper, make_mapper
+from .scenario import GASettings, Scenario
+
+__all__ = ["GAResult", "GAInterrupted", "GAProfile", "PROFILES", "HALL_OF_FAME_SIZE", "LOGBOOK_HEADER",
+           "run_ga", "make_toolbox", "fitness_of"]
+
+if not hasattr(creator, "SCTMFitness"):
+    creator.create("SCTMFitness", base.Fitness, weights=(-1.0,))
+
+
+def _deepcopy_individual(self: Any, memo: dict) -> Any:
+    """Deep copy of an individual: genes are ints and ``evaluation`` is immutable, so only the
+    fitness needs copying (``copy.deepcopy`` of a 1000-gene list costs 100 times more)."""
+    new = self.__class__(self)
+    for key, value in self.__dict__.items():
+        new.__dict__[key] = copy.deepcopy(value, memo) if key == "fitness" else value
+    return new
+
+
+if not hasattr(creator, "SCTMIndividual"):
+    creator.create("SCTMIndividual", list, fitness=creator.SCTMFitness, __deepcopy__=_deepcopy_individual)
+
+HALL_OF_FAME_SIZE = 10
+LOGBOOK_HEADER = ("gen", "nevals", "min", "avg", "max", "failed", "best_collisions", "wall")
+"""Logbook columns: ``min`` over the population (inf if all failed), ``avg`` and ``max`` over
+its finite fitnesses (nan if none), ``failed`` = failed evaluations in that generation,
+``best_collisions`` = penalised samples of the generation's best, ``wall`` = seconds the
+generation took (variation + evaluation; the only column that differs between identical runs)."""
+
+
+# --------------------------------------------------------------------------- profiles
+
+
+@dataclass(frozen=True)
+class GAProfile:
+    """A named set of GA settings applied over the scenario's ``[ga]`` table (None = keep)."""
+
+    name: str
+    description: str
+    population: int | None = None
+    elite: int | None = None
+    generations: int | None = None
+
+    def __str__(self) -> str:
+        return self.description
+
+    def apply(self, ga: GASettings) -> GASettings:
+        """The scenario's settings with this profile's values put in."""
+        changes = {k: v for k in ("population", "elite", "generations")
+                   if (v := getattr(self, k)) is not None}
+        return dataclasses.replace(ga, **changes)
+
+
+PROFILES: dict[str, GAProfile] = {
+    "paper": GAProfile("paper", "the scenario's [ga] table as it is: Table 2 of the paper in the "
+                                "shipped scenarios (population 100, uniform crossover 0.6, mutation "
+                                "1/1000, best 10)"),
+    "quick": GAProfile("quick", "population 20, elite 4, 20 generations, other settings from the "
+                                "scenario: for trying a scenario out", population=20, elite=4, generations=20),
+}
+
+
+def _profile(name: str) -> GAProfile:
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise ValueError(f"unknown GA profile {name!r}: choose one of {', '.join(PROFILES)}") from None
+
+
+# --------------------------------------------------------------------------- operators
+
+
+def _global_names(code: types.CodeType) -> set[str]:
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _global_names(const)
+    return names
+
+
+def _bind_rng(func: Callable, rng: random.Random, **overrides: Any) -> Callable:
+    """A copy of ``func`` whose global name ``random`` refers to ``rng`` (and ``overrides``'s
+    names to their values, e.g. selTournament's ``selRandom`` to a bound selRandom).
+
+    The copy shares ``func``'s code; only its globals dictionary differs, so the module's
+    own function and the global ``random`` module are untouched.
+    """
+    if not _global_names(func.__code__) & {"random", *overrides}:
+        raise RuntimeError(f"{func.__module__}.{func.__qualname__} does not use the random module "
+                           "by name; sctm_cosim.ga cannot give it its own generator")
+    namespace = dict(func.__globals__)
+    namespace["random"] = rng
+    namespace.update(overrides)
+    bound = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__, func.__closure__)
+    bound.__kwdefaults__ = func.__kwdefaults__
+    bound.__doc__ = func.__doc__
+    bound.__qualname__ = func.__qualname__
+    return bound
+
+
+def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> base.Toolbox:
+    """The DEAP toolbox of a run: every operator draws from ``rng`` only.
+
+    Registered: ``individual``, ``population``, ``mate`` (cxUniform), ``mutate``
+    (mutUniformInt 1..3), ``select_elite`` (selBest), ``select_parents`` (selRandom, or
+    2-tournaments when elite = 0) and ``vary`` (varAnd).
+    """
+    tb = base.Toolbox()
+    tb.register("gene", rng.choice, LAWS)
+    tb.register("individual", tools.initRepeat, creator.SCTMIndividual, tb.gene, gene_count)
+    tb.register("population", tools.initRepeat, list, tb.individual)
+    tb.register("mate", _bind_rng(tools.cxUniform, rng), indpb=settings.swap_probability)
+    tb.register("mutate", _bind_rng(tools.mutUniformInt, rng), low=LAWS[0], up=LAWS[-1],
+                indpb=settings.mutation_rate)
+    tb.register("select_elite", tools.selBest)
+    sel_random = _bind_rng(tools.selRandom, rng)
+    if settings.elite > 0:
+        tb.register("select_parents", sel_random)
+    else:
+        tb.register("select_parents", _bind_rng(tools.selTournament, rng, selRandom=sel_random), tournsize=2)
+    tb.register("vary", _bind_rng(algorithms.varAnd, rng))
+    return tb
+
+
+def fitness_of(evaluation: Evaluation) -> float:
+    """The GA's fitness of an evaluation: its total, or FAILED_FITNESS if it failed."""
+    if evaluation.error is not None or not math.isfinite(evaluation.total):
+        return FAILED_FITNESS
+    return float(evaluation.total)
+
+
+def _fitness(ind: Any) -> float:
+    return ind.fitness.values[0]
+
+
+def _min(values: list[float]) -> float:
+    return float(min(values))
+
+
+def _finite_mean(values: list[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else math.nan
+
+
+def _finite_max(values: list[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(max(finite)) if finite else math.nan
+
+
+def _statistics() -> tools.Statistics:
+    stats = tools.Statistics(key=_fitness)
+    stats.register("min", _min)
+    stats.register("avg", _finite_mean)
+    stats.register("max", _finite_max)
+    return stats
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass
+class GAResult:
+    """Outcome of ``run_ga``.
+
+    ``best_genes`` (int8) and ``best`` are the hall of fame's first entry, the best
+    candidate ever evaluated.  ``evaluations`` and ``failed`` count every evaluation of
+    the run (before a resume too); ``wall_time`` is the sum of the logbook's ``wall``
+    column (generations only, no pool or cluster start-up); ``generations`` is the
+    number of the last completed generation (0 = only the initial population).
+    """
+
+    best_genes: np.ndarray
+    best: Evaluation
+    logbook: tools.Logbook
+    hall_of_fame: tools.HallOfFame
+    evaluations: int
+    failed: int
+    wall_time: float
+    generations: int
+    seed: int
+
+
+class GAInterrupted(KeyboardInterrupt):
+    """``run_ga`` stopped on SIGINT/SIGTERM; ``checkpoint`` holds the last complete generation."""
+
+    def __init__(self, signal_name: str, generation: int | None, checkpoint: Path | None):
+        self.signal_name = signal_name
+        self.generation = generation
+        self.checkpoint = checkpoint
+        if generation is None:
+            msg = f"GA interrupted by {signal_name} before generation 0 was complete; nothing to resume"
+        elif checkpoint is None:
+            msg = (f"GA interrupted by {signal_name} after generation {generation}; no checkpoint "
+                   "path was given, so the run cannot be resumed")
+        else:
+            msg = (f"GA interrupted by {signal_name} after generation {generation}; checkpoint written "
+                   f"to {checkpoint}; continue with run_ga(..., checkpoint={str(checkpoint)!r}, resume=True)")
+        super().__init__(msg)
+
+
+class _Abandon(BaseException):
+    """Raised by the signal handler on a second signal: drop the current generation."""
+
+
+class _SignalGuard:
+    """SIGINT/SIGTERM handling while run_ga runs (main thread only); restores the old handlers."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self.count = 0
+        self.critical = False     # writing a checkpoint: never raise
+        self.abandonable = False  # inside the generation loop: a second signal may raise
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> "_SignalGuard":
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.getsignal(sig)
+                signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.count += 1
+        self.received = signal.Signals(signum).name
+        if self.count == 1:
+            print(f"sctm-cosim: {self.received} received: finishing the current generation, then writing "
+                  "the checkpoint (send it again to stop sooner)", file=sys.stderr, flush=True)
+        elif self.abandonable and not self.critical:
+            raise _Abandon()
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        self._old.clear()
+
+
+# --------------------------------------------------------------------------- run state
+
+
+@dataclass
+class _State:
+    rng: random.Random
+    seed: int
+    population: list
+    hall_of_fame: tools.HallOfFame
+    logbook: tools.Logbook
+    generation: int | None  # last complete generation
+    evaluations: int = 0
+    failed: int = 0
+    wall_time: float = 0.0
+
+
+def _new_logbook() -> tools.Logbook:
+    logbook = tools.Logbook()
+    logbook.header = list(LOGBOOK_HEADER)
+    return logbook
+
+
+def _individual(genes: Any, evaluation: Evaluation) -> Any:
+    ind = creator.SCTMIndividual(int(g) for g in genes)
+    ind.evaluation = evaluation
+    ind.fitness.values = (fitness_of(evaluation),)
+    return ind
+
+
+_EVALUATION_FIELDS = tuple(f.name for f in dataclasses.fields(Evaluation))
+
+
+def _pack(ind: Any) -> tuple[bytes, dict[str, Any]]:
+    ev = ind.evaluation
+    return np.asarray(ind, dtype=np.int8).tobytes(), {k: getattr(ev, k) for k in _EVALUATION_FIELDS}
+
+
+def _unpack(item: tuple[bytes, dict[str, Any]]) -> Any:
+    genes, ev = item
+    ev = dict(ev)
+    ev["final_state"] = tuple(ev["final_state"])
+    return _individual(np.frombuffer(genes, dtype=np.int8), Evaluation(**ev))
+
+
+@dataclass(frozen=True)
+class _Snapshot:
+    """The state after a complete generation, by reference: cheap enough to take every
+    generation (individuals are never changed in place, a new population list is made each
+    generation, and the logbook only grows); turned into CheckpointData only to be written."""
+
+    generation: int
+    population: list
+    hall_of_fame: list
+    logbook_length: int
+    rng_state: tuple
+    evaluations: int
+    failed: int
+    wall_time: float
+
+    @classmethod
+    def take(cls, state: _State) -> "_Snapshot":
+        return cls(int(state.generation), state.population, list(state.hall_of_fame.items),  # type: ignore[arg-type]
+                   len(state.logbook), state.rng.getstate(), state.evaluations, state.failed,
+                   state.wall_time)
+
+    def data(self, state: _State, identity: dict[str, Any]) -> CheckpointData:
+        return CheckpointData(
+            **identity,
+            seed=state.seed,
+            generation=self.generation,
+            rng_state=self.rng_state,
+            population=[_pack(ind) for ind in self.population],
+            hall_of_fame=[_pack(ind) for ind in self.hall_of_fame],
+            logbook=[dict(rec) for rec in state.logbook[: self.logbook_length]],
+            evaluations=self.evaluations,
+            failed=self.failed,
+            wall_time=self.wall_time,
+        )
+
+
+def _identity(scenario: Scenario, profile: str, settings: GASettings) -> dict[str, Any]:
+    """The checkpoint fields that name the run's scenario and settings."""
+    return dict(
+        fingerprint=scenario_fingerprint(scenario),
+        scenario_toml=scenario.with_overrides(
+            ga=dataclasses.replace(scenario.ga, generations=1, seed=0, checkpoint_every=1)).to_toml(),
+        scenario_name=scenario.name,
+        profile=profile,
+        settings=dataclasses.asdict(settings),
+    )
+
+
+def _restore(data: CheckpointData, path: Path) -> _State:
+    try:
+        rng = random.Random()
+        rng.setstate(data.rng_state)
+        population = [_unpack(item) for item in data.population]
+        hof = tools.HallOfFame(HALL_OF_FAME_SIZE)
+        hof.items = [_unpack(item) for item in data.hall_of_fame]
+        hof.keys = [ind.fitness for ind in reversed(hof.items)]
+        logbook = _new_logbook()
+        for rec in data.logbook:
+            logbook.record(**rec)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise CheckpointError(path, f"corrupt: the saved GA state is malformed ({exc})") from None
+    return _State(rng=rng, seed=data.seed, population=population, hall_of_fame=hof, logbook=logbook,
+                  generation=data.generation, evaluations=data.evaluations, failed=data.failed,
+                  wall_time=data.wall_time)
+
+
+def _evaluate(mapper: Mapper, individuals: list) -> int:
+    """Evaluate ``individuals`` in order, set their fitness; returns how many failed."""
+    results = mapper([np.asarray(ind, dtype=np.int8) for ind in individuals])
+    failed = 0
+    for ind, ev in zip(individuals, results, strict=True):
+        ind.evaluation = ev
+        ind.fitness.values = (fitness_of(ev),)
+        failed += not math.isfinite(ind.fitness.values[0])
+    return failed
+
+
+def _record(state: _State, stats: tools.Statistics, gen: int, nevals: int, failed: int, wall: float) -> None:
+    best = tools.selBest(state.population, 1)[0]
+    state.logbook.record(gen=gen, nevals=nevals, **stats.compile(state.population), failed=failed,
+                         best_collisions=int(best.evaluation.collisions), wall=wall)
+    state.generation = gen
+    state.evaluations += nevals
+    state.failed += failed
+    state.wall_time += wall
+
+
+# --------------------------------------------------------------------------- run_ga
+
+
+def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | None = None,
+           workers: int = 1, dask_scheduler: str | None = None, dask_local_workers: int | None = None,
+           checkpoint: Path | None = None, resume: bool = False,
+           progress: Callable[[int, float], None] | None = None, profile: str = "paper") -> GAResult:
+    """Evolve switching sequences for ``scenario``; returns the best one and the run's records.
+
+    ``generations`` (default: the profile's/scenario's) is the last generation to reach;
+    generation 0 is the random initial population (genes uniform in {1, 2, 3}).
+    ``seed`` defaults to ``scenario.ga.seed``; the same seed gives the same logbook (except
+    ``wall``) and the same best sequence whatever the evaluation backend.  Evaluation:
+    ``workers`` processes (1 = in this process, 0 = one per CPU), or Dask when
+    ``dask_scheduler`` or ``dask_local_workers`` is given (see ``parallel.make_mapper``).
+    ``checkpoint``: file written every ``checkpoint_every`` generations (generation 0
+    included), at the end, on SIGINT/SIGTERM and when an error stops the run (a fresh run
+    overwrites it); ``resume=True`` continues from it (``CheckpointError`` if it is missing,
+    damaged, of another scenario, profile or seed, or beyond ``generations``).
+    ``progress(gen, best_fitness)`` is called after every generation.
+
+    Raises ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after writing the
+    checkpoint of the last complete generation.
+    """
+    prof = _profile(profile)
+    settings = prof.apply(scenario.ga)
+    target = settings.generations if generations is None else int(generations)
+    if target < 0:
+        raise ValueError(f"generations must be >= 0, got {generations}")
+    if settings.elite >= settings.population:
+        raise ValueError(f"elite = {settings.elite} must be < population = {settings.population}")
+    path = Path(checkpoint) if checkpoint is not None else None
+    if resume and path is None:
+        raise ValueError("resume=True needs the checkpoint path to resume from")
+
+    if resume:
+        assert path is not None
+        state = _restore(load_checkpoint(path, scenario, profile=profile, seed=seed), path)
+        if state.generation is not None and state.generation > target:
+            raise CheckpointError(path, f"is at generation {state.generation}, beyond the requested "
+                                        f"generations = {target}",
+                                  f"ask for generations >= {state.generation}")
+    else:
+        run_seed = settings.seed if seed is None else int(seed)
+        state = _State(rng=random.Random(run_seed), seed=run_seed, population=[],
+                       hall_of_fame=tools.HallOfFame(HALL_OF_FAME_SIZE), logbook=_new_logbook(),
+                       generation=None)
+
+    toolbox = make_toolbox(settings, scenario.gene_count, state.rng)
+    stats = _statistics()
+    n_children = settings.population - settings.elite
+    identity = _identity(scenario, profile, settings) if path is not None else {}
+    snapshot = _Snapshot.take(state) if state.generation is not None else None
+    written = state.generation if resume else None
+    guard = _SignalGuard()
+
+    def save(snap: _Snapshot) -> None:
+        nonlocal written
+        if path is None:
+            return
+        guard.critical = True
+        try:
+            save_checkpoint(path, snap.data(state, identity))
+        finally:
+            guard.critical = False
+        written = snap.generation
+
+    def save_last() -> None:
+        if snapshot is not None and written != snapshot.generation:
+            save(snapshot)
+
+    abandoned = False
+    with guard:
+        try:
+            finished = state.generation is not None and state.generation >= target
+            backend = (contextlib.nullcontext() if finished  # nothing left to evaluate
+                       else make_mapper(scenario, workers, dask_scheduler, dask_local_workers))
+            with backend as mapper:
+                guard.abandonable = True
+                try:
+                    while (state.generation is None or state.generation < target) and guard.received is None:
+                        t0 = time.perf_counter()
+                        if state.generation is None:
+                            gen = 0
+                            state.population = toolbox.population(n=settings.population)
+                            offspring = state.population
+                        else:
+                            gen = state.generation + 1
+                            elite = toolbox.select_elite(state.population, settings.elite)
+                            pool = elite if settings.elite > 0 else state.population
+                            parents = toolbox.select_parents(pool, n_children)
+                            # mutpb = 1: every child goes through mutUniformInt, which mutates
+                            # each gene with probability mutation_rate.
+                            offspring = toolbox.vary(parents, toolbox, settings.crossover_rate, 1.0)
+                        invalid = [ind for ind in offspring if not ind.fitness.valid]
+                        failed = _evaluate(mapper, invalid)
+                        if gen > 0:
+                            state.population = elite + offspring
+                        state.hall_of_fame.update(state.population)
+                        _record(state, stats, gen, len(invalid), failed, time.perf_counter() - t0)
+                        snapshot = _Snapshot.take(state)
+                        if gen % settings.checkpoint_every == 0:
+                            save(snapshot)
+                        if progress is not None:
+                            progress(gen, float(state.hall_of_fame[0].fitness.values[0]))
+                finally:
+                    guard.abandonable = False
+        except _Abandon:
+            abandoned = True  # the current generation is dropped; `snapshot` is the last complete one
+        except BaseException:
+            # an error (a crashed worker pool, a failing progress callback, ...): keep what is
+            # complete, so the run can be resumed after fixing the cause
+            with contextlib.suppress(Exception):
+                save_last()
+            raise
+        save_last()
+        done = not abandoned and state.generation is not None and state.generation >= target
+        if not done and guard.received is not None:
+            raise GAInterrupted(guard.received, None if snapshot is None else snapshot.generation,
+                                path if snapshot is not None else None)
+
+    hof = state.hall_of_fame
+    return GAResult(best_genes=np.asarray(hof[0], dtype=np.int8), best=hof[0].evaluation,
+                    logbook=state.logbook, hall_of_fame=hof, evaluations=state.evaluations,
+                    failed=state.failed, wall_time=state.wall_time,
+                    generations=int(state.generation), seed=state.seed)  # type: ignore[arg-type]

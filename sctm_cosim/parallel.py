@@ -1,0 +1,316 @@
+"""Evaluate many candidates: serially, in a process pool, or on a Dask cluster.
+
+``make_mapper(scenario, workers, dask_scheduler, dask_local_workers)`` is a context
+manager that yields a ``Mapper``: ``mapper(genes_list) -> list[Evaluation]``, results
+in the order of ``genes_list`` whatever the scheduling, so a GA's results do not
+depend on how (or on how many workers) candidates were evaluated.
+
+* serial (``workers == 1``): one ``Evaluator`` in this process;
+* process pool (``workers > 1``): a ``ProcessPoolExecutor`` whose initializer builds ONE
+  ``Evaluator`` per worker process, once; candidates go out in chunks (about four per
+  worker per call) as one ``(n, genes)`` int8 array each, which pickles as a single
+  buffer.  Workers use the ``START_METHOD`` start method, "forkserver": no fork of a
+  parent that holds threads (Dask, the GA's caller) or loaded FMUs, as "fork" would do, and
+  cheaper than "spawn": the server (started once per process, preloading numpy, fmpy and
+  this module) forks each worker with everything imported.  Measured on 2 workers with the
+  Case 1 FMU: first pool 0.40 s, later pools 0.06 s; spawn 0.53 s every time; fork 0.03 s.
+  Workers ignore SIGINT, so Ctrl-C reaches only the GA, which ends the generation and
+  writes its checkpoint.  A script using workers > 1 needs the usual
+  ``if __name__ == "__main__":`` guard.  If a worker dies (segfault, OOM killer,
+  SIGKILL) the pool does not hang: the call's lost chunks are evaluated again in a fresh
+  pool, once; if that pool breaks too, ``WorkerCrashed`` is raised;
+* Dask (``dask_scheduler`` address or ``dask_local_workers``): a ``distributed.Client``
+  connected to the scheduler, or to a ``LocalCluster(n_workers, threads_per_worker=1,
+  processes=True)`` started here and closed on exit.  Each worker thread keeps one
+  ``Evaluator`` per scenario in a module-level cache (keyed by the scenario TOML's
+  sha256), so the FMU is loaded once per worker, not per task.  Results are gathered in
+  submission order; a task lost with its worker is re-run by Dask itself.  A remote
+  cluster's workers need ``sctm_cosim`` (with its FMUs) installed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import multiprocessing
+import os
+import signal
+import threading
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from multiprocessing import util as _mp_util
+from typing import Any, Iterator, Protocol, Sequence
+
+import numpy as np
+
+from .evaluation import Evaluation, Evaluator
+from .scenario import Scenario, parse_scenario
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+START_METHOD = "forkserver"
+"""multiprocessing start method of the pool's workers (see the module docstring)."""
+
+CHUNKS_PER_WORKER = 4
+
+
+class WorkerCrashed(RuntimeError):
+    """Worker processes died twice while evaluating the same candidates."""
+
+
+class Mapper(Protocol):
+    """Evaluates candidates in order: ``mapper(genes_list) -> list[Evaluation]``."""
+
+    kind: str
+    workers: int
+
+    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]: ...
+
+
+def _as_batch(genes_list: Sequence[Sequence[int]]) -> np.ndarray:
+    """Candidates as one (n, genes) int8 array: cheap to pickle."""
+    if len(genes_list) == 0:
+        return np.zeros((0, 0), dtype=np.int8)
+    return np.stack([np.asarray(g, dtype=np.int8) for g in genes_list])
+
+
+def _chunks(n: int, parts: int) -> list[slice]:
+    """Split range(n) into at most ``parts`` contiguous, nearly equal slices."""
+    parts = max(1, min(parts, n))
+    size = math.ceil(n / parts) if n else 0
+    return [slice(i, min(i + size, n)) for i in range(0, n, size)] if n else []
+
+
+def _scenario_from_toml(text: str, source: str) -> Scenario:
+    return parse_scenario(tomllib.loads(text), source)
+
+
+# --------------------------------------------------------------------------- serial
+
+
+class SerialMapper:
+    """One Evaluator in this process."""
+
+    kind = "serial"
+    workers = 1
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.evaluator = Evaluator(scenario)
+
+    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+        ev = self.evaluator
+        return [ev.evaluate(g) for g in _as_batch(genes_list)]
+
+    def close(self) -> None:
+        self.evaluator.close()
+
+
+# --------------------------------------------------------------------------- process pool
+
+_WORKER_EVALUATOR: Evaluator | None = None
+
+
+def _pool_init(toml_text: str, source: str) -> None:
+    """Pool worker initializer: ignore SIGINT, build this process's one Evaluator."""
+    global _WORKER_EVALUATOR
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER_EVALUATOR = Evaluator(_scenario_from_toml(toml_text, source))
+    # multiprocessing children leave through os._exit (no atexit): a Finalize with an
+    # exit priority runs on their way out and removes the unpacked FMU.
+    _mp_util.Finalize(_WORKER_EVALUATOR, _WORKER_EVALUATOR.close, exitpriority=10)
+
+
+def _pool_eval(batch: np.ndarray) -> list[Evaluation]:
+    ev = _WORKER_EVALUATOR
+    if ev is None:  # pragma: no cover - initializer failed
+        raise RuntimeError("pool worker has no Evaluator (its initializer failed)")
+    return [ev.evaluate(g) for g in batch]
+
+
+def _pool_ping(_: int = 0) -> int:
+    return os.getpid()
+
+
+class PoolMapper:
+    """A ProcessPoolExecutor of ``workers`` processes, one Evaluator each."""
+
+    kind = "pool"
+
+    def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD) -> None:
+        self.workers = workers
+        self._initargs = (scenario.to_toml(), scenario.source)
+        self._context = multiprocessing.get_context(start_method)
+        if start_method == "forkserver":
+            # the server imports numpy, fmpy and sctm_cosim once; each worker forks from it
+            # with them imported and only loads its FMU (a restart costs ~0.06 s, not ~0.4 s).
+            # Takes effect when the server starts (first forkserver use in this process).
+            self._context.set_forkserver_preload(["__main__", __name__])
+        self.restarts = 0
+        self._pool = self._new_pool()
+        try:
+            self.warm_up()
+        except BrokenProcessPool:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            raise WorkerCrashed(
+                f"the evaluation worker processes ({start_method}) failed to start; their error is "
+                "printed above. A script that uses workers > 1 must guard its top-level code with "
+                "`if __name__ == \"__main__\":`, and sctm_cosim (with its FMUs) must be importable "
+                "in a fresh interpreter.") from None
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=self._context,
+                                   initializer=_pool_init, initargs=self._initargs)
+
+    def warm_up(self) -> None:
+        """Start every worker and build its Evaluator now, not in the first call."""
+        list(self._pool.map(_pool_ping, range(self.workers)))
+
+    def pids(self) -> list[int]:
+        """Process ids of the current workers (for tests and diagnostics)."""
+        return [p.pid for p in list(self._pool._processes.values())]  # noqa: SLF001
+
+    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+        batch = _as_batch(genes_list)
+        slices = _chunks(len(batch), self.workers * CHUNKS_PER_WORKER)
+        results: list[list[Evaluation] | None] = [None] * len(slices)
+        for attempt in range(2):
+            todo = [i for i, r in enumerate(results) if r is None]
+            if not todo:
+                break
+            if attempt:
+                self._restart()
+            futures = {}
+            try:
+                for i in todo:
+                    futures[i] = self._pool.submit(_pool_eval, batch[slices[i]])
+            except BrokenProcessPool:
+                pass  # broken before everything was submitted: the rest is retried
+            for i, fut in futures.items():
+                try:
+                    results[i] = fut.result()
+                except BrokenProcessPool:
+                    pass
+        missing = sum(s.stop - s.start for s, r in zip(slices, results) if r is None)
+        if missing:
+            raise WorkerCrashed(
+                f"evaluation worker processes died twice while evaluating {missing} candidate(s) "
+                "(a crash in the FMU, the out-of-memory killer, or a killed process); the pool "
+                "was restarted once. Run with workers=1 to see the error in this process.")
+        return [e for r in results for e in r]  # type: ignore[union-attr]
+
+    def _restart(self) -> None:
+        self.restarts += 1
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = self._new_pool()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+# --------------------------------------------------------------------------- Dask
+
+_DASK_EVALUATORS: dict[tuple[str, int], Evaluator] = {}
+_DASK_LOCK = threading.Lock()
+
+
+def _dask_evaluator(toml_text: str, source: str) -> Evaluator:
+    """This worker thread's Evaluator for the scenario (built on first use)."""
+    key = (hashlib.sha256(toml_text.encode()).hexdigest(), threading.get_ident())
+    with _DASK_LOCK:
+        ev = _DASK_EVALUATORS.get(key)
+        if ev is None:
+            ev = Evaluator(_scenario_from_toml(toml_text, source))
+            _DASK_EVALUATORS[key] = ev
+    return ev
+
+
+def _dask_eval(toml_text: str, source: str, batch: np.ndarray) -> list[Evaluation]:
+    ev = _dask_evaluator(toml_text, source)
+    return [ev.evaluate(g) for g in batch]
+
+
+class DaskMapper:
+    """Evaluates on a Dask distributed cluster (a remote scheduler or a LocalCluster)."""
+
+    kind = "dask"
+
+    def __init__(self, scenario: Scenario, scheduler: str | None = None,
+                 local_workers: int | None = None) -> None:
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        self._cluster: Any = None
+        if scheduler is not None:
+            self.client = Client(scheduler)
+        else:
+            self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
+                                         dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self._cluster)
+        self._toml = scenario.to_toml()
+        self._source = scenario.source
+        self.workers = max(1, self._threads())
+
+    def _threads(self) -> int:
+        info = self.client.scheduler_info()
+        return sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
+
+    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+        batch = _as_batch(genes_list)
+        self.workers = max(1, self._threads())
+        slices = _chunks(len(batch), self.workers * CHUNKS_PER_WORKER)
+        futures = [self.client.submit(_dask_eval, self._toml, self._source, batch[s], pure=False, retries=2)
+                   for s in slices]
+        try:
+            parts = self.client.gather(futures)
+        finally:
+            for f in futures:
+                f.release()
+        return [e for part in parts for e in part]
+
+    def close(self) -> None:
+        try:
+            self.client.close()
+        finally:
+            if self._cluster is not None:
+                self._cluster.close()
+
+
+# --------------------------------------------------------------------------- factory
+
+
+@contextmanager
+def make_mapper(scenario: Scenario, workers: int = 1, dask_scheduler: str | None = None,
+                dask_local_workers: int | None = None) -> Iterator[Mapper]:
+    """Yield a Mapper for ``scenario``; its processes or cluster are shut down on exit.
+
+    Dask is used if ``dask_scheduler`` (an address such as ``"tcp://host:8786"``) or
+    ``dask_local_workers`` (start a LocalCluster of that many single-threaded worker
+    processes) is given, and ``workers`` is then ignored; otherwise ``workers > 1`` gives a
+    process pool, ``workers == 1`` serial evaluation and ``workers == 0`` one process per CPU
+    (serial on a one-CPU machine).
+    """
+    if dask_scheduler is not None and dask_local_workers is not None:
+        raise ValueError("give either dask_scheduler (connect to a cluster) or dask_local_workers "
+                         "(start a local one), not both")
+    if dask_local_workers is not None and dask_local_workers < 1:
+        raise ValueError(f"dask_local_workers must be >= 1, got {dask_local_workers}")
+    if workers < 0:
+        raise ValueError(f"workers must be >= 0 (0 = one per CPU), got {workers}")
+    if workers == 0:
+        workers = os.cpu_count() or 1
+    mapper: SerialMapper | PoolMapper | DaskMapper
+    if dask_scheduler is not None or dask_local_workers is not None:
+        mapper = DaskMapper(scenario, dask_scheduler, dask_local_workers)
+    elif workers > 1:
+        mapper = PoolMapper(scenario, workers)
+    else:
+        mapper = SerialMapper(scenario)
+    try:
+        yield mapper
+    finally:
+        mapper.close()

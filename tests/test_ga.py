@@ -1,0 +1,307 @@
+"""The DEAP GA (sctm_cosim.ga) and the evaluation back-ends (sctm_cosim.parallel).
+
+All tests use a reduced Case 1 (3.2 s, 100 genes, population 12, elite 4) so a
+generation takes milliseconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import random
+import signal
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sctm_cosim import ga as ga_module
+from sctm_cosim.evaluation import FAILED_FITNESS, Evaluation, Evaluator
+from sctm_cosim.ga import LOGBOOK_HEADER, PROFILES, GAResult, make_toolbox, run_ga
+from sctm_cosim.parallel import PoolMapper, WorkerCrashed, make_mapper
+from sctm_cosim.scenario import Scenario, Timing, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def small_scenario(**ga_changes) -> Scenario:
+    """Case 1 cut to 3.2 s and 100 genes; GA population 12, elite 4, 4 generations."""
+    s = load_scenario(ROOT / "scenarios" / "case1.toml")
+    settings = dict(population=12, elite=4, generations=4, checkpoint_every=1) | ga_changes
+    ga = dataclasses.replace(s.ga, **settings)
+    return s.with_overrides(timing=Timing(3.2, 0.01, 0.01), gene_count=100,
+                            weights=dataclasses.replace(s.weights, switch_sample=160), ga=ga)
+
+
+def rows(result: GAResult) -> list[dict]:
+    """Logbook rows without the wall-time column."""
+    return [{k: v for k, v in rec.items() if k != "wall"} for rec in result.logbook]
+
+
+def same_result(a: GAResult, b: GAResult) -> None:
+    assert rows(a) == rows(b)
+    assert np.array_equal(a.best_genes, b.best_genes)
+    assert a.best == b.best
+    assert [list(i) for i in a.hall_of_fame] == [list(i) for i in b.hall_of_fame]
+    assert (a.evaluations, a.failed, a.generations, a.seed) == (b.evaluations, b.failed, b.generations, b.seed)
+
+
+@pytest.fixture(scope="module")
+def small() -> Scenario:
+    return small_scenario()
+
+
+@pytest.fixture(scope="module")
+def reference(small: Scenario) -> GAResult:
+    return run_ga(small, seed=7)
+
+
+# --------------------------------------------------------------------------- evolution
+
+
+def test_short_ga_lowers_the_best_fitness():
+    s = small_scenario(mutation_rate=0.05, generations=8)
+    for seed in (1, 2, 3):
+        result = run_ga(s, seed=seed)
+        best = result.logbook.select("min")
+        assert best[-1] < best[0], f"seed {seed}: {best}"
+        assert all(b2 <= b1 for b1, b2 in zip(best, best[1:])), "elitism: the best never gets worse"
+        assert result.best.total == best[-1]
+        assert result.best.ok and math.isfinite(result.best.total)
+
+
+def test_result_fields_and_logbook(small: Scenario, reference: GAResult):
+    r = reference
+    assert list(r.logbook.header) == list(LOGBOOK_HEADER)
+    assert r.logbook.select("gen") == [0, 1, 2, 3, 4]
+    assert r.generations == 4 and r.seed == 7
+    assert r.best_genes.dtype == np.int8 and r.best_genes.shape == (100,)
+    assert set(np.unique(r.best_genes)) <= {1, 2, 3}
+    assert r.failed == 0 and r.logbook.select("failed") == [0] * 5
+    assert r.wall_time == pytest.approx(sum(r.logbook.select("wall")))
+    with Evaluator(small) as ev:
+        assert ev.evaluate(r.best_genes) == r.best
+    assert r.hall_of_fame[0].fitness.values[0] == r.best.total
+    assert r.logbook.select("best_collisions")[-1] == r.best.collisions
+    for rec in r.logbook:
+        assert rec["min"] <= rec["avg"] <= rec["max"]
+
+
+def test_initial_population_uses_all_three_laws(small: Scenario):
+    tb = make_toolbox(small.ga, small.gene_count, random.Random(3))
+    pop = tb.population(n=12)
+    genes = np.array(pop)
+    assert genes.shape == (12, 100)
+    counts = np.bincount(genes.ravel(), minlength=4)
+    assert counts[0] == 0 and all(300 < c < 500 for c in counts[1:])  # about 400 each
+
+
+def test_same_seed_same_result_and_different_seeds_differ(small: Scenario, reference: GAResult):
+    same_result(reference, run_ga(small, seed=7))
+    other = run_ga(small, seed=8)
+    assert rows(other) != rows(reference)
+    assert not np.array_equal(other.best_genes, reference.best_genes)
+
+
+def test_default_seed_is_the_scenarios(small: Scenario):
+    assert run_ga(small, generations=1).seed == small.ga.seed
+    same_result(run_ga(small, generations=1), run_ga(small, generations=1, seed=small.ga.seed))
+
+
+def test_global_random_is_neither_used_nor_consulted(small: Scenario, reference: GAResult):
+    random.seed(12345)
+    before = random.getstate()
+    result = run_ga(small, seed=7)
+    assert random.getstate() == before, "run_ga drew from the global random module"
+    same_result(result, reference)
+    random.seed(999)
+    same_result(run_ga(small, seed=7), reference)
+
+
+def test_elites_are_not_reevaluated(small: Scenario, reference: GAResult, monkeypatch):
+    calls = []
+    original = Evaluator.evaluate
+
+    def counting(self, genes):
+        calls.append(1)
+        return original(self, genes)
+
+    monkeypatch.setattr(Evaluator, "evaluate", counting)
+    result = run_ga(small, seed=7)
+    pop, elite = small.ga.population, small.ga.elite
+    assert len(calls) == pop + 4 * (pop - elite)
+    assert result.logbook.select("nevals") == [pop] + [pop - elite] * 4
+    assert result.evaluations == len(calls)
+    same_result(result, reference)
+
+
+def test_failed_candidates_get_the_worst_fitness_and_are_counted(small: Scenario, monkeypatch):
+    original = Evaluator.evaluate
+
+    def sometimes_failing(self, genes):
+        if int(genes[0]) == 3:  # a third of the candidates "crash"
+            return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0, (math.nan,) * 6, 0,
+                              error="fmi2DoStep: simulated failure")
+        return original(self, genes)
+
+    monkeypatch.setattr(Evaluator, "evaluate", sometimes_failing)
+    result = run_ga(small, seed=7)
+    failed = result.logbook.select("failed")
+    assert failed[0] > 0 and sum(failed) == result.failed
+    assert result.best.ok and result.best_genes[0] != 3
+    for rec in result.logbook:
+        assert math.isfinite(rec["min"]) and math.isfinite(rec["avg"]) and math.isfinite(rec["max"])
+    # failed ones are the worst: never among the elite while finite ones exist
+    for ind in result.hall_of_fame:
+        assert ind.evaluation.ok
+
+
+def test_all_failed_generation_is_recorded(small: Scenario, monkeypatch):
+    def failing(self, genes):
+        return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0, (math.nan,) * 6, 0, error="boom")
+
+    monkeypatch.setattr(Evaluator, "evaluate", failing)
+    result = run_ga(small, seed=1, generations=1)
+    assert result.failed == 12 + 8
+    rec = result.logbook[0]
+    assert rec["min"] == math.inf and math.isnan(rec["avg"]) and math.isnan(rec["max"])
+    assert result.best.error == "boom"
+
+
+def test_elite_zero_uses_tournaments(small: Scenario):
+    s = small_scenario(elite=0)
+    result = run_ga(s, seed=3, generations=2)
+    assert result.logbook.select("nevals") == [12, 12, 12]
+    same_result(result, run_ga(s, seed=3, generations=2))
+
+
+def test_progress_callback_and_profiles(small: Scenario):
+    seen = []
+    run_ga(small, seed=1, generations=2, progress=lambda g, b: seen.append((g, b)))
+    assert [g for g, _ in seen] == [0, 1, 2]
+    assert all(b2 <= b1 for (_, b1), (_, b2) in zip(seen, seen[1:]))
+    assert "paper" in PROFILES and str(PROFILES["paper"])
+    quick = run_ga(small, seed=1, generations=1, profile="quick")
+    assert quick.logbook.select("nevals") == [20, 16]
+    with pytest.raises(ValueError, match="unknown GA profile 'nope'"):
+        run_ga(small, profile="nope")
+
+
+def test_signal_handlers_are_restored(small: Scenario):
+    def mine(signum, frame):  # pragma: no cover - never called
+        pass
+
+    old = signal.signal(signal.SIGTERM, mine)
+    try:
+        before_int = signal.getsignal(signal.SIGINT)
+        run_ga(small, seed=1, generations=1)
+        assert signal.getsignal(signal.SIGTERM) is mine
+        assert signal.getsignal(signal.SIGINT) is before_int
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def test_run_ga_in_a_thread(small: Scenario, reference: GAResult):
+    """Outside the main thread no signal handlers can be installed; the GA still runs."""
+    out = {}
+    t = threading.Thread(target=lambda: out.setdefault("r", run_ga(small, seed=7)))
+    t.start()
+    t.join(60)
+    same_result(out["r"], reference)
+
+
+# --------------------------------------------------------------------------- back-ends
+
+
+def test_pool_and_dask_give_identical_results(small: Scenario, reference: GAResult):
+    same_result(run_ga(small, seed=7, workers=2), reference)
+    same_result(run_ga(small, seed=7, dask_local_workers=2), reference)
+
+
+def _candidates(n: int, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return [rng.integers(1, 4, 100).astype(np.int8) for _ in range(n)]
+
+
+def test_mappers_preserve_order(small: Scenario):
+    genes = _candidates(40)
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    with make_mapper(small, workers=2) as pool:
+        assert pool.kind == "pool"
+        assert pool(genes) == expected
+        assert pool(genes[:3]) == expected[:3]
+        assert pool([]) == []
+    assert len({e.total for e in expected}) > 30  # the candidates really differ
+
+
+def test_pool_recovers_from_a_killed_worker(small: Scenario):
+    genes = _candidates(600, seed=1)
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    with make_mapper(small, workers=2) as pool:
+        assert isinstance(pool, PoolMapper)
+        # killed between calls
+        os.kill(pool.pids()[0], signal.SIGKILL)
+        time.sleep(0.2)
+        assert pool(genes[:50]) == expected[:50]
+        assert pool.restarts == 1
+        # killed in the middle of a call
+        victim = pool.pids()[1]
+        timer = threading.Timer(0.05, os.kill, (victim, signal.SIGKILL))
+        timer.start()
+        assert pool(genes) == expected
+        timer.join()
+        assert pool.restarts == 2
+
+
+def test_pool_gives_up_after_one_retry(small: Scenario):
+    with make_mapper(small, workers=2) as pool:
+        assert isinstance(pool, PoolMapper)
+        # every replacement pool dies at start-up
+        pool._new_pool = lambda: ProcessPoolExecutor(  # noqa: SLF001
+            max_workers=2, mp_context=pool._context, initializer=os._exit, initargs=(3,))
+        os.kill(pool.pids()[0], signal.SIGKILL)
+        time.sleep(0.2)
+        started = time.perf_counter()
+        with pytest.raises(WorkerCrashed, match="died twice"):
+            pool(_candidates(10))
+        assert time.perf_counter() - started < 30
+
+
+def test_make_mapper_arguments(small: Scenario):
+    with pytest.raises(ValueError, match="not both"):
+        with make_mapper(small, dask_scheduler="tcp://127.0.0.1:1", dask_local_workers=2):
+            pass
+    with pytest.raises(ValueError, match="workers"):
+        with make_mapper(small, workers=-1):
+            pass
+    with make_mapper(small, workers=1) as m:
+        assert m.kind == "serial"
+
+
+def test_operators_are_deap_functions_bound_to_the_run_generator():
+    bound = ga_module._bind_rng(ga_module.tools.cxUniform, random.Random(1))  # noqa: SLF001
+    assert bound.__code__ is ga_module.tools.cxUniform.__code__
+    assert bound.__globals__["random"] is not random
+    with pytest.raises(RuntimeError, match="does not use the random module"):
+        ga_module._bind_rng(lambda x: x, random.Random(1))  # noqa: SLF001
+
+
+def test_dask_survives_a_killed_worker(small: Scenario):
+    genes = _candidates(800, seed=2)
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    with make_mapper(small, dask_local_workers=2) as dask:
+        assert dask.kind == "dask"
+        assert dask(genes[:20]) == expected[:20]
+        pids = list(dask.client.run(os.getpid).values())
+        assert len(pids) == 2
+        timer = threading.Timer(0.1, os.kill, (pids[0], signal.SIGKILL))
+        timer.start()
+        assert dask(genes) == expected
+        timer.join()
