@@ -127,16 +127,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     checkpoint = run_dir / "checkpoint.pkl"
     generations = args.generations if args.generations is not None else scenario.ga.generations
     bar = None
-    if not args.quiet:
+    last_line = [0.0]
+    if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
         bar = tqdm(total=generations, desc=scenario.name, unit="gen", file=sys.stderr)
 
     def progress(gen: int, best: float) -> None:
         if bar is not None:
-            bar.n = gen
-            bar.set_postfix_str(f"best {best:.6g}")
-            bar.refresh()
+            bar.set_postfix_str(f"best {best:.6g}", refresh=False)
+            bar.update(gen - bar.n)
+        elif not args.quiet and (time.monotonic() - last_line[0] > 10.0 or gen == generations):
+            # not a terminal (a log file, CI): a plain line now and then
+            last_line[0] = time.monotonic()
+            print(f"{scenario.name}: generation {gen}/{generations}, best fitness {best:.6g}",
+                  file=sys.stderr, flush=True)
 
     workers = args.workers
     start = time.perf_counter()

@@ -1,0 +1,268 @@
+"""Measure evaluation throughput side by side and write docs/BENCHMARKS.md.
+
+Compares, interleaved in one run (the machines are shared and noisy, so
+medians and ratios count, not absolute seconds):
+  1. the native limit: the same C model, controller and fitness, no FMI;
+  2. our path: sctm_cosim.Evaluator.evaluate through fmpy (C master loop),
+     and the same with the Python master loop;
+  3. what a new user would write: fmpy.simulate_fmu with the sequence as an
+     input table, the fitness computed from the sampled outputs;
+  4. GA throughput with 1 and 2 worker processes and a local Dask cluster;
+  5. resident memory before and after many evaluations in one process.
+It first checks that 1, 2 and 3 give the same fitness for the same candidates.
+
+    python benchmarks/run_benchmarks.py            # everything (~5 min)
+    python benchmarks/run_benchmarks.py --quick    # a smoke run (~1 min)
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from native import NativeEvaluator  # noqa: E402
+
+from sctm_cosim.evaluation import Evaluator, fmu_start_values, switch_points  # noqa: E402
+from sctm_cosim.fitness import reference_fitness  # noqa: E402
+from sctm_cosim.fmus import fmu_path  # noqa: E402
+from sctm_cosim.scenario import Scenario, load_scenario  # noqa: E402
+
+ROOT = HERE.parent
+STATES = ["x", "y", "theta", "vx", "vy", "omega"]
+
+
+def candidates(scenario: Scenario, n: int, seed: int) -> list[np.ndarray]:
+    """Half random sequences (many switches), half of a few long runs."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        if i % 2 == 0:
+            out.append(rng.integers(1, 4, scenario.gene_count))
+        else:
+            k = int(rng.integers(2, 8))
+            cuts = np.sort(rng.choice(np.arange(1, scenario.gene_count), k - 1, replace=False))
+            laws = rng.choice([1, 3], k)          # no long law-2 runs near theta = 0: they run away
+            g = np.repeat(laws, np.diff(np.r_[0, cuts, scenario.gene_count]))
+            out.append(g)
+    return out
+
+
+class SimulateFMU:
+    """The straightforward way: fmpy.simulate_fmu with an input table."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        from fmpy import extract, read_model_description
+
+        self.s = scenario
+        path = str(fmu_path("PPRSCTM"))
+        self.md = read_model_description(path)
+        self.unzipdir = extract(path)
+        self.start = fmu_start_values(scenario)
+        self.sample_times = np.arange(1, scenario.timing.n_samples + 1) * scenario.timing.sample_period
+
+    def evaluate(self, genes: np.ndarray) -> float:
+        from fmpy import simulate_fmu
+
+        times, laws = switch_points(np.asarray(genes), self.s.gene_duration)
+        table = np.array(list(zip(times, laws)), dtype=[("time", np.float64), ("controller", np.int32)])
+        r = simulate_fmu(self.unzipdir, model_description=self.md, stop_time=self.s.timing.t_end,
+                         output_interval=self.s.timing.sample_period, input=table,
+                         start_values=self.start, output=STATES)
+        keep = np.isin(np.round(r["time"], 9), np.round(self.sample_times, 9))
+        states = np.column_stack([r[n] for n in STATES])[keep]
+        return reference_fitness(states, self.s)["total"]
+
+
+def time_per_eval(fn, genes: list[np.ndarray]) -> float:
+    t = time.perf_counter()
+    for g in genes:
+        fn(g)
+    return (time.perf_counter() - t) / len(genes)
+
+
+def check_agreement(scenario: Scenario, genes: list[np.ndarray]) -> dict:
+    nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
+        SimulateFMU(scenario)
+    worst_sim = 0.0
+    for g in genes:
+        a, b, c = nat.evaluate(g)[0], ev.evaluate(g).total, evp.evaluate(g).total
+        if not (a == b == c):
+            raise SystemExit(f"fitness disagrees: native {a!r}, evaluator {b!r}, python master {c!r}")
+    for g in genes[:4]:
+        b, d = ev.evaluate(g).total, sim.evaluate(g)
+        worst_sim = max(worst_sim, abs(b - d) / abs(b))
+        if worst_sim > 1e-9:
+            raise SystemExit(f"simulate_fmu fitness {d!r} differs from the evaluator's {b!r}")
+    ev.close()
+    evp.close()
+    return {"candidates": len(genes), "simulate_fmu_rel_diff": worst_sim}
+
+
+def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -> dict:
+    nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
+        SimulateFMU(scenario)
+    res: dict[str, list[float]] = {"native": [], "evaluator": [], "evaluator_python_master": [],
+                                   "simulate_fmu": []}
+    for _ in range(rounds):   # interleaved: every round measures every method
+        res["native"].append(time_per_eval(nat.evaluate, genes))
+        res["evaluator"].append(time_per_eval(ev.evaluate, genes))
+        res["evaluator_python_master"].append(time_per_eval(evp.evaluate, genes))
+        res["simulate_fmu"].append(time_per_eval(sim.evaluate, genes[:2]))
+    ev.close()
+    evp.close()
+    return {k: statistics.median(v) for k, v in res.items()} | {"rounds": rounds}
+
+
+def bench_ga(scenario: Scenario, generations: int, rounds: int) -> dict:
+    from sctm_cosim.ga import run_ga
+
+    configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2},
+               "Dask, 2 workers": {"workers": 1, "dask_local_workers": 2}}
+    out: dict[str, list[float]] = {k: [] for k in configs}
+    for _ in range(rounds):
+        for name, kw in configs.items():
+            t = time.perf_counter()
+            r = run_ga(scenario, generations=generations, seed=1, **kw)
+            out[name].append(r.generations / (time.perf_counter() - t))
+    return {k: statistics.median(v) for k, v in out.items()}
+
+
+def bench_full_run(scenario: Scenario) -> dict:
+    from sctm_cosim.ga import run_ga
+
+    t = time.perf_counter()
+    r = run_ga(scenario, workers=2)
+    wall = time.perf_counter() - t
+    return {"wall_s": wall, "generations": r.generations, "evaluations": r.evaluations,
+            "best": r.best.total}
+
+
+def bench_memory(scenario: Scenario, n: int) -> dict:
+    import psutil
+
+    proc = psutil.Process()
+    ev = Evaluator(scenario)
+    genes = candidates(scenario, 50, seed=7)
+    for g in genes:   # warm up: first-time allocations are not growth
+        ev.evaluate(g)
+    gc.collect()
+    rss0, fds0 = proc.memory_info().rss, proc.num_fds()
+    t = time.perf_counter()
+    for i in range(n):
+        ev.evaluate(genes[i % len(genes)])
+    wall = time.perf_counter() - t
+    gc.collect()
+    rss1, fds1 = proc.memory_info().rss, proc.num_fds()
+    ev.close()
+    return {"evaluations": n, "rss_before_mb": rss0 / 2**20, "rss_after_mb": rss1 / 2**20,
+            "growth_mb": (rss1 - rss0) / 2**20, "fds_before": fds0, "fds_after": fds1, "wall_s": wall}
+
+
+def write_report(path: Path, info: dict) -> None:
+    e, agree = info["evaluation"], info["agreement"]
+    nat = e["native"]
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Generated by `python benchmarks/run_benchmarks.py{' --quick' if info['quick'] else ''}` on "
+        f"{info['date']} ({info['machine']}). The machine is shared and noisy: each number is the median "
+        f"of {e['rounds']} interleaved rounds, and the ratios are what to read.",
+        "",
+        f"Scenario `{info['scenario']}` (t_N = 32 s, 0.01 s samples, 1000 genes). The {agree['candidates']} "
+        "candidates are half random sequences (about 670 switches each) and half a few long runs.",
+        "",
+        "## Same fitness",
+        "",
+        "The native driver, `Evaluator.evaluate` (C and Python master loops) give bit-identical fitness for "
+        f"every candidate; `fmpy.simulate_fmu` agrees to a relative {agree['simulate_fmu_rel_diff']:.1e} "
+        "(its sums are computed in numpy, in another order).",
+        "",
+        "## Evaluation",
+        "",
+        "| path | ms per candidate | evaluations/s | relative to the native limit |",
+        "|---|---|---|---|",
+    ]
+    names = {"native": "native limit (C, no FMI)", "evaluator": "`Evaluator.evaluate` (fmpy, C master loop)",
+             "evaluator_python_master": "`Evaluator(master='python')` (fmpy, Python loop)",
+             "simulate_fmu": "`fmpy.simulate_fmu` + input table"}
+    for k, label in names.items():
+        lines.append(f"| {label} | {e[k] * 1e3:.3f} | {1 / e[k]:.0f} | {nat / e[k]:.3f} |")
+    lines += [
+        "",
+        f"Our path is **{nat / e['evaluator']:.2f}** of the native limit (target >= 0.4) and "
+        f"**{e['simulate_fmu'] / e['evaluator']:.0f} times** faster than `simulate_fmu` (target >= 100).",
+        "",
+    ]
+    if "ga" in info:
+        ga = info["ga"]
+        lines += ["## GA throughput", "",
+                  f"`run_ga` on the scenario, population 100, {info['ga_generations']} generations, "
+                  "including start-up of the workers.", "",
+                  "| configuration | generations/s | relative to 1 worker |", "|---|---|---|"]
+        for k, v in ga.items():
+            lines.append(f"| {k} | {v:.2f} | {v / ga['1 worker']:.2f} |")
+        lines.append("")
+    if "full" in info:
+        f = info["full"]
+        lines += ["## The paper's full Case 1 run", "",
+                  f"100 x 350 with 2 workers: **{f['wall_s']:.1f} s** wall time ({f['evaluations']} evaluations, "
+                  f"best fitness {f['best']:.6g}); target < 60 s.", ""]
+    if "memory" in info:
+        m = info["memory"]
+        lines += ["## Memory", "",
+                  f"{m['evaluations']} evaluations in one process: resident size {m['rss_before_mb']:.1f} MB "
+                  f"before, {m['rss_after_mb']:.1f} MB after (growth **{m['growth_mb']:.2f} MB**, target < 5 MB); "
+                  f"open files {m['fds_before']} -> {m['fds_after']}.", ""]
+    lines += ["## Rerun", "", "```sh", "pip install '.[test]'", "python benchmarks/run_benchmarks.py",
+              "```", "",
+              "`--quick` runs fewer rounds, a shorter GA and fewer memory evaluations; `--no-full` skips the "
+              "full Case 1 run.", ""]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "case1.toml")
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--no-full", action="store_true", help="skip the full 100 x 350 run")
+    p.add_argument("--out", type=Path, default=ROOT / "docs" / "BENCHMARKS.md")
+    a = p.parse_args()
+    s = load_scenario(a.scenario)
+    rounds = 3 if a.quick else 7
+    genes = candidates(s, 10 if a.quick else 20, seed=1)
+    info: dict = {"quick": a.quick, "scenario": s.name, "date": time.strftime("%Y-%m-%d"),
+                  "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"}
+    print("checking agreement ...", flush=True)
+    info["agreement"] = check_agreement(s, genes)
+    print("evaluation ...", flush=True)
+    info["evaluation"] = bench_evaluation(s, genes, rounds)
+    print(info["evaluation"], flush=True)
+    info["ga_generations"] = 3 if a.quick else 8
+    print("GA throughput ...", flush=True)
+    info["ga"] = bench_ga(s, info["ga_generations"], 1 if a.quick else 3)
+    print(info["ga"], flush=True)
+    if not a.no_full and not a.quick:
+        print("full Case 1 run ...", flush=True)
+        info["full"] = bench_full_run(s)
+        print(info["full"], flush=True)
+    print("memory ...", flush=True)
+    info["memory"] = bench_memory(s, 3000 if a.quick else 35000)
+    print(info["memory"], flush=True)
+    write_report(a.out, info)
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()
