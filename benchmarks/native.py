@@ -4,11 +4,11 @@ controller as PPRSCTM.fmu with no FMI boundary, the limit to compare against."""
 from __future__ import annotations
 
 import ctypes
-from pathlib import Path
+from pathlib import Path  # noqa: F401 (type hints)
 
 import numpy as np
 
-import sctm_cosim
+from sctm_cosim.fmus import package_file
 from sctm_cosim.scenario import Scenario
 
 MAX_OBSTACLES = 8
@@ -34,7 +34,10 @@ class SCTMSettings(ctypes.Structure):
 
 
 def library_path() -> Path:
-    return Path(sctm_cosim.__file__).resolve().parent / "native" / "libsctm_native.so"
+    path = package_file("native/libsctm_native.so")
+    if path is None:
+        raise FileNotFoundError("libsctm_native.so is missing: it is built by `pip install .`")
+    return path
 
 
 class NativeEvaluator:

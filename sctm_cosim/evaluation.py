@@ -18,7 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .fmus import FMUError, FMUInstance, fmu_path
+from .fmus import FMUError, FMUInstance, fmu_path, package_file
 from .scenario import Scenario
 
 STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
@@ -98,7 +98,11 @@ def load_master():
     """The C master loop (native/libsctm_master), built with the FMUs."""
     global _MASTER
     if _MASTER is None:
-        lib = ctypes.CDLL(str(Path(__file__).resolve().parent / "native" / _shared_name("sctm_master")))
+        path = package_file(f"native/{_shared_name('sctm_master')}")
+        if path is None:
+            raise FileNotFoundError("native/libsctm_master is missing: it is built with the FMUs by "
+                                    "`pip install .`; or use Evaluator(..., master='python')")
+        lib = ctypes.CDLL(str(path))
         fn = lib.sctm_master_run
         fn.restype = ctypes.c_int
         vp = ctypes.c_void_p

@@ -35,18 +35,40 @@ class FMUError(RuntimeError):
     """An FMI call returned an error; the message carries the FMU's own log."""
 
 
+def package_file(relative: str) -> Path | None:
+    """A file the install put into the package (an FMU, a native library).
+
+    Looks next to this module first, then in the installed distribution, so a
+    source checkout on sys.path still finds the binaries that `pip install .`
+    built. None if neither has it.
+    """
+    here = Path(__file__).resolve().parent / relative
+    if here.is_file():
+        return here
+    try:
+        from importlib.metadata import PackageNotFoundError, distribution
+
+        installed = Path(distribution("sctm-cosim").locate_file(f"sctm_cosim/{relative}"))
+    except (PackageNotFoundError, OSError):
+        return None
+    return installed if installed.is_file() else None
+
+
 def fmu_path(name: str) -> Path:
     """Path of a bundled FMU (``PPRPlant`` or ``PPRSCTM``)."""
     if name not in FMU_NAMES:
         raise ValueError(f"unknown FMU {name!r}: choose one of {', '.join(FMU_NAMES)}")
     override = os.environ.get(FMU_DIR_ENV)
-    path = (Path(override) if override else _FMU_DIR) / f"{name}.fmu"
-    if override and not path.is_file():
-        raise FileNotFoundError(f"{path} is missing ({FMU_DIR_ENV} = {override})")
-    if not path.is_file():
+    if override:
+        path = Path(override) / f"{name}.fmu"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing ({FMU_DIR_ENV} = {override})")
+        return path
+    path = package_file(f"fmus/{name}.fmu")
+    if path is None:
         raise FileNotFoundError(
-            f"{path} is missing: the FMUs are built by CMake when the package is installed; "
-            "run `pip install .` in the repository (an in-place checkout has no FMUs)"
+            f"{_FMU_DIR / (name + '.fmu')} is missing: the FMUs are built by CMake when the package is "
+            "installed; run `pip install .` in the repository"
         )
     return path
 

@@ -34,10 +34,7 @@ def short_scenario(name: str) -> Scenario:
 def sim(request):
     s = short_scenario(request.param)
     genes = np.random.default_rng(11).integers(1, 4, s.gene_count)
-    try:
-        ev = Evaluator(s)
-    except FileNotFoundError as exc:  # no FMUs built
-        pytest.skip(str(exc))
+    ev = Evaluator(s)   # no FMUs built is a failure, not a skip
     with ev:
         evaluation = ev.evaluate(genes)
         traj = ev.simulate(genes)

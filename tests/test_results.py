@@ -43,10 +43,7 @@ def short_scenario(name: str = "case1") -> Scenario:
 def run_inputs():
     s = short_scenario()
     genes = np.random.default_rng(7).integers(1, 4, s.gene_count)
-    try:
-        ev = Evaluator(s)
-    except FileNotFoundError as exc:  # no FMUs built
-        pytest.skip(str(exc))
+    ev = Evaluator(s)   # no FMUs built is a failure, not a skip
     with ev:
         evaluation = ev.evaluate(genes)
         traj = ev.simulate(genes)

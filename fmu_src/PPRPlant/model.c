@@ -10,6 +10,11 @@ int model_validate(const ModelData *d, char *msg, size_t msg_len) {
     return ppr_check_params(&d->robot, msg, msg_len);
 }
 
+int model_check_state(const ModelData *d, char *msg, size_t msg_len) {
+    (void)d; (void)msg; (void)msg_len;   /* every field is a variable, checked by the layer */
+    return 0;
+}
+
 void model_initialize(ModelData *d) { memcpy(d->z, d->z0, sizeof d->z); }
 
 void model_update_outputs(ModelData *d) { (void)d; /* outputs are the state */ }

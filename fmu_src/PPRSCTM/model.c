@@ -26,12 +26,31 @@ int model_validate(const ModelData *d, char *msg, size_t msg_len) {
                  d->set.det_min);
         return -1;
     }
+    if (d->sample_period != 0.0 && !(d->sample_period >= 1e-6)) {
+        snprintf(msg, msg_len, "sample_period = %g is invalid: use 0 (no cost sums) or at least 1e-6 s",
+                 d->sample_period);
+        return -1;
+    }
     for (int i = 0; i < SCTM_LINKS; i++) {
         if (d->set.check_link[i] && !(d->set.ellipse_a[i] > 0.0 && d->set.ellipse_b[i] > 0.0)) {
             snprintf(msg, msg_len, "ellipse_a[%d] = %g, ellipse_b[%d] = %g: a checked link needs both "
                      "semi-axes > 0", i + 1, d->set.ellipse_a[i], i + 1, d->set.ellipse_b[i]);
             return -1;
         }
+    }
+    return 0;
+}
+
+int model_check_state(const ModelData *d, char *msg, size_t msg_len) {
+    const Sampler *s = &d->sampler;
+    const SCTMCost *c = &d->cost;
+    int ok = isfinite(s->t0) && isfinite(s->period) && s->period >= 0.0 && s->next >= 0 &&
+             c->samples >= 0 && c->penalised_samples >= 0 && c->penalised_samples <= c->samples &&
+             isfinite(c->penalty) && c->penalty >= 0.0 && isfinite(d->det);
+    for (int i = 0; i < PPR_NZ; i++) ok = ok && isfinite(c->sq_err[i]) && c->sq_err[i] >= 0.0;
+    if (!ok) {
+        snprintf(msg, msg_len, "the sample clock or the cost sums are inconsistent");
+        return -1;
     }
     return 0;
 }

@@ -48,6 +48,10 @@ typedef struct {
     int logging_on;
     unsigned categories;    /* bit i: CATEGORIES[i] enabled */
     Run run;
+    /* FMU states handed out and not yet freed: a pointer is used only if it
+     * is in this list, so a stale or foreign pointer is refused, not read. */
+    void **live;
+    size_t n_live, cap_live;
 } Instance;
 
 #define SNAPSHOT_MAGIC "PPRFMUS"
@@ -60,6 +64,8 @@ typedef struct {
     char guid[40];
     Run run;
 } Snapshot;
+
+static void free_snapshot(Instance *c, Snapshot *s);
 
 /* ------------------------------------------------------------------ */
 /* Logging and state checks                                            */
@@ -246,6 +252,8 @@ void fmi2FreeInstance(fmi2Component comp) {
     Instance *c = (Instance *)comp;
     if (!c) return;
     log_calls(c, "fmi2FreeInstance");
+    while (c->n_live) free_snapshot(c, (Snapshot *)c->live[c->n_live - 1]);   /* states left unfreed */
+    if (c->live) c->cb.freeMemory(c->live);
     c->cb.freeMemory(c);
 }
 
@@ -403,12 +411,67 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
 /* ------------------------------------------------------------------ */
 /* FMU state: a copy of the Run values, serialised byte for byte        */
 
-static Snapshot *as_snapshot(fmi2FMUstate s) {
-    Snapshot *p = (Snapshot *)s;
-    if (!p || memcmp(p->magic, SNAPSHOT_MAGIC, sizeof p->magic) != 0 || p->version != SNAPSHOT_VERSION ||
-        p->size != sizeof(Snapshot) || strcmp(p->guid, MODEL_GUID) != 0)
-        return NULL;
-    return p;
+/* Whether a restored Run is one this FMU could have produced: one state,
+ * finite times, every variable finite and in range, model fields sane. */
+static int check_run(const Run *r, char *msg, size_t msg_len) {
+    const unsigned st = (unsigned)r->state;
+    if (!st || (st & ~(unsigned)ST_ANY) || (st & (st - 1))) {
+        snprintf(msg, msg_len, "state word 0x%x is not one FMI state", st);
+        return -1;
+    }
+    if (!isfinite(r->data.time) || (r->stop_defined && !isfinite(r->stop_time))) {
+        snprintf(msg, msg_len, "time %g / stop time %g are invalid", r->data.time, r->stop_time);
+        return -1;
+    }
+    for (int i = 0; i < N_VARIABLES; i++) {
+        const VarInfo *v = &VARIABLES[i];
+        const char *p = (const char *)&r->data + v->offset;
+        const double x = v->type == VT_REAL ? *(const double *)p : (double)*(const int *)p;
+        const int in_range = v->causality == CA_OUTPUT || (!(x < v->min) && !(x > v->max));
+        if (!isfinite(x) || !in_range || (v->type == VT_BOOLEAN && x != 0.0 && x != 1.0)) {
+            snprintf(msg, msg_len, "'%s' = %g is invalid", v->name, x);
+            return -1;
+        }
+    }
+    return model_check_state(&r->data, msg, msg_len);
+}
+
+static int header_ok(const Snapshot *p) {
+    return !(memcmp(p->magic, SNAPSHOT_MAGIC, sizeof p->magic) != 0 || p->version != SNAPSHOT_VERSION ||
+             p->size != sizeof(Snapshot) || strncmp(p->guid, MODEL_GUID, sizeof p->guid) != 0);
+}
+
+/* The snapshot behind an FMU state pointer, if this instance handed it out. */
+static Snapshot *as_snapshot(const Instance *c, fmi2FMUstate s) {
+    if (!s) return NULL;
+    for (size_t i = 0; i < c->n_live; i++)
+        if (c->live[i] == s) return header_ok((const Snapshot *)s) ? (Snapshot *)s : NULL;
+    return NULL;
+}
+
+static Snapshot *new_snapshot(Instance *c) {
+    if (c->n_live == c->cap_live) {
+        const size_t cap = c->cap_live ? 2 * c->cap_live : 8;
+        void **grown = (void **)c->cb.allocateMemory(cap, sizeof(void *));
+        if (!grown) return NULL;
+        if (c->n_live) memcpy(grown, c->live, c->n_live * sizeof(void *));
+        if (c->live) c->cb.freeMemory(c->live);
+        c->live = grown;
+        c->cap_live = cap;
+    }
+    Snapshot *s = (Snapshot *)c->cb.allocateMemory(1, sizeof(Snapshot));
+    if (s) c->live[c->n_live++] = s;
+    return s;
+}
+
+static void free_snapshot(Instance *c, Snapshot *s) {
+    for (size_t i = 0; i < c->n_live; i++)
+        if (c->live[i] == s) {
+            c->live[i] = c->live[--c->n_live];
+            break;
+        }
+    memset(s, 0, sizeof *s);
+    c->cb.freeMemory(s);
 }
 
 static void fill_snapshot(Snapshot *s, const Run *run) {
@@ -425,9 +488,9 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     REQUIRE(FMUstate, "fmi2GetFMUstate: FMUstate must not be NULL");
     Snapshot *s = (Snapshot *)*FMUstate;
     if (s) {
-        REQUIRE(as_snapshot(s), "fmi2GetFMUstate: *FMUstate is neither NULL nor a state of " MODEL_NAME);
+        REQUIRE(as_snapshot(c, s), "fmi2GetFMUstate: *FMUstate is neither NULL nor a live state of this instance");
     } else {
-        s = (Snapshot *)c->cb.allocateMemory(1, sizeof(Snapshot));
+        s = new_snapshot(c);
         REQUIRE(s, "fmi2GetFMUstate: out of memory");
     }
     fill_snapshot(s, &c->run);
@@ -437,8 +500,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     BEGIN("fmi2SetFMUstate", ST_ANY);
-    const Snapshot *s = as_snapshot(FMUstate);
-    REQUIRE(s, "fmi2SetFMUstate: not a state of " MODEL_NAME " (NULL, freed, or from another FMU)");
+    const Snapshot *s = as_snapshot(c, FMUstate);
+    REQUIRE(s, "fmi2SetFMUstate: not a state of this instance (NULL, freed, or from another instance)");
     c->run = s->run;
     return fmi2OK;
 }
@@ -447,10 +510,9 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     BEGIN("fmi2FreeFMUstate", ST_ANY);
     REQUIRE(FMUstate, "fmi2FreeFMUstate: FMUstate must not be NULL");
     if (!*FMUstate) return fmi2OK;
-    Snapshot *s = as_snapshot(*FMUstate);
-    REQUIRE(s, "fmi2FreeFMUstate: not a state of " MODEL_NAME);
-    memset(s->magic, 0, sizeof s->magic);   /* a second free is caught, not a crash */
-    c->cb.freeMemory(s);
+    Snapshot *s = as_snapshot(c, *FMUstate);
+    REQUIRE(s, "fmi2FreeFMUstate: not a state of this instance (already freed?)");
+    free_snapshot(c, s);
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -458,15 +520,15 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     BEGIN("fmi2SerializedFMUstateSize", ST_ANY);
     REQUIRE(size, "fmi2SerializedFMUstateSize: size must not be NULL");
-    REQUIRE(as_snapshot(FMUstate), "fmi2SerializedFMUstateSize: not a state of " MODEL_NAME);
+    REQUIRE(as_snapshot(c, FMUstate), "fmi2SerializedFMUstateSize: not a state of this instance");
     *size = sizeof(Snapshot);
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     BEGIN("fmi2SerializeFMUstate", ST_ANY);
-    const Snapshot *s = as_snapshot(FMUstate);
-    REQUIRE(s, "fmi2SerializeFMUstate: not a state of " MODEL_NAME);
+    const Snapshot *s = as_snapshot(c, FMUstate);
+    REQUIRE(s, "fmi2SerializeFMUstate: not a state of this instance");
     REQUIRE(serializedState, "fmi2SerializeFMUstate: serializedState must not be NULL");
     REQUIRE(size >= sizeof(Snapshot), "fmi2SerializeFMUstate: buffer of %zu bytes is too small (need %zu, "
             "see fmi2SerializedFMUstateSize)", size, sizeof(Snapshot));
@@ -482,22 +544,16 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
             MODEL_NAME " (expected %zu)", size, sizeof(Snapshot));
     Snapshot tmp;
     memcpy(&tmp, serializedState, sizeof tmp);
-    REQUIRE(as_snapshot(&tmp), "fmi2DeSerializeFMUstate: the bytes are not a state of this " MODEL_NAME
+    REQUIRE(header_ok(&tmp), "fmi2DeSerializeFMUstate: the bytes are not a state of this " MODEL_NAME
             " build (wrong magic, version or GUID)");
-    REQUIRE(tmp.run.state & ST_ANY, "fmi2DeSerializeFMUstate: the serialised state is corrupt");
-    for (int i = 0; i < N_VARIABLES; i++) {
-        const VarInfo *v = &VARIABLES[i];
-        if (v->causality == CA_OUTPUT) continue;
-        const char *p = (const char *)&tmp.run.data + v->offset;
-        const double x = v->type == VT_REAL ? *(const double *)p : (double)*(const int *)p;
-        REQUIRE(isfinite(x) && !(x < v->min) && !(x > v->max),
-                "fmi2DeSerializeFMUstate: the serialised state is corrupt: '%s' = %g is invalid", v->name, x);
-    }
+    char why[256];
+    REQUIRE(check_run(&tmp.run, why, sizeof why) == 0,
+            "fmi2DeSerializeFMUstate: the serialised state is corrupt: %s", why);
     Snapshot *s = (Snapshot *)*FMUstate;
     if (s) {
-        REQUIRE(as_snapshot(s), "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a state of " MODEL_NAME);
+        REQUIRE(as_snapshot(c, s), "fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a live state of this instance");
     } else {
-        s = (Snapshot *)c->cb.allocateMemory(1, sizeof(Snapshot));
+        s = new_snapshot(c);
         REQUIRE(s, "fmi2DeSerializeFMUstate: out of memory");
     }
     memcpy(s, &tmp, sizeof tmp);

@@ -10,6 +10,10 @@
  * the reason to msg. */
 int model_validate(const ModelData *d, char *msg, size_t msg_len);
 
+/* Checks the non-variable fields of a restored (deserialised) state; 0 if
+ * consistent, else writes the reason to msg. */
+int model_check_state(const ModelData *d, char *msg, size_t msg_len);
+
 /* Sets the state from the start parameters and computes the outputs
  * (entering and leaving initialisation mode). */
 void model_initialize(ModelData *d);

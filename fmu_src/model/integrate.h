@@ -36,11 +36,24 @@ static inline int rk4_integrate(DerivFn f, void *ctx, double z[PPR_NZ], double *
     }
     const int sampling = sampler && sampler->period > 0.0;
     double now = *t;
-    /* A sample instant at (or, after a state restore, before) the start. */
-    while (sampling && sampler->t0 + (double)sampler->next * sampler->period <= now + PPR_TIME_EPS) {
-        if (fabs(sampler->t0 + (double)sampler->next * sampler->period - now) <= PPR_TIME_EPS && on_sample)
-            on_sample(ctx, sampler->next, z);
-        sampler->next++;
+    /* Bounded work: refuse a step that needs more than PPR_MAX_STEPS internal
+     * steps or cannot advance the time at all, instead of hanging. */
+    const double span = t_end - now;
+    const double steps = span / h_max + (sampling ? span / sampler->period : 0.0);
+    if (steps > PPR_MAX_STEPS || (span > PPR_TIME_EPS && now + h_max == now)) {
+        snprintf(msg, msg_len, "the step from t = %.17g to %.17g needs about %.3g internal steps of at "
+                 "most %g s (limit %g, and the step must advance the time): take shorter communication "
+                 "steps", now, t_end, steps, h_max, (double)PPR_MAX_STEPS);
+        return -1;
+    }
+    if (sampling) {
+        /* After a state restore the next sample may lie in the past: skip to now. */
+        const double k_now = ceil((now - sampler->t0 - PPR_TIME_EPS) / sampler->period);
+        if (k_now > (double)sampler->next) sampler->next = (long)k_now;
+        if (fabs(sampler->t0 + (double)sampler->next * sampler->period - now) <= PPR_TIME_EPS) {
+            if (on_sample) on_sample(ctx, sampler->next, z);
+            sampler->next++;
+        }
     }
     while (t_end - now > PPR_TIME_EPS) {
         double stop = t_end;

@@ -52,6 +52,9 @@ typedef struct {
 /* Times closer than this are the same instant [s]. */
 #define PPR_TIME_EPS 1e-9
 
+/* Most internal steps (plus sample instants) one call may take. */
+#define PPR_MAX_STEPS 1e7
+
 /* Integrate z from *t to t_end with RK4 steps of at most h_max, cut so that
  * every sample instant and t_end are hit exactly.  Returns 0, or -1 when the
  * state became non-finite (then *t is the last good time and msg says why). */

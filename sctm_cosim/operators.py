@@ -1,0 +1,192 @@
+"""Run-structured variation operators for switching sequences (DEAP-compatible).
+
+A candidate is a list of law numbers (1, 2, 3), one per gene.  Good switching sequences
+are made of a few long *runs* (maximal blocks of one law); a gene-wise operator such as
+``mutUniformInt`` mostly adds one-gene chatter.  The operators here act on runs instead:
+they move a switch, change the law of a run, insert or delete a short run, and cross two
+parents over only at switch positions.
+
+Every operator takes an explicit ``rng: random.Random`` (never the global ``random``), so
+a run is reproducible from its seed.  Mutations and crossovers modify their arguments in
+place and return them in a tuple, like DEAP's ``tools.mut*`` / ``tools.cx*`` (register
+them with ``toolbox.register("mutate", mut_runs, rng=rng)``); ``del ind.fitness.values``
+is left to the caller, as in DEAP.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import MutableSequence, Sequence
+
+LAWS = (1, 2, 3)
+
+Individual = MutableSequence[int]
+
+
+# --------------------------------------------------------------------------- run helpers
+
+
+def switch_positions(ind: Sequence[int]) -> list[int]:
+    """Gene indices p (1..n-1) where a new run starts: ind[p] != ind[p - 1]."""
+    return [p for p in range(1, len(ind)) if ind[p] != ind[p - 1]]
+
+
+def runs(ind: Sequence[int]) -> list[tuple[int, int, int]]:
+    """The runs of ``ind`` as (law, start, stop) with ``ind[start:stop]`` all equal to law."""
+    bounds = [0, *switch_positions(ind), len(ind)]
+    return [(ind[a], a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def from_runs(spec: Sequence[tuple[int, int]]) -> list[int]:
+    """A gene list from (law, length) pairs."""
+    genes: list[int] = []
+    for law, length in spec:
+        genes.extend([law] * length)
+    return genes
+
+
+def _other_law(law: int, rng: random.Random, laws: Sequence[int] = LAWS) -> int:
+    """A law of ``laws`` different from ``law`` (uniformly)."""
+    return rng.choice([k for k in laws if k != law])
+
+
+def _log_uniform_int(rng: random.Random, max_value: int) -> int:
+    """An integer in 1..max_value, log-uniformly distributed (small steps are common)."""
+    return min(max_value, max(1, int(math.exp(rng.uniform(0.0, math.log(max_value + 1))))))
+
+
+# --------------------------------------------------------------------------- initialisation
+
+
+def init_segments(n: int, rng: random.Random, min_runs: int = 2, max_runs: int = 6,
+                  laws: Sequence[int] = LAWS) -> list[int]:
+    """A random sequence of ``n`` genes made of min_runs..max_runs runs.
+
+    The number of runs is uniform, the switch positions are distinct uniform gene indices
+    and consecutive runs have different laws (so the run count is exact).
+    """
+    k = rng.randint(min_runs, max_runs)
+    cuts = sorted(rng.sample(range(1, n), k - 1))
+    bounds = [0, *cuts, n]
+    genes: list[int] = []
+    law = rng.choice(list(laws))
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        genes.extend([law] * (b - a))
+        law = _other_law(law, rng, laws)
+    return genes
+
+
+# --------------------------------------------------------------------------- mutations
+
+
+def mut_shift_boundary(ind: Individual, rng: random.Random, max_shift: int = 30,
+                       late_bias: float = 0.0) -> tuple[Individual]:
+    """Move one switch by 1..max_shift genes (log-uniform, either way), keeping both runs.
+
+    Exactly one switch moves and the runs are unchanged in number and order: the new
+    position stays strictly inside the two runs that meet there, and only switches that
+    have room are chosen.  ``late_bias`` > 0 prefers later switches
+    (weight (1 + late_bias * p / n)).  A sequence with no movable switch is left as it is.
+    """
+    sw = switch_positions(ind)
+    n = len(ind)
+    bounds = [0, *sw, n]
+    # switch i may go anywhere in lo..hi = bounds[i]+1 .. bounds[i+2]-1 (both runs kept);
+    # only switches with lo < hi can move (not both neighbouring runs one gene long)
+    movable = [i for i in range(len(sw)) if bounds[i + 2] - bounds[i] > 2]
+    if not movable:
+        return (ind,)
+    if late_bias > 0:
+        i = rng.choices(movable, weights=[1 + late_bias * sw[j] / n for j in movable])[0]
+    else:
+        i = rng.choice(movable)
+    p, lo, hi = sw[i], bounds[i] + 1, bounds[i + 2] - 1
+    step = _log_uniform_int(rng, max_shift)
+    sign = 1 if rng.random() < 0.5 else -1
+    new = min(hi, max(lo, p + sign * step))
+    if new == p:  # no room that way: go the other way (both runs of one gene: no move)
+        new = min(hi, max(lo, p - sign * step))
+    if new > p:
+        ind[p:new] = [ind[p - 1]] * (new - p)
+    elif new < p:
+        ind[new:p] = [ind[p]] * (p - new)
+    return (ind,)
+
+
+def mut_flip_run(ind: Individual, rng: random.Random, laws: Sequence[int] = LAWS) -> tuple[Individual]:
+    """Give one run (chosen uniformly) another law; it may merge with a neighbour."""
+    law, a, b = rng.choice(runs(ind))
+    ind[a:b] = [_other_law(law, rng, laws)] * (b - a)
+    return (ind,)
+
+
+def mut_insert_run(ind: Individual, rng: random.Random, max_len: int = 40,
+                   laws: Sequence[int] = LAWS) -> tuple[Individual]:
+    """Overwrite a block of 1..max_len genes (log-uniform) with one law other than the
+    law at its start: a short pulse of another controller, or a new switch near an end."""
+    n = len(ind)
+    length = _log_uniform_int(rng, min(max_len, n))
+    a = rng.randrange(0, n - length + 1)
+    ind[a:a + length] = [_other_law(ind[a], rng, laws)] * length
+    return (ind,)
+
+
+def mut_delete_run(ind: Individual, rng: random.Random) -> tuple[Individual]:
+    """Remove one run by extending its left or right neighbour over it (two switches become
+    one, or the first/last switch disappears)."""
+    rs = runs(ind)
+    if len(rs) < 2:
+        return (ind,)
+    j = rng.randrange(len(rs))
+    law, a, b = rs[j]
+    if j == 0:
+        fill = rs[1][0]
+    elif j == len(rs) - 1:
+        fill = rs[j - 1][0]
+    else:
+        fill = rs[j - 1][0] if rng.random() < 0.5 else rs[j + 1][0]
+    ind[a:b] = [fill] * (b - a)
+    return (ind,)
+
+
+DEFAULT_MUTATION_WEIGHTS = {"shift": 0.5, "flip": 0.1, "insert": 0.25, "delete": 0.15}
+
+
+def mut_runs(ind: Individual, rng: random.Random, weights: dict[str, float] | None = None,
+             max_shift: int = 30, max_insert: int = 40) -> tuple[Individual]:
+    """One run-level mutation chosen by ``weights`` (default DEFAULT_MUTATION_WEIGHTS:
+    shift 0.5, flip 0.1, insert 0.25, delete 0.15)."""
+    w = weights or DEFAULT_MUTATION_WEIGHTS
+    kind = rng.choices(list(w), weights=list(w.values()))[0]
+    if kind == "shift":
+        return mut_shift_boundary(ind, rng, max_shift)
+    if kind == "flip":
+        return mut_flip_run(ind, rng)
+    if kind == "insert":
+        return mut_insert_run(ind, rng, max_insert)
+    if kind == "delete":
+        return mut_delete_run(ind, rng)
+    raise ValueError(f"unknown mutation {kind!r}")
+
+
+# --------------------------------------------------------------------------- crossover
+
+
+def cx_switch_points(ind1: Individual, ind2: Individual, rng: random.Random,
+                     points: int = 2) -> tuple[Individual, Individual]:
+    """One- or two-point crossover whose cut points are switch positions of either parent.
+
+    Cutting where a parent already switches creates at most one new switch per cut, so the
+    children keep the parents' runs.  With fewer candidate cuts than ``points`` (or none)
+    the parents are returned unchanged.
+    """
+    if len(ind1) != len(ind2):
+        raise ValueError("parents of different lengths")
+    cands = sorted(set(switch_positions(ind1)) | set(switch_positions(ind2)))
+    if len(cands) < points:
+        return ind1, ind2
+    cuts = sorted(rng.sample(cands, points))
+    a, b = (cuts[0], len(ind1)) if points == 1 else (cuts[0], cuts[1])
+    ind1[a:b], ind2[a:b] = ind2[a:b], ind1[a:b]
+    return ind1, ind2

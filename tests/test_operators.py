@@ -1,0 +1,143 @@
+"""Run-structured operators and the compass-search refinement (no FMU needed)."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+from sctm_cosim import operators as ops
+from sctm_cosim.refine import refine
+
+N = 200
+
+
+def _seq(seed: int, structured: bool = True) -> list[int]:
+    rng = random.Random(seed)
+    if structured:
+        return ops.init_segments(N, rng, 2, 8)
+    return [rng.randint(1, 3) for _ in range(N)]
+
+
+MUTATIONS = {
+    "shift": lambda ind, rng: ops.mut_shift_boundary(ind, rng),
+    "flip": lambda ind, rng: ops.mut_flip_run(ind, rng),
+    "insert": lambda ind, rng: ops.mut_insert_run(ind, rng),
+    "delete": lambda ind, rng: ops.mut_delete_run(ind, rng),
+    "runs": lambda ind, rng: ops.mut_runs(ind, rng),
+}
+
+
+def test_runs_round_trip():
+    g = [1, 1, 2, 3, 3, 3, 1]
+    assert ops.switch_positions(g) == [2, 3, 6]
+    assert ops.runs(g) == [(1, 0, 2), (2, 2, 3), (3, 3, 6), (1, 6, 7)]
+    assert ops.from_runs([(law, b - a) for law, a, b in ops.runs(g)]) == g
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_init_segments(seed):
+    rng = random.Random(seed)
+    g = ops.init_segments(N, rng, 2, 6)
+    assert len(g) == N and set(g) <= set(ops.LAWS)
+    assert 2 <= len(ops.runs(g)) <= 6
+
+
+@pytest.mark.parametrize("name", MUTATIONS)
+@pytest.mark.parametrize("seed", range(30))
+@pytest.mark.parametrize("structured", [True, False])
+def test_mutations_keep_length_and_alphabet(name, seed, structured):
+    ind = _seq(seed, structured)
+    out = MUTATIONS[name](ind, random.Random(seed))
+    assert isinstance(out, tuple) and out[0] is ind  # in place, DEAP style
+    assert len(ind) == N and set(ind) <= set(ops.LAWS)
+
+
+@pytest.mark.parametrize("name", MUTATIONS)
+def test_mutations_deterministic(name):
+    a, b = _seq(3), _seq(3)
+    MUTATIONS[name](a, random.Random(42))
+    MUTATIONS[name](b, random.Random(42))
+    assert a == b
+
+
+@pytest.mark.parametrize("seed", range(50))
+@pytest.mark.parametrize("structured", [True, False])
+def test_shift_moves_exactly_one_switch(seed, structured):
+    ind = _seq(seed, structured)
+    before = ops.switch_positions(ind)
+    laws_before = [r[0] for r in ops.runs(ind)]
+    ops.mut_shift_boundary(ind, random.Random(seed), max_shift=10)
+    after = ops.switch_positions(ind)
+    assert [r[0] for r in ops.runs(ind)] == laws_before   # same runs, same order
+    assert len(after) == len(before)
+    moved = [(p, q) for p, q in zip(before, after) if p != q]
+    assert len(moved) == 1 and 1 <= abs(moved[0][0] - moved[0][1]) <= 10
+
+
+def test_shift_with_no_room_is_identity():
+    ind = [1, 2, 1, 2, 3, 1]
+    ops.mut_shift_boundary(ind, random.Random(0))
+    assert ind == [1, 2, 1, 2, 3, 1]
+
+
+def test_shift_without_switch_is_identity():
+    ind = [2] * N
+    ops.mut_shift_boundary(ind, random.Random(0))
+    assert ind == [2] * N
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_crossover_cuts_at_switches(seed):
+    a, b = _seq(seed), _seq(seed + 100)
+    a0, b0 = list(a), list(b)
+    cands = set(ops.switch_positions(a0)) | set(ops.switch_positions(b0))
+    c1, c2 = ops.cx_switch_points(a, b, random.Random(seed))
+    assert len(c1) == len(c2) == N and set(c1) | set(c2) <= set(ops.LAWS)
+    # every gene comes from the same position of one parent, and the children are complementary
+    assert all({x, y} == {p, q} for x, y, p, q in zip(c1, c2, a0, b0))
+    # new switches of a child only at the cut points, which are switches of a parent
+    new = set(ops.switch_positions(c1)) - set(ops.switch_positions(a0)) - set(ops.switch_positions(b0))
+    assert new <= cands
+    d1, d2 = ops.cx_switch_points(list(a0), list(b0), random.Random(seed))
+    assert (d1, d2) == (c1, c2)
+
+
+def _quadratic_evaluator(target: list[int], calls: list[int]):
+    """A cheap fitness: distance of the switch positions to a target's (plus run-count mismatch)."""
+    t = np.asarray(target)
+
+    def evaluate_many(cands):
+        calls.append(len(cands))
+        return [float(np.sum(np.asarray(c) != t)) for c in cands]
+
+    return evaluate_many
+
+
+@pytest.mark.parametrize("budget", [1, 7, 50, 300])
+def test_refine_never_worse_and_respects_budget(budget):
+    start = ops.from_runs([(1, 50), (3, 70), (1, 80)])
+    target = ops.from_runs([(1, 61), (3, 66), (1, 73)])
+    calls: list[int] = []
+    g, f, used = refine(start, _quadratic_evaluator(target, calls), budget, random.Random(1))
+    f0 = float(np.sum(np.asarray(start) != np.asarray(target)))
+    assert used == sum(calls) <= budget
+    assert f <= f0 and len(g) == len(start) and set(g) <= set(ops.LAWS)
+    assert f == float(np.sum(np.asarray(g) != np.asarray(target)))
+    if budget >= 300:
+        assert f == 0.0  # the compass search finds the shifted switches
+
+
+def test_refine_with_known_fitness_and_zero_budget():
+    start = _seq(5)
+    calls: list[int] = []
+    g, f, used = refine(start, _quadratic_evaluator(start, calls), 0, random.Random(0), fitness=3.0)
+    assert (g, f, used) == (start, 3.0, 0) and calls == []
+
+
+def test_refine_deterministic():
+    start, target = _seq(1), _seq(2)
+    r1 = refine(start, _quadratic_evaluator(target, []), 200, random.Random(9))
+    r2 = refine(start, _quadratic_evaluator(target, []), 200, random.Random(9))
+    assert r1 == r2
