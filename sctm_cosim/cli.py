@@ -114,6 +114,7 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from .ga import GAInterrupted, run_ga
+    from .parallel import WorkerCrashed
 
     scenario = load_scenario(args.scenario)
     if args.resume:
@@ -151,12 +152,13 @@ def cmd_run(args: argparse.Namespace) -> int:
                         dask_scheduler=args.dask_scheduler, dask_local_workers=args.dask_local,
                         checkpoint=checkpoint, resume=args.resume, progress=progress,
                         **({"profile": args.profile} if args.profile else {}))
-    except (KeyboardInterrupt, GAInterrupted):
+    except (KeyboardInterrupt, GAInterrupted, WorkerCrashed) as exc:
         if bar is not None:
             bar.close()
-        print(f"\ninterrupted; the last complete generation is saved in {checkpoint}.\n"
+        what = "interrupted" if not isinstance(exc, WorkerCrashed) else f"stopped: {exc}"
+        print(f"\n{what}; the last complete generation is saved in {checkpoint} (no results were written).\n"
               f"resume with: sctm-cosim run {args.scenario} --out {run_dir} --resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_INTERRUPTED if not isinstance(exc, WorkerCrashed) else EXIT_FAILED
     finally:
         if bar is not None:
             bar.close()
@@ -268,12 +270,18 @@ COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "plot": cmd_plot, "export-
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 1 failed, 2 bad input, 130 interrupted)."""
+    from .checkpoint import CheckpointError
+    from .parallel import WorkerCrashed
+
     args = _parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
-    except (CLIError, ScenarioError, FileNotFoundError, FileExistsError, ValueError) as exc:
+    except (CLIError, ScenarioError, CheckpointError, FileNotFoundError, FileExistsError, ValueError) as exc:
         print(f"sctm-cosim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except WorkerCrashed as exc:
+        print(f"sctm-cosim {args.command}: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print(f"sctm-cosim {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -1,0 +1,172 @@
+"""The sctm-cosim command line end to end, in subprocesses, on a reduced scenario."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sctm_cosim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN_FILES = ["scenario.toml", "summary.json", "best_sequence.csv", "trajectory.csv", "logbook.csv",
+             "states.png", "velocities.png", "xy.png", "fitness.png", "laws.png"]
+
+
+def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    return subprocess.run([sys.executable, "-m", "sctm_cosim.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """case1 cut to 3.2 s, 100 genes, population 12: a run takes a second."""
+    s = load_scenario(ROOT / "scenarios" / "case1.toml")
+    s = s.with_overrides(
+        name="small",
+        timing=dataclasses.replace(s.timing, t_end=3.2),
+        gene_count=100,
+        weights=dataclasses.replace(s.weights, switch_sample=160),
+        ga=dataclasses.replace(s.ga, population=12, elite=4, generations=3, checkpoint_every=1),
+    )
+    path = tmp_path_factory.mktemp("scen") / "small.toml"
+    path.write_text(s.to_toml())
+    return path
+
+
+def test_run_writes_every_result_file(small: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = cli("run", str(small), "--workers", "1", "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    for name in RUN_FILES:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "small"
+    assert summary["seed"] == 1
+    assert summary["evaluations"] == 12 + 3 * (12 - 4)    # gen 0, then 3 generations; elites not re-evaluated
+    assert summary["fitness"]["total"] > 0
+    logbook = (out / "logbook.csv").read_text().splitlines()
+    assert logbook[0].startswith("gen,") and len(logbook) == 1 + 4   # header, gen 0..3
+    assert "results in" in r.stdout
+
+
+def test_default_run_folder_is_new_each_time(small: Path, tmp_path: Path) -> None:
+    a = cli("run", str(small), "--workers", "1", "--generations", "1", "--no-plots", cwd=tmp_path)
+    b = cli("run", str(small), "--workers", "1", "--generations", "1", "--no-plots", cwd=tmp_path)
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    runs = sorted((tmp_path / "runs").iterdir())
+    assert len(runs) == 2 and all((d / "summary.json").is_file() for d in runs)
+
+
+def test_existing_folder_is_refused_without_force(small: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert cli("run", str(small), "--workers", "1", "--out", str(out), "--no-plots", cwd=tmp_path).returncode == 0
+    before = (out / "summary.json").read_bytes()
+    r = cli("run", str(small), "--workers", "1", "--out", str(out), "--seed", "5", cwd=tmp_path)
+    assert r.returncode == 2
+    assert "--force" in r.stderr
+    assert (out / "summary.json").read_bytes() == before
+    r = cli("run", str(small), "--workers", "1", "--out", str(out), "--seed", "5", "--force", "--no-plots",
+            cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "summary.json").read_text())["seed"] == 5
+
+
+def test_resume_continues_to_the_uninterrupted_result(small: Path, tmp_path: Path) -> None:
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert cli("run", str(small), "--workers", "1", "--out", str(whole), "--no-plots", cwd=tmp_path).returncode == 0
+    r = cli("run", str(small), "--workers", "1", "--out", str(part), "--generations", "1", "--no-plots",
+            cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = cli("run", str(small), "--workers", "1", "--out", str(part), "--resume", "--no-plots", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    a = json.loads((whole / "summary.json").read_text())
+    b = json.loads((part / "summary.json").read_text())
+    assert a["fitness"] == b["fitness"]
+    assert (whole / "best_sequence.csv").read_text() == (part / "best_sequence.csv").read_text()
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "missing"])
+def test_resume_refuses_a_bad_checkpoint(small: Path, tmp_path: Path, damage: str) -> None:
+    out = tmp_path / "run"
+    assert cli("run", str(small), "--workers", "1", "--out", str(out), "--generations", "1", "--no-plots",
+               cwd=tmp_path).returncode == 0
+    ck = out / "checkpoint.pkl"
+    if damage == "truncate":
+        ck.write_bytes(ck.read_bytes()[:50])
+    elif damage == "garbage":
+        ck.write_bytes(b"not a checkpoint at all" * 10)
+    else:
+        ck.unlink()
+    r = cli("run", str(small), "--workers", "1", "--out", str(out), "--resume", cwd=tmp_path)
+    assert r.returncode == 2
+    assert "checkpoint" in r.stderr.lower() and "Traceback" not in r.stderr
+
+
+def test_simulate_single_law_and_all_laws(tmp_path: Path) -> None:
+    psc = ROOT / "scenarios" / "psc.toml"
+    r = cli("simulate", str(psc), "--law", "1", "--out", str(tmp_path / "one"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "one" / "summary.json").read_text())
+    assert summary["switches"] == 0
+    # law 1 servoes x and y: both at the goal, theta is not controlled
+    assert summary["final_position_error"]["x"] < 1e-3 and summary["final_position_error"]["y"] < 1e-3
+    assert summary["final_position_error"]["theta"] > 0.1
+    r = cli("simulate", str(psc), "--law", "all", "--out", str(tmp_path / "all"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "all" / "single_laws.png").stat().st_size > 0
+    assert len((tmp_path / "all" / "single_laws.csv").read_text().splitlines()) == 4
+
+
+def test_simulate_a_sequence_file_and_bad_input(small: Path, tmp_path: Path) -> None:
+    seq = tmp_path / "seq.txt"
+    seq.write_text("\n".join(["1"] * 50 + ["3"] * 50))
+    r = cli("simulate", str(small), "--sequence", str(seq), "--out", str(tmp_path / "s"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "s" / "summary.json").read_text())["switches"] == 1
+    for bad, words in [("7", "law"), ("x", "law")]:
+        r = cli("simulate", str(small), "--law", bad, "--out", str(tmp_path / f"b{bad}"), cwd=tmp_path)
+        assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr
+    seq.write_text("1\n2\n")
+    r = cli("simulate", str(small), "--sequence", str(seq), "--out", str(tmp_path / "c"), cwd=tmp_path)
+    assert r.returncode == 2 and "2 genes" in r.stderr
+
+
+def test_plot_redraws_figures(small: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert cli("run", str(small), "--workers", "1", "--out", str(out), "--no-plots", cwd=tmp_path).returncode == 0
+    assert not (out / "xy.png").exists()
+    r = cli("plot", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    for name in ["states.png", "velocities.png", "xy.png", "fitness.png", "laws.png"]:
+        assert (out / name).stat().st_size > 0
+    r = cli("plot", str(tmp_path / "nothing-here"), cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_export_fmu(tmp_path: Path) -> None:
+    r = cli("export-fmu", str(tmp_path / "fmus"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    from fmpy.validation import validate_fmu
+
+    for name in ["PPRPlant.fmu", "PPRSCTM.fmu"]:
+        assert validate_fmu(str(tmp_path / "fmus" / name)) == []
+    r = cli("export-fmu", str(tmp_path / "fmus"), cwd=tmp_path)
+    assert r.returncode == 2 and "--force" in r.stderr
+    assert cli("export-fmu", str(tmp_path / "fmus"), "--force", cwd=tmp_path).returncode == 0
+
+
+@pytest.mark.parametrize("bad", sorted((ROOT / "tests" / "data" / "bad_scenarios").glob("*.toml"))[:12],
+                         ids=lambda p: p.stem)
+def test_bad_scenario_gives_a_clear_error(bad: Path, tmp_path: Path) -> None:
+    r = cli("run", str(bad), "--workers", "1", "--out", str(tmp_path / "x"), cwd=tmp_path)
+    assert r.returncode == 2
+    assert bad.name in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x").exists()
