@@ -1,0 +1,175 @@
+"""Regenerate docs/REPRODUCTION.md from real runs: Fig. 3, and Case 1 and
+Case 2 over five seeds with the paper's GA settings and with our default
+profile, each result checked by the exact clearance test.
+
+    python scripts/reproduce.py                 # all runs (~15 min on 2 cores)
+    python scripts/reproduce.py --seeds 1 2     # fewer seeds
+    python scripts/reproduce.py --reuse         # rebuild the report from runs/reproduction/
+
+Every run is a normal run folder under runs/reproduction/ (summary.json,
+trajectory, figures), so any number in the report can be traced to one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+from sctm_cosim.evaluation import Evaluator  # noqa: E402
+from sctm_cosim.ga import PROFILES, run_ga  # noqa: E402
+from sctm_cosim.geometry import clearance  # noqa: E402
+from sctm_cosim.plotting import plot_fitness, plot_single_laws, plot_states, plot_xy  # noqa: E402
+from sctm_cosim.results import read_run, write_run  # noqa: E402
+from sctm_cosim.scenario import load_scenario  # noqa: E402
+
+DOCS = ROOT / "docs"
+FIGS = DOCS / "figures"
+RUNS = ROOT / "runs" / "reproduction"
+CASES = ("case1", "case2")
+TOL = 1e-3
+
+
+def run_one(case: str, profile: str, seed: int, workers: int) -> Path:
+    scenario = load_scenario(ROOT / "scenarios" / f"{case}.toml")
+    out = RUNS / f"{case}-{profile}-seed{seed}"
+    out.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    r = run_ga(scenario, seed=seed, workers=workers, profile=profile)
+    wall = time.perf_counter() - t
+    with Evaluator(scenario) as ev:
+        evaluation = ev.evaluate(r.best_genes)
+        traj = ev.simulate(r.best_genes)
+    clr = clearance(traj.time, traj.states, scenario)
+    write_run(out, scenario, r.best_genes, evaluation, traj, [dict(x) for x in r.logbook],
+              {"seed": seed, "profile": profile, "generations": r.generations, "evaluations": r.evaluations,
+               "failed_evaluations": r.failed, "wall_time_s": wall,
+               "evaluations_per_second": r.evaluations / wall, "workers": workers}, clr)
+    return out
+
+
+def row(run_dir: Path) -> dict:
+    s = json.loads((run_dir / "summary.json").read_text())
+    pos = max(s["final_position_error"].values())
+    vel = max(s["final_velocity"].values())
+    return {
+        "dir": run_dir, "seed": s["seed"], "fitness": s["fitness"]["total"], "tracking": s["fitness"]["tracking"],
+        "penalty": s["fitness"]["penalty"], "pos": pos, "vel": vel, "switches": s["switches"],
+        "clearance": s["min_clearance"], "free": s["collision_free"], "wall": s["wall_time_s"],
+        "eps": s["evaluations_per_second"], "evaluations": s["evaluations"],
+        "meets": bool(s["collision_free"]) and pos <= TOL and vel <= TOL,
+    }
+
+
+def fig3() -> tuple[Path, list[str]]:
+    s = load_scenario(ROOT / "scenarios" / "psc.toml")
+    with Evaluator(s) as ev:
+        trajs = {k: ev.simulate(np.full(s.gene_count, k)) for k in (1, 2, 3)}
+    path = plot_single_laws(trajs, s, FIGS / "fig3_single_laws.png")
+    lines = ["| law | controls | x(32 s) | y(32 s) | theta(32 s) |", "|---|---|---|---|---|"]
+    names = {1: "x, y", 2: "y, theta", 3: "x, theta"}
+    for k, tr in trajs.items():
+        x, y, th = tr.states[-1, :3]
+        lines.append(f"| {k} | {names[k]} | {x:.3g} | {y:.3g} | {th:.3g} |")
+    return path, lines
+
+
+def fmt(x: float) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def table(rows: list[dict]) -> list[str]:
+    out = ["| seed | fitness | tracking | penalty | max abs(q - q_d) | max abs(q') | switches | min clearance [m] "
+           "| collision-free | targets met | wall [s] | evals/s |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['seed']} | {fmt(r['fitness'])} | {fmt(r['tracking'])} | {fmt(r['penalty'])} | "
+                   f"{r['pos']:.2e} | {r['vel']:.2e} | {r['switches']} | {fmt(r['clearance'])} | "
+                   f"{'yes' if r['free'] else 'NO'} | {'yes' if r['meets'] else 'no'} | {r['wall']:.1f} | "
+                   f"{r['eps']:.0f} |")
+    med = {k: statistics.median(r[k] for r in rows) for k in ("fitness", "pos", "vel", "wall", "eps", "clearance")}
+    worst = {"fitness": max(r["fitness"] for r in rows), "pos": max(r["pos"] for r in rows),
+             "vel": max(r["vel"] for r in rows), "wall": max(r["wall"] for r in rows),
+             "eps": min(r["eps"] for r in rows), "clearance": min(r["clearance"] for r in rows)}
+    for label, d in (("median", med), ("worst", worst)):
+        out.append(f"| **{label}** | {fmt(d['fitness'])} | | | {d['pos']:.2e} | {d['vel']:.2e} | | "
+                   f"{fmt(d['clearance'])} | | | {d['wall']:.1f} | {d['eps']:.0f} |")
+    return out
+
+
+def figures_for(case: str, profile: str, rows: list[dict]) -> list[str]:
+    """The X-Y plane and the states of the median-fitness seed."""
+    ranked = sorted(rows, key=lambda r: r["fitness"])
+    med = ranked[len(ranked) // 2]
+    data = read_run(med["dir"])
+    clr = clearance(data.trajectory.time, data.trajectory.states, data.scenario)
+    xy = plot_xy(data.trajectory, data.scenario, FIGS / f"{case}_{profile}_xy.png", clr)
+    st = plot_states(data.trajectory, data.scenario, FIGS / f"{case}_{profile}_states.png")
+    return [f"Median seed ({med['seed']}) of `{profile}`:", "",
+            f"![{case} {profile} X-Y plane](figures/{xy.name})", f"![{case} {profile} states](figures/{st.name})", ""]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    p.add_argument("--profiles", nargs="+", default=["paper", "default"])
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--reuse", action="store_true", help="use existing run folders, run only missing ones")
+    a = p.parse_args()
+    for prof in a.profiles:
+        if prof not in PROFILES:
+            sys.exit(f"unknown profile {prof}: {', '.join(PROFILES)}")
+    FIGS.mkdir(parents=True, exist_ok=True)
+    results: dict[tuple[str, str], list[dict]] = {}
+    for case in CASES:
+        for prof in a.profiles:
+            rows = []
+            for seed in a.seeds:
+                d = RUNS / f"{case}-{prof}-seed{seed}"
+                if not (a.reuse and (d / "summary.json").is_file()):
+                    print(f"{case} {prof} seed {seed} ...", flush=True)
+                    d = run_one(case, prof, seed, a.workers)
+                rows.append(row(d))
+            results[case, prof] = rows
+    fig3_path, fig3_lines = fig3()
+    lines = ["# Reproduction of Udawatta et al. (2002)", "",
+             f"Generated by `python scripts/reproduce.py` on {time.strftime('%Y-%m-%d')} from real runs "
+             f"(seeds {', '.join(map(str, a.seeds))}, {a.workers} worker processes); each row is a run folder "
+             "under `runs/reproduction/`. Targets of the issue: collision-free by the exact clearance check, "
+             f"final max abs(q - q_d) <= {TOL} (m, rad) and max abs(q') <= {TOL}.", "",
+             "## Fig. 3: each partly stable law alone from Case 1's start", "",
+             f"![Fig. 3](figures/{fig3_path.name})", "", *fig3_lines, "",
+             "Each law brings its own two coordinates to the goal and leaves the third uncontrolled, as the "
+             "paper says. Law 2 drives theta to 0, which is its own singularity (sin theta = 0): its force "
+             "saturates at f_max and the free X carriage runs away; law 3 leaves the Y carriage drifting at "
+             "constant speed; law 1 leaves the arm at rest at about -3.07 rad.", ""]
+    for case in CASES:
+        lines += [f"## {case}", ""]
+        for prof in a.profiles:
+            rows = results[case, prof]
+            lines += [f"### profile `{prof}`: {PROFILES[prof]}", "", *table(rows), "",
+                      f"Targets met on {sum(r['meets'] for r in rows)} of {len(rows)} seeds.", "",
+                      *figures_for(case, prof, rows)]
+        if len(a.profiles) >= 2:
+            p0, p1 = a.profiles[:2]
+            best0 = min(results[case, p0], key=lambda r: r["fitness"])
+            best1 = min(results[case, p1], key=lambda r: r["fitness"])
+            hist = plot_fitness(read_run(best0["dir"]).logbook, FIGS / f"{case}_evolution.png",
+                                other=read_run(best1["dir"]).logbook, labels=(p0, p1))
+            wins = sum(r1["fitness"] < r0["fitness"] for r0, r1 in zip(results[case, p0], results[case, p1]))
+            lines += [f"Evolution histories (best seed of each profile, same budget of evaluations):", "",
+                      f"![{case} evolution](figures/{hist.name})", "",
+                      f"`{p1}` has the lower fitness on {wins} of {len(a.seeds)} seeds.", ""]
+    (DOCS / "REPRODUCTION.md").write_text("\n".join(lines))
+    print(f"wrote {DOCS / 'REPRODUCTION.md'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""The evaluation driver over long runs and after failures: no growth in
+memory or open files, no leftover temporary folders, a failed candidate
+does not affect the next one."""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import glob
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import psutil
+
+from sctm_cosim.evaluation import FAILED_FITNESS, Evaluator
+from sctm_cosim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def short(name: str = "case1", **changes):
+    s = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    s = s.with_overrides(timing=dataclasses.replace(s.timing, t_end=0.32), gene_count=10,
+                         weights=dataclasses.replace(s.weights, switch_sample=16))
+    return s.with_overrides(**changes) if changes else s
+
+
+def test_35000_evaluations_do_not_grow_memory_or_open_files() -> None:
+    proc = psutil.Process()
+    rng = np.random.default_rng(3)
+    genes = [rng.integers(1, 4, 10) for _ in range(64)]
+    with Evaluator(short()) as ev:
+        for g in genes:
+            ev.evaluate(g)
+        gc.collect()
+        rss0, fds0 = proc.memory_info().rss, proc.num_fds()
+        first = [ev.evaluate(g).total for g in genes]
+        for i in range(35_000):
+            ev.evaluate(genes[i % 64])
+        gc.collect()
+        rss1, fds1 = proc.memory_info().rss, proc.num_fds()
+        again = [ev.evaluate(g).total for g in genes]
+    assert again == first                     # the instance does not drift over a long run
+    assert fds1 == fds0
+    assert (rss1 - rss0) < 5 * 2**20, f"resident size grew by {(rss1 - rss0) / 2**20:.2f} MB"
+
+
+def test_evaluators_open_and_close_without_leftovers() -> None:
+    proc = psutil.Process()
+    pattern = str(Path(tempfile.gettempdir()) / "sctm_fmu_*")
+    with Evaluator(short()):
+        pass
+    gc.collect()
+    fds0, dirs0 = proc.num_fds(), set(glob.glob(pattern))
+    for _ in range(40):
+        with Evaluator(short()) as ev:
+            ev.evaluate(np.ones(10, dtype=int))
+    gc.collect()
+    assert proc.num_fds() == fds0
+    assert set(glob.glob(pattern)) == dirs0, "unpacked FMU folders were left behind"
+
+
+def test_a_failed_candidate_is_worst_and_the_next_one_is_unaffected() -> None:
+    # An arm spinning at 1e150 rad/s: the centrifugal terms overflow within one step.
+    # The same Evaluator then gets a valid scenario's candidate through reset.
+    bad_s = short("psc", qd0=(0.0, 0.0, 1e150))
+    s = short("psc")
+    good = np.array([1] * 10)
+    with Evaluator(bad_s) as broken:
+        failed = broken.evaluate(good)
+        assert failed.total == FAILED_FITNESS and not failed.ok
+        assert "non-finite" in failed.error and "fmi2DoStep" in failed.error
+        assert all(math.isnan(x) for x in failed.final_state)
+        assert broken.evaluate(good) == failed          # failing is repeatable, not sticky garbage
+    bad = np.array([2] * 10)
+    with Evaluator(s) as ev, Evaluator(s) as fresh:
+        ev._start_values = dict(ev._start_values, omega0=1e150)   # one failing candidate ...
+        failed = ev.evaluate(bad)
+        ev._start_values["omega0"] = 0.0                          # ... then valid ones again
+        assert failed.total == FAILED_FITNESS and not failed.ok
+        assert "non-finite" in failed.error and "fmi2DoStep" in failed.error
+        assert all(math.isnan(x) for x in failed.final_state)
+        after = ev.evaluate(good)
+        assert after.ok and after == fresh.evaluate(good)
