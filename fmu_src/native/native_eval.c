@@ -28,6 +28,9 @@ EXPORT int sctm_native_fitness(const SCTMSettings *set, const double z0[PPR_NZ],
     SCTMContext ctx = {set, 0, &cost, {0.0, 0, 0}, 0, 0};
     memset(&split, 0, sizeof split);
     int split_done = !(t_split > 0.0);   /* t_split = 0: every sample has the w_star weights */
+    /* tm is the communication point as a master holds it; like an FMU, the
+     * integrator goes from its own time to tm + (t_next - tm). */
+    double tm = 0.0;
     int j = 0;
     while (j < n_genes) {
         ctx.law = genes[j];
@@ -35,15 +38,19 @@ EXPORT int sctm_native_fitness(const SCTMSettings *set, const double z0[PPR_NZ],
         while (k < n_genes && genes[k] == genes[j]) k++;
         const double t_next = (double)k * gene_dt;
         if (!split_done && t_split <= t_next) {
-            if (sctm_integrate(&ctx, z, &t, t_split, step_size, &sampler,
-                              msg, sizeof msg))
-                return -1;
+            if (t_split > tm) {
+                if (sctm_integrate(&ctx, z, &t, tm + (t_split - tm), step_size, &sampler, msg, sizeof msg))
+                    return -1;
+                tm = t_split;
+            }
             split = cost;
             split_done = 1;
         }
-        if (sctm_integrate(&ctx, z, &t, t_next, step_size, &sampler, msg,
-                          sizeof msg))
-            return -1;
+        if (t_next > tm) {
+            if (sctm_integrate(&ctx, z, &t, tm + (t_next - tm), step_size, &sampler, msg, sizeof msg))
+                return -1;
+            tm = t_next;
+        }
         j = k;
     }
     double f = zeta * cost.penalty;
