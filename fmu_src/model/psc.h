@@ -16,8 +16,9 @@ static inline double dense_solve(int n, double *A, double *b, double *x) {
     if (n == 2) {   /* Cramer's rule: same result class, no pivoting branches */
         const double det2 = A[0] * A[3] - A[1] * A[2];
         if (det2 == 0.0) return 0.0;
-        x[0] = (b[0] * A[3] - A[1] * b[1]) / det2;
-        x[1] = (A[0] * b[1] - A[2] * b[0]) / det2;
+        const double inv = 1.0 / det2;
+        x[0] = (b[0] * A[3] - A[1] * b[1]) * inv;
+        x[1] = (A[0] * b[1] - A[2] * b[0]) * inv;
         return det2;
     }
     double det = 1.0;

@@ -79,17 +79,30 @@ static double ellipse_value(double xc, double yc, double s, double c, double a, 
 int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ]) {
     /* Link poses: X carriage at (x, 0), Y carriage at (x, y), both at angle
      * 0; the arm's ellipse sits at the bar's midpoint, along theta. */
-    const double half = 0.5 * s->arm_length, sn = sin(z[2]), cs = cos(z[2]);
-    const double xc[SCTM_LINKS] = {z[0], z[0], z[0] + half * cs};
-    const double yc[SCTM_LINKS] = {0.0, z[1], z[1] + half * sn};
-    const double sin_th[SCTM_LINKS] = {0.0, 0.0, sn}, cos_th[SCTM_LINKS] = {1.0, 1.0, cs};
+    const double half = 0.5 * s->arm_length;
     int p = 0;
     for (int i = 0; i < SCTM_LINKS; i++) {
         if (!s->check_link[i]) continue;
+        const double a = s->ellipse_a[i], b = s->ellipse_b[i];
+        if (i < 2) {
+            const double yc = (i == 0) ? 0.0 : z[1];
+            for (int o = 0; o < s->n_obstacles; o++)
+                p += ellipse_value(z[0], yc, 0.0, 1.0, a, b, s->obstacle_x[o], s->obstacle_y[o]) < 0.0;
+            continue;
+        }
+        /* The arm's ellipse lies within half + max(a, b) of the pivot: an obstacle
+         * clearly farther away is outside it, without the trigonometry. */
+        const double reach = (half + (a > b ? a : b)) * (1.0 + 1e-9);
+        int near = 0;
+        for (int o = 0; o < s->n_obstacles; o++) {
+            const double dx = s->obstacle_x[o] - z[0], dy = s->obstacle_y[o] - z[1];
+            near |= dx * dx + dy * dy <= reach * reach;
+        }
+        if (!near) continue;
+        const double sn = sin(z[2]), cs = cos(z[2]);
         for (int o = 0; o < s->n_obstacles; o++)
-            if (ellipse_value(xc[i], yc[i], sin_th[i], cos_th[i], s->ellipse_a[i], s->ellipse_b[i],
-                              s->obstacle_x[o], s->obstacle_y[o]) < 0.0)
-                p++;
+            p += ellipse_value(z[0] + half * cs, z[1] + half * sn, sn, cs, a, b, s->obstacle_x[o],
+                               s->obstacle_y[o]) < 0.0;
     }
     return p;
 }
