@@ -164,7 +164,7 @@ def main() -> None:
             hist = plot_fitness(read_run(best0["dir"]).logbook, FIGS / f"{case}_evolution.png",
                                 other=read_run(best1["dir"]).logbook, labels=(p0, p1))
             wins = sum(r1["fitness"] < r0["fitness"] for r0, r1 in zip(results[case, p0], results[case, p1]))
-            lines += [f"Evolution histories (best seed of each profile, same budget of evaluations):", "",
+            lines += ["Evolution histories (best seed of each profile, same budget of evaluations):", "",
                       f"![{case} evolution](figures/{hist.name})", "",
                       f"`{p1}` has the lower fitness on {wins} of {len(a.seeds)} seeds.", ""]
     (DOCS / "REPRODUCTION.md").write_text("\n".join(lines))

@@ -30,10 +30,8 @@ import importlib.metadata
 import io
 import json
 import math
-import os
 import platform
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -45,6 +43,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
+from .atomic import atomic_write_bytes, atomic_write_text, fsync_dir  # noqa: F401 (re-exported)
 from .evaluation import STATE_NAMES, Evaluation, Trajectory
 from .scenario import Scenario, ScenarioError, parse_scenario
 
@@ -138,48 +137,6 @@ def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str |
 
 
 # --------------------------------------------------------------------------- atomic writes
-
-
-def _fsync_dir(directory: Path) -> None:
-    """Make a rename durable (best effort; not every platform can open a folder)."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: temp file in the same folder, fsync, os.replace.
-
-    Readers see either the old file or the complete new one, never a partial file.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_dir(path.parent)
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write UTF-8 ``text`` to ``path`` atomically (see atomic_write_bytes); newlines as given."""
-    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -291,7 +248,7 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
     stale = run_dir / SUMMARY_FILE
     if stale.exists():
         stale.unlink()
-        _fsync_dir(run_dir)
+        fsync_dir(run_dir)
 
     g = np.asarray(genes).astype(np.int64).reshape(-1)
     if g.shape[0] != scenario.gene_count:
