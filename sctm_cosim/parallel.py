@@ -56,6 +56,7 @@ START_METHOD = "forkserver"
 """multiprocessing start method of the pool's workers (see the module docstring)."""
 
 CHUNKS_PER_WORKER = 4
+DASK_CHUNKS_PER_WORKER = 2   # each Dask task costs a scheduler round trip: fewer, larger ones
 
 
 class WorkerCrashed(RuntimeError):
@@ -228,8 +229,8 @@ def _dask_evaluator(toml_text: str, source: str) -> Evaluator:
     return ev
 
 
-def _dask_eval(toml_text: str, source: str, batch: np.ndarray) -> list[Evaluation]:
-    ev = _dask_evaluator(toml_text, source)
+def _dask_eval(scenario: tuple[str, str], batch: np.ndarray) -> list[Evaluation]:
+    ev = _dask_evaluator(*scenario)
     return [ev.evaluate(g) for g in batch]
 
 
@@ -251,9 +252,10 @@ class DaskMapper:
             self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
                                          dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self._cluster)
-        self._toml = scenario.to_toml()
-        self._source = scenario.source
+        # The scenario goes to the workers once; tasks refer to it by its future.
+        self._scenario = self.client.scatter((scenario.to_toml(), scenario.source), broadcast=True)
         self.workers = max(1, self._threads())
+        self._calls = 0
 
     def _threads(self) -> int:
         info = self.client.scheduler_info()
@@ -261,9 +263,11 @@ class DaskMapper:
 
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
         batch = _as_batch(genes_list)
-        self.workers = max(1, self._threads())
-        slices = _chunks(len(batch), self.workers * CHUNKS_PER_WORKER)
-        futures = [self.client.submit(_dask_eval, self._toml, self._source, batch[s], pure=False, retries=2)
+        self._calls += 1
+        if self._calls % 10 == 0:   # follow a cluster that grows or shrinks (an RPC: not every call)
+            self.workers = max(1, self._threads())
+        slices = _chunks(len(batch), self.workers * DASK_CHUNKS_PER_WORKER)
+        futures = [self.client.submit(_dask_eval, self._scenario, batch[s], pure=False, retries=2)
                    for s in slices]
         try:
             parts = self.client.gather(futures)
