@@ -70,7 +70,9 @@ from deap import algorithms, base, creator, tools
 
 from .checkpoint import CheckpointData, CheckpointError, load_checkpoint, save_checkpoint, scenario_fingerprint
 from .evaluation import FAILED_FITNESS, LAWS, Evaluation
+from . import operators as ops
 from .parallel import Mapper, make_mapper
+from .refine import refine
 from .scenario import GASettings, Scenario
 
 __all__ = ["GAResult", "GAInterrupted", "GAProfile", "PROFILES", "HALL_OF_FAME_SIZE", "LOGBOOK_HEADER",
@@ -112,6 +114,8 @@ class GAProfile:
     population: int | None = None
     elite: int | None = None
     generations: int | None = None
+    algorithm: str = "elitist"
+    """"elitist": the paper's generation (module docstring); "sctm": see ``SCTM_ALGORITHM``."""
 
     def __str__(self) -> str:
         return self.description
@@ -129,6 +133,12 @@ PROFILES: dict[str, GAProfile] = {
                                 "1/1000, best 10)"),
     "quick": GAProfile("quick", "population 20, elite 4, 20 generations, other settings from the "
                                 "scenario: for trying a scenario out", population=20, elite=4, generations=20),
+    "sctm": GAProfile("sctm", "(mu + lambda) GA ranked by eq. 30 + 1e7 per penalised sample: 3-tournaments, uniform "
+                              "crossover, gene-wise + run-level mutation (switch shift/flip/insert/delete), "
+                              "duplicates not re-evaluated;\n"
+                              "      for 6/7 of the population x generations budget, then a compass search on the "
+                              "best one's switch times that also steers the final state to within 5e-4",
+                      algorithm="sctm"),
 }
 
 
@@ -201,6 +211,75 @@ def fitness_of(evaluation: Evaluation) -> float:
     return float(evaluation.total)
 
 
+# --------------------------------------------------------------------------- profile "sctm"
+
+
+@dataclass(frozen=True)
+class SCTMAlgorithm:
+    """Constants of the "sctm" profile (the researcher's algorithm "G").
+
+    Per generation ``population - elite`` children are made one at a time: two
+    ``tournament_size``-tournaments over the whole population pick the parents, with
+    probability ``crossover_rate`` ``cxUniform`` (``swap_probability``) crosses copies of
+    them and the first child is kept; the child then goes through ``mutUniformInt(1, 3,
+    mutation_rate)`` and, with probability ``run_mutation_probability``, one
+    ``operators.mut_runs`` move (its default weights: shift 0.5, flip 0.1, insert 0.25,
+    delete 0.15).  A child with the genes of an individual of the population or of an
+    earlier child of the same generation takes that one's evaluation instead of being
+    evaluated.  Survivors: the ``population`` best of parents + children.  Ranking
+    (selection, survival, hall of fame): ``selection_score`` = eq. (30) +
+    ``collision_weight`` * penalised samples.
+
+    Budget: ``population * generations`` evaluations (``generations`` = the run's target,
+    ``max(1, ...)``).  The GA runs the largest number of generations G < target whose
+    evaluations cannot exceed ``ga_share`` of the budget even without duplicates; then
+    ``refine.refine`` spends the rest (budget - evaluations used, so duplicates saved by
+    the GA go to the refinement) on the hall of fame's best, minimising
+    ``refine_objective`` = selection score + ``final_weight`` * sum over the 6 final-state
+    components of max(0, |x - x_goal| - ``final_tolerance``)^2.
+    """
+
+    tournament_size: int = 3
+    run_mutation_probability: float = 0.3
+    collision_weight: float = 1e7
+    ga_share: tuple[int, int] = (6, 7)
+    final_tolerance: float = 5e-4
+    final_weight: float = 1e10
+
+
+SCTM_ALGORITHM = SCTMAlgorithm()
+
+
+def selection_score(evaluation: Evaluation) -> float:
+    """The "sctm" ranking: eq. (30) + 1e7 per penalised sample (FAILED_FITNESS if failed)."""
+    f = fitness_of(evaluation)
+    if not math.isfinite(f):
+        return FAILED_FITNESS
+    return f + SCTM_ALGORITHM.collision_weight * int(evaluation.collisions)
+
+
+def refine_objective(evaluation: Evaluation, goal: tuple[float, ...]) -> float:
+    """The "sctm" refinement's objective: selection score + 1e10 * sum of the squared
+    final-state errors beyond 5e-4 (``goal`` = the scenario's goal q and q')."""
+    f = selection_score(evaluation)
+    state = evaluation.final_state
+    if not math.isfinite(f) or len(state) != len(goal) or not all(math.isfinite(x) for x in state):
+        return FAILED_FITNESS
+    a = SCTM_ALGORITHM
+    excess = sum(max(0.0, abs(x - g) - a.final_tolerance) ** 2 for x, g in zip(state, goal))
+    return f + a.final_weight * excess
+
+
+def _sctm_plan(settings: GASettings, target: int) -> tuple[int, int]:
+    """(budget, last GA generation G) of an "sctm" run to ``target`` generations."""
+    budget = settings.population * max(target, 1)
+    share_num, share_den = SCTM_ALGORITHM.ga_share
+    ga_budget = budget * share_num // share_den
+    lam = settings.population - settings.elite
+    ga_last = max(0, (ga_budget - settings.population) // lam)
+    return budget, min(ga_last, max(target - 1, 0))
+
+
 def _fitness(ind: Any) -> float:
     return ind.fitness.values[0]
 
@@ -239,6 +318,15 @@ class GAResult:
     the run (before a resume too); ``wall_time`` is the sum of the logbook's ``wall``
     column (generations only, no pool or cluster start-up); ``generations`` is the
     number of the last completed generation (0 = only the initial population).
+
+    Profile "sctm": ``best_genes``/``best`` are the refinement's result (the hall of
+    fame's first entry if the refinement found nothing better by ``refine_objective``);
+    the hall of fame is ranked by ``selection_score`` (its entries' ``fitness.values``)
+    and holds the refined sequence only if it ranks there; ``ga_generations`` is the
+    GA's last generation G, the logbook rows G+1..``generations`` (``phase`` "refine")
+    are the refinement's ``refine_evaluations`` evaluations; ``evaluations`` and
+    ``wall_time`` include them.  For the other profiles ``ga_generations`` =
+    ``generations`` and ``refine_evaluations`` = 0.
     """
 
     best_genes: np.ndarray
@@ -250,6 +338,9 @@ class GAResult:
     wall_time: float
     generations: int
     seed: int
+    profile: str = "paper"
+    ga_generations: int | None = None
+    refine_evaluations: int = 0
 
 
 class GAInterrupted(KeyboardInterrupt):
@@ -322,6 +413,11 @@ class _State:
     evaluations: int = 0
     failed: int = 0
     wall_time: float = 0.0
+    # profile "sctm" only: set once the refinement is complete
+    best: Any = None
+    refined: bool = False
+    ga_generation: int | None = None
+    refine_evaluations: int = 0
 
 
 def _new_logbook() -> tools.Logbook:
@@ -330,10 +426,10 @@ def _new_logbook() -> tools.Logbook:
     return logbook
 
 
-def _individual(genes: Any, evaluation: Evaluation) -> Any:
+def _individual(genes: Any, evaluation: Evaluation, score: Callable[[Evaluation], float] = fitness_of) -> Any:
     ind = creator.SCTMIndividual(int(g) for g in genes)
     ind.evaluation = evaluation
-    ind.fitness.values = (fitness_of(evaluation),)
+    ind.fitness.values = (score(evaluation),)
     return ind
 
 
@@ -345,11 +441,11 @@ def _pack(ind: Any) -> tuple[bytes, dict[str, Any]]:
     return np.asarray(ind, dtype=np.int8).tobytes(), {k: getattr(ev, k) for k in _EVALUATION_FIELDS}
 
 
-def _unpack(item: tuple[bytes, dict[str, Any]]) -> Any:
+def _unpack(item: tuple[bytes, dict[str, Any]], score: Callable[[Evaluation], float] = fitness_of) -> Any:
     genes, ev = item
     ev = dict(ev)
     ev["final_state"] = tuple(ev["final_state"])
-    return _individual(np.frombuffer(genes, dtype=np.int8), Evaluation(**ev))
+    return _individual(np.frombuffer(genes, dtype=np.int8), Evaluation(**ev), score)
 
 
 @dataclass(frozen=True)
@@ -366,6 +462,7 @@ class _Snapshot:
     evaluations: int
     failed: int
     wall_time: float
+    best: Any = None  # "sctm" after the refinement: the run's best, stored first in hall_of_fame
 
     @classmethod
     def take(cls, state: _State) -> "_Snapshot":
@@ -380,7 +477,8 @@ class _Snapshot:
             generation=self.generation,
             rng_state=self.rng_state,
             population=[_pack(ind) for ind in self.population],
-            hall_of_fame=[_pack(ind) for ind in self.hall_of_fame],
+            hall_of_fame=[_pack(ind) for ind in ([self.best] if self.best is not None else [])
+                          + self.hall_of_fame],
             logbook=[dict(rec) for rec in state.logbook[: self.logbook_length]],
             evaluations=self.evaluations,
             failed=self.failed,
@@ -400,31 +498,40 @@ def _identity(scenario: Scenario, profile: str, settings: GASettings) -> dict[st
     )
 
 
-def _restore(data: CheckpointData, path: Path) -> _State:
+def _restore(data: CheckpointData, path: Path,
+             score: Callable[[Evaluation], float] = fitness_of) -> _State:
+    """The run state of a checkpoint.  An "sctm" checkpoint written after the refinement
+    (its logbook has ``phase`` "refine" rows) stores the run's best first in hall_of_fame."""
     try:
         rng = random.Random()
         rng.setstate(data.rng_state)
-        population = [_unpack(item) for item in data.population]
+        population = [_unpack(item, score) for item in data.population]
+        hof_items = [_unpack(item, score) for item in data.hall_of_fame]
+        refine_rows = [rec for rec in data.logbook if rec.get("phase") == "refine"]
+        best = hof_items.pop(0) if refine_rows else None
         hof = tools.HallOfFame(HALL_OF_FAME_SIZE)
-        hof.items = [_unpack(item) for item in data.hall_of_fame]
+        hof.items = hof_items
         hof.keys = [ind.fitness for ind in reversed(hof.items)]
         logbook = _new_logbook()
         for rec in data.logbook:
             logbook.record(**rec)
-    except (TypeError, ValueError, KeyError) as exc:
+        ga_rows = [rec["gen"] for rec in data.logbook if rec.get("phase") != "refine"]
+    except (TypeError, ValueError, KeyError, IndexError) as exc:
         raise CheckpointError(path, f"corrupt: the saved GA state is malformed ({exc})") from None
     return _State(rng=rng, seed=data.seed, population=population, hall_of_fame=hof, logbook=logbook,
                   generation=data.generation, evaluations=data.evaluations, failed=data.failed,
-                  wall_time=data.wall_time)
+                  wall_time=data.wall_time, best=best, refined=bool(refine_rows),
+                  ga_generation=ga_rows[-1] if ga_rows else None,
+                  refine_evaluations=sum(int(rec["nevals"]) for rec in refine_rows))
 
 
-def _evaluate(mapper: Mapper, individuals: list) -> int:
+def _evaluate(mapper: Mapper, individuals: list, score: Callable[[Evaluation], float] = fitness_of) -> int:
     """Evaluate ``individuals`` in order, set their fitness; returns how many failed."""
     results = mapper([np.asarray(ind, dtype=np.int8) for ind in individuals])
     failed = 0
     for ind, ev in zip(individuals, results, strict=True):
         ind.evaluation = ev
-        ind.fitness.values = (fitness_of(ev),)
+        ind.fitness.values = (score(ev),)
         failed += not math.isfinite(ind.fitness.values[0])
     return failed
 
@@ -437,6 +544,126 @@ def _record(state: _State, stats: tools.Statistics, gen: int, nevals: int, faile
     state.evaluations += nevals
     state.failed += failed
     state.wall_time += wall
+
+
+# --------------------------------------------------------------------------- profile "sctm": run parts
+
+
+class _StopRefinement(Exception):
+    """A signal arrived during the refinement: stop before its next batch."""
+
+
+def _sctm_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> base.Toolbox:
+    """``make_toolbox``'s operators, with parents picked by 3-tournaments over the population."""
+    tb = make_toolbox(settings, gene_count, rng)
+    tb.register("select_parents", _bind_rng(tools.selTournament, rng, selRandom=_bind_rng(tools.selRandom, rng)),
+                tournsize=SCTM_ALGORITHM.tournament_size)
+    return tb
+
+
+def _sctm_children(population: list, tb: base.Toolbox, settings: GASettings, n_children: int,
+                   rng: random.Random) -> list:
+    """``n_children`` unevaluated children (see ``SCTMAlgorithm``)."""
+    children = []
+    for _ in range(n_children):
+        p1, p2 = tb.select_parents(population, 2)
+        child = tb.clone(p1)
+        if rng.random() < settings.crossover_rate:
+            child, _ = tb.mate(child, tb.clone(p2))
+        tb.mutate(child)
+        if rng.random() < SCTM_ALGORITHM.run_mutation_probability:
+            ops.mut_runs(child, rng)
+        del child.fitness.values
+        children.append(child)
+    return children
+
+
+def _evaluate_unique(mapper: Mapper, evaluated: list, candidates: list) -> tuple[int, int]:
+    """Evaluate ``candidates`` (ranked by ``selection_score``), except those with the genes of
+    an individual of ``evaluated`` or of an earlier candidate: they take its evaluation.
+    Returns (evaluations, failed)."""
+    known = {tuple(ind): ind for ind in evaluated}
+    fresh, copies = [], []
+    for ind in candidates:
+        key = tuple(ind)
+        source = known.get(key)
+        if source is None:
+            known[key] = ind
+            fresh.append(ind)
+        else:
+            copies.append((ind, source))
+    failed = _evaluate(mapper, fresh, selection_score)
+    for ind, source in copies:
+        ind.evaluation = source.evaluation
+        ind.fitness.values = source.fitness.values
+    return len(fresh), failed
+
+
+def _record_sctm(state: _State, gen: int, nevals: int, failed: int, wall: float, best: Any,
+                 totals: list[float], phase: str) -> None:
+    """A logbook row of an "sctm" run: ``min`` is the eq. (30) fitness of the best by the
+    profile's ranking, ``avg``/``max`` over ``totals`` (finite ones)."""
+    state.logbook.record(gen=gen, nevals=nevals, min=fitness_of(best.evaluation), avg=_finite_mean(totals),
+                         max=_finite_max(totals), failed=failed,
+                         best_collisions=int(best.evaluation.collisions), wall=wall, phase=phase)
+    state.generation = gen
+    state.evaluations += nevals
+    state.failed += failed
+    state.wall_time += wall
+
+
+def _sctm_refine(state: _State, mapper: Mapper, scenario: Scenario, settings: GASettings, target: int,
+                 ga_last: int, guard: "_SignalGuard",
+                 progress: Callable[[int, float], None] | None) -> None:
+    """The "sctm" refinement of the hall of fame's best: logbook rows ga_last+1..target,
+    each about an equal share of the remaining budget.  Raises _StopRefinement on a signal."""
+    goal = tuple(float(v) for v in (*scenario.goal_q, *scenario.goal_qd))
+    budget_total, _ = _sctm_plan(settings, target)
+    budget = max(0, budget_total - state.evaluations)
+    start = state.hall_of_fame[0]
+    incumbent, incumbent_f = start, refine_objective(start.evaluation, goal)
+    rows = target - ga_last
+    thresholds = [math.ceil(k * budget / rows) for k in range(1, rows)]
+    used = 0
+    row: dict[str, Any] = dict(nevals=0, failed=0, totals=[], t0=time.perf_counter())
+
+    def emit(gen: int) -> None:
+        _record_sctm(state, gen, row["nevals"], row["failed"], time.perf_counter() - row["t0"],
+                     incumbent, row["totals"], "refine")
+        state.refine_evaluations += row["nevals"]
+        row.update(nevals=0, failed=0, totals=[], t0=time.perf_counter())
+        if progress is not None:
+            progress(gen, fitness_of(incumbent.evaluation))
+
+    def evaluate_many(genes_list: list[np.ndarray]) -> list[float]:
+        nonlocal incumbent, incumbent_f, used
+        if guard.received is not None:
+            raise _StopRefinement()
+        evaluations = mapper(genes_list)
+        values = []
+        for genes, ev in zip(genes_list, evaluations, strict=True):
+            f = refine_objective(ev, goal)
+            values.append(f)
+            if f < incumbent_f:  # the first minimum of a batch, as refine takes it
+                incumbent, incumbent_f = _individual(genes, ev, selection_score), f
+            total = fitness_of(ev)
+            row["totals"].append(total)
+            row["failed"] += not math.isfinite(total)
+        used += len(genes_list)
+        row["nevals"] += len(genes_list)
+        crossed = [k for k, th in enumerate(thresholds, 1) if ga_last + k > state.generation and used >= th]
+        if crossed:
+            emit(ga_last + crossed[-1])
+        return values
+
+    genes, value, n = refine(list(start), evaluate_many, budget, state.rng, fitness=incumbent_f)
+    emit(target)
+    if n != state.refine_evaluations or list(genes) != list(incumbent) or value != incumbent_f:
+        raise RuntimeError("sctm_cosim.ga: the refinement's result does not match its evaluations")
+    if incumbent is not start:
+        state.hall_of_fame.update([incumbent])
+    state.best = incumbent
+    state.refined = True
 
 
 # --------------------------------------------------------------------------- run_ga
@@ -460,6 +687,15 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     damaged, of another scenario, profile or seed, or beyond ``generations``).
     ``progress(gen, best_fitness)`` is called after every generation.
 
+    Profile "sctm" (``SCTMAlgorithm``): ``generations`` sets the budget, population *
+    generations evaluations; the GA's generations are 0..G and the refinement's logbook
+    rows G+1..generations.  Its checkpoints are written as for the other profiles during
+    the GA, always at generation G (before the refinement), and after the refinement
+    (generation = ``generations``; resuming it returns the finished run; it cannot be
+    extended to more generations).  A run stopped during the refinement is resumed from
+    generation G's checkpoint: the refinement starts again from there, exactly as the
+    uninterrupted run did it.
+
     Raises ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after writing the
     checkpoint of the last complete generation.
     """
@@ -473,25 +709,39 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     path = Path(checkpoint) if checkpoint is not None else None
     if resume and path is None:
         raise ValueError("resume=True needs the checkpoint path to resume from")
+    sctm = prof.algorithm == "sctm"
+    score = selection_score if sctm else fitness_of
+    # the last GA generation (sctm: G, followed by the refinement if target >= 1)
+    ga_target = _sctm_plan(settings, target)[1] if sctm else target
+    with_refinement = sctm and target >= 1
 
     if resume:
         assert path is not None
-        state = _restore(load_checkpoint(path, scenario, profile=profile, seed=seed), path)
-        if state.generation is not None and state.generation > target:
-            raise CheckpointError(path, f"is at generation {state.generation}, beyond the requested "
-                                        f"generations = {target}",
-                                  f"ask for generations >= {state.generation}")
+        state = _restore(load_checkpoint(path, scenario, profile=profile, seed=seed), path, score)
+        if state.refined:
+            if state.generation != target:
+                raise CheckpointError(path, f"holds a finished '{profile}' run of {state.generation} "
+                                            f"generations (refinement included), not {target}",
+                                      "a refined run cannot be continued: start a fresh run without resume")
+        elif state.generation is not None and state.generation > ga_target:
+            what = f"the GA's last generation of a {target}-generation '{profile}' run, {ga_target}" if sctm \
+                else f"the requested generations = {target}"
+            raise CheckpointError(path, f"is at generation {state.generation}, beyond {what}",
+                                  f"ask for generations >= {state.generation}" if not sctm
+                                  else "ask for more generations")
     else:
         run_seed = settings.seed if seed is None else int(seed)
         state = _State(rng=random.Random(run_seed), seed=run_seed, population=[],
                        hall_of_fame=tools.HallOfFame(HALL_OF_FAME_SIZE), logbook=_new_logbook(),
                        generation=None)
 
-    toolbox = make_toolbox(settings, scenario.gene_count, state.rng)
+    toolbox = (_sctm_toolbox if sctm else make_toolbox)(settings, scenario.gene_count, state.rng)
     stats = _statistics()
     n_children = settings.population - settings.elite
     identity = _identity(scenario, profile, settings) if path is not None else {}
     snapshot = _Snapshot.take(state) if state.generation is not None else None
+    if state.refined:
+        snapshot = dataclasses.replace(snapshot, best=state.best)  # type: ignore[arg-type]
     written = state.generation if resume else None
     guard = _SignalGuard()
 
@@ -510,21 +760,30 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
         if snapshot is not None and written != snapshot.generation:
             save(snapshot)
 
+    def ga_done() -> bool:
+        return state.refined or (state.generation is not None and state.generation >= ga_target)
+
+    def complete() -> bool:
+        return state.refined if with_refinement else ga_done()
+
     abandoned = False
     with guard:
         try:
-            finished = state.generation is not None and state.generation >= target
-            backend = (contextlib.nullcontext() if finished  # nothing left to evaluate
+            backend = (contextlib.nullcontext() if complete()  # nothing left to evaluate
                        else make_mapper(scenario, workers, dask_scheduler, dask_local_workers))
             with backend as mapper:
                 guard.abandonable = True
                 try:
-                    while (state.generation is None or state.generation < target) and guard.received is None:
+                    while not ga_done() and guard.received is None:
                         t0 = time.perf_counter()
                         if state.generation is None:
                             gen = 0
                             state.population = toolbox.population(n=settings.population)
                             offspring = state.population
+                        elif sctm:
+                            gen = state.generation + 1
+                            offspring = _sctm_children(state.population, toolbox, settings, n_children,
+                                                       state.rng)
                         else:
                             gen = state.generation + 1
                             elite = toolbox.select_elite(state.population, settings.elite)
@@ -533,17 +792,38 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                             # mutpb = 1: every child goes through mutUniformInt, which mutates
                             # each gene with probability mutation_rate.
                             offspring = toolbox.vary(parents, toolbox, settings.crossover_rate, 1.0)
-                        invalid = [ind for ind in offspring if not ind.fitness.valid]
-                        failed = _evaluate(mapper, invalid)
-                        if gen > 0:
-                            state.population = elite + offspring
-                        state.hall_of_fame.update(state.population)
-                        _record(state, stats, gen, len(invalid), failed, time.perf_counter() - t0)
+                        if sctm:
+                            nevals, failed = _evaluate_unique(mapper, state.population if gen > 0 else [],
+                                                              offspring)
+                            if gen > 0:  # (mu + lambda); selBest's stable sort keeps parents first on ties
+                                state.population = tools.selBest(state.population + offspring,
+                                                                 settings.population)
+                            state.hall_of_fame.update(state.population)
+                            _record_sctm(state, gen, nevals, failed, time.perf_counter() - t0,
+                                         tools.selBest(state.population, 1)[0],
+                                         [fitness_of(ind.evaluation) for ind in state.population], "ga")
+                        else:
+                            invalid = [ind for ind in offspring if not ind.fitness.valid]
+                            failed = _evaluate(mapper, invalid)
+                            if gen > 0:
+                                state.population = elite + offspring
+                            state.hall_of_fame.update(state.population)
+                            _record(state, stats, gen, len(invalid), failed, time.perf_counter() - t0)
                         snapshot = _Snapshot.take(state)
-                        if gen % settings.checkpoint_every == 0:
+                        if gen % settings.checkpoint_every == 0 or (with_refinement and gen == ga_target):
                             save(snapshot)
                         if progress is not None:
-                            progress(gen, float(state.hall_of_fame[0].fitness.values[0]))
+                            progress(gen, fitness_of(state.hall_of_fame[0].evaluation))
+                    if with_refinement and ga_done() and not state.refined and guard.received is None:
+                        save_last()  # generation G: where a run stopped during the refinement resumes
+                        state.ga_generation = state.generation
+                        try:
+                            _sctm_refine(state, mapper, scenario, settings, target, ga_target, guard, progress)
+                        except _StopRefinement:
+                            pass
+                        else:
+                            snapshot = dataclasses.replace(_Snapshot.take(state), best=state.best)
+                            save(snapshot)
                 finally:
                     guard.abandonable = False
         except _Abandon:
@@ -555,13 +835,17 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                 save_last()
             raise
         save_last()
-        done = not abandoned and state.generation is not None and state.generation >= target
+        done = not abandoned and complete()
         if not done and guard.received is not None:
             raise GAInterrupted(guard.received, None if snapshot is None else snapshot.generation,
                                 path if snapshot is not None else None)
 
     hof = state.hall_of_fame
-    return GAResult(best_genes=np.asarray(hof[0], dtype=np.int8), best=hof[0].evaluation,
+    best = state.best if state.best is not None else hof[0]
+    ga_generations = int(state.generation) if not sctm or not state.refined else state.ga_generation
+    return GAResult(best_genes=np.asarray(best, dtype=np.int8), best=best.evaluation,
                     logbook=state.logbook, hall_of_fame=hof, evaluations=state.evaluations,
                     failed=state.failed, wall_time=state.wall_time,
-                    generations=int(state.generation), seed=state.seed)  # type: ignore[arg-type]
+                    generations=int(state.generation), seed=state.seed,  # type: ignore[arg-type]
+                    profile=profile, ga_generations=ga_generations,
+                    refine_evaluations=state.refine_evaluations)

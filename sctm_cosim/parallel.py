@@ -37,6 +37,7 @@ import os
 import signal
 import threading
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from multiprocessing import util as _mp_util
@@ -56,6 +57,8 @@ START_METHOD = "forkserver"
 """multiprocessing start method of the pool's workers (see the module docstring)."""
 
 CHUNKS_PER_WORKER = 4
+CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
+"""Seconds a pool chunk may take before its workers are taken for hung and replaced."""
 DASK_CHUNKS_PER_WORKER = 2   # each Dask task costs a scheduler round trip: fewer, larger ones
 
 
@@ -192,9 +195,9 @@ class PoolMapper:
                 pass  # broken before everything was submitted: the rest is retried
             for i, fut in futures.items():
                 try:
-                    results[i] = fut.result()
-                except BrokenProcessPool:
-                    pass
+                    results[i] = fut.result(timeout=CHUNK_TIMEOUT)
+                except (BrokenProcessPool, FutureTimeout):
+                    pass   # a dead or hung worker: the chunk is evaluated again in a fresh pool
         missing = sum(s.stop - s.start for s, r in zip(slices, results) if r is None)
         if missing:
             raise WorkerCrashed(
@@ -203,13 +206,23 @@ class PoolMapper:
                 "was restarted once. Run with workers=1 to see the error in this process.")
         return [e for r in results for e in r]  # type: ignore[union-attr]
 
+    def _stop_pool(self) -> None:
+        """Shut the pool down without waiting on workers that may be dead or hung."""
+        procs = list(self._pool._processes.values())  # noqa: SLF001
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.join(timeout=5.0)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=5.0)
+
     def _restart(self) -> None:
         self.restarts += 1
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._stop_pool()
         self._pool = self._new_pool()
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._stop_pool()
 
 
 # --------------------------------------------------------------------------- Dask

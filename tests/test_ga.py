@@ -250,11 +250,11 @@ def test_pool_recovers_from_a_killed_worker(small: Scenario):
         time.sleep(0.2)
         assert pool(genes[:50]) == expected[:50]
         assert pool.restarts == 1
-        # killed in the middle of a call
+        # killed in the middle of a call (long enough that the kill lands inside it)
         victim = pool.pids()[1]
         timer = threading.Timer(0.05, os.kill, (victim, signal.SIGKILL))
         timer.start()
-        assert pool(genes) == expected
+        assert pool(genes * 20) == expected * 20
         timer.join()
         assert pool.restarts == 2
 

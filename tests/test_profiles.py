@@ -1,0 +1,232 @@
+"""GA profiles: the researched "sctm" profile against "paper", its budget, reproducibility
+and checkpoints.
+
+Scenario: Case 1 cut to 3.2 s and 100 genes (switch_sample 160), population 20, elite 4,
+10 generations: a run takes about 0.05 s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import random
+import signal
+import statistics
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sctm_cosim.checkpoint import CheckpointError, read_checkpoint
+from sctm_cosim.evaluation import Evaluator
+from sctm_cosim.ga import (LOGBOOK_HEADER, PROFILES, GAInterrupted, GAResult, refine_objective, run_ga,
+                           selection_score)
+from sctm_cosim.scenario import Scenario, Timing, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SEEDS = (1, 2, 3, 4, 5)
+
+
+def small_scenario(**ga_changes) -> Scenario:
+    s = load_scenario(ROOT / "scenarios" / "case1.toml")
+    settings = dict(population=20, elite=4, generations=10, checkpoint_every=1) | ga_changes
+    return s.with_overrides(timing=Timing(3.2, 0.01, 0.01), gene_count=100,
+                            weights=dataclasses.replace(s.weights, switch_sample=160),
+                            ga=dataclasses.replace(s.ga, **settings))
+
+
+def rows(result: GAResult) -> list[dict]:
+    return [{k: v for k, v in rec.items() if k != "wall"} for rec in result.logbook]
+
+
+def same_result(a: GAResult, b: GAResult) -> None:
+    assert rows(a) == rows(b)
+    assert np.array_equal(a.best_genes, b.best_genes)
+    assert a.best == b.best
+    assert [list(i) for i in a.hall_of_fame] == [list(i) for i in b.hall_of_fame]
+    assert [i.fitness.values for i in a.hall_of_fame] == [i.fitness.values for i in b.hall_of_fame]
+    assert (a.evaluations, a.failed, a.generations, a.seed, a.ga_generations, a.refine_evaluations) == \
+        (b.evaluations, b.failed, b.generations, b.seed, b.ga_generations, b.refine_evaluations)
+
+
+def goal(s: Scenario) -> tuple[float, ...]:
+    return (*s.goal_q, *s.goal_qd)
+
+
+@pytest.fixture(scope="module")
+def small() -> Scenario:
+    return small_scenario()
+
+
+@pytest.fixture(scope="module")
+def reference(small: Scenario) -> GAResult:
+    return run_ga(small, seed=7, profile="sctm")
+
+
+# --------------------------------------------------------------------------- quality
+
+
+def test_sctm_beats_paper_at_the_same_budget(small: Scenario):
+    """Over 5 seeds: median and >= 3 wins on the selection score (eq. 30 + 1e7 per penalised
+    sample, i.e. colliding sequences lose against collision-free ones).
+
+    "paper" gets 12 generations = 212 evaluations, "sctm" 10 = at most 200.  On eq. 30 alone
+    "paper" wins here: its best sequences collide (20-45 penalised samples), which costs
+    less in eq. 30 than the detour around the obstacle.
+    """
+    sctm = [run_ga(small, seed=s, profile="sctm") for s in SEEDS]
+    paper = [run_ga(small, seed=s, profile="paper", generations=12) for s in SEEDS]
+    assert all(a.evaluations <= 200 < b.evaluations for a, b in zip(sctm, paper))
+    a = [selection_score(r.best) for r in sctm]
+    b = [selection_score(r.best) for r in paper]
+    assert statistics.median(a) < statistics.median(b), (a, b)
+    assert sum(x < y for x, y in zip(a, b)) >= 3, (a, b)
+    assert sum(r.best.collisions == 0 for r in sctm) >= 4
+
+
+def test_refinement_improves_on_the_ga_best(tmp_path: Path):
+    """The refined sequence is at least as good by the refinement's objective as the GA's
+    best (read from the checkpoint written at the GA's last generation); its eq. (30)
+    fitness may be a little worse: the objective also steers the final state."""
+    from sctm_cosim.checkpoint import read_checkpoint  # noqa: PLC0415
+    from sctm_cosim.evaluation import Evaluation  # noqa: PLC0415
+
+    s = small_scenario(elite=2)
+    path = tmp_path / "c.pkl"
+    for seed in (1, 2):
+        seen = {}
+
+        def at_end_of_ga(gen: int, best: float) -> None:
+            if gen == 8:  # G for population 20, elite 2, 10 generations
+                ev = dict(read_checkpoint(path).hall_of_fame[0][1])
+                seen["ga_best"] = Evaluation(**(ev | {"final_state": tuple(ev["final_state"])}))
+
+        r = run_ga(s, seed=seed, profile="sctm", checkpoint=path, progress=at_end_of_ga)
+        assert r.ga_generations == 8 and r.refine_evaluations > 0
+        ga_best = seen["ga_best"]
+        assert ga_best.total == r.logbook[8]["min"]
+        assert refine_objective(r.best, goal(s)) < refine_objective(ga_best, goal(s))
+        with Evaluator(s) as ev:
+            assert ev.evaluate(r.best_genes) == r.best
+        assert r.logbook[-1]["min"] == r.best.total
+        assert r.logbook[-1]["best_collisions"] == r.best.collisions
+
+
+# --------------------------------------------------------------------------- budget and records
+
+
+@pytest.mark.parametrize("elite, generations", [(4, 0), (4, 1), (4, 2), (4, 10), (2, 10), (0, 7), (16, 10)])
+def test_budget_and_logbook(elite: int, generations: int):
+    s = small_scenario(elite=elite)
+    r = run_ga(s, seed=3, profile="sctm", generations=generations)
+    assert r.evaluations <= 20 * max(generations, 1)
+    gens = r.logbook.select("gen")
+    assert gens[0] == 0 and gens[-1] == generations == r.generations
+    assert all(g2 > g1 for g1, g2 in zip(gens, gens[1:]))
+    assert gens[: r.ga_generations + 1] == list(range(r.ga_generations + 1))
+    assert sum(r.logbook.select("nevals")) == r.evaluations
+    refine_rows = [rec for rec in r.logbook if rec["phase"] == "refine"]
+    assert sum(rec["nevals"] for rec in refine_rows) == r.refine_evaluations
+    assert (len(refine_rows) > 0) == (generations > 0)
+    for rec in r.logbook:
+        assert set(LOGBOOK_HEADER) <= set(rec)
+        assert 0 <= rec["nevals"] <= max(20, 20 * generations)
+    assert r.wall_time == pytest.approx(sum(r.logbook.select("wall")))
+    if generations >= 2:  # the refinement gets what the GA left of the budget
+        assert r.evaluations == 20 * generations
+
+
+def test_full_size_plan():
+    """Case 1 as shipped: GA generations 0..332 (<= 29,980 evaluations), budget 35,000."""
+    from sctm_cosim.ga import _sctm_plan  # noqa: PLC0415
+
+    s = load_scenario(ROOT / "scenarios" / "case1.toml")
+    assert _sctm_plan(s.ga, s.ga.generations) == (35_000, 332)
+    assert 100 + 332 * 90 <= 30_000
+
+
+def test_duplicates_are_not_reevaluated(small: Scenario, reference: GAResult, monkeypatch):
+    calls = []
+    original = Evaluator.evaluate
+
+    def counting(self, genes):
+        calls.append(tuple(int(g) for g in genes))
+        return original(self, genes)
+
+    monkeypatch.setattr(Evaluator, "evaluate", counting)
+    result = run_ga(small, seed=7, profile="sctm")
+    same_result(result, reference)
+    assert len(calls) == result.evaluations
+    ga_calls = calls[: result.evaluations - result.refine_evaluations]
+    assert len(set(ga_calls)) == len(ga_calls), "the GA evaluated a sequence twice"
+    assert any(rec["nevals"] < 16 for rec in result.logbook[1: result.ga_generations + 1])
+
+
+def test_hall_of_fame_is_ranked_by_the_selection_score(reference: GAResult):
+    scores = [ind.fitness.values[0] for ind in reference.hall_of_fame]
+    assert scores == sorted(scores)
+    assert all(ind.fitness.values[0] == selection_score(ind.evaluation) for ind in reference.hall_of_fame)
+
+
+def test_profile_description():
+    assert "sctm" in PROFILES
+    text = str(PROFILES["sctm"])
+    assert len(text.splitlines()) == 2 and "1e7" in text and "5e-4" in text
+
+
+# --------------------------------------------------------------------------- reproducibility
+
+
+def test_same_seed_same_result(small: Scenario, reference: GAResult):
+    random.seed(4321)
+    before = random.getstate()
+    same_result(run_ga(small, seed=7, profile="sctm"), reference)
+    assert random.getstate() == before, "the sctm profile drew from the global random module"
+    assert rows(run_ga(small, seed=8, profile="sctm")) != rows(reference)
+
+
+def test_serial_and_pool_give_identical_results(small: Scenario, reference: GAResult):
+    same_result(run_ga(small, seed=7, profile="sctm", workers=2), reference)
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+def test_resume_after_an_error_in_the_ga(small: Scenario, reference: GAResult, tmp_path: Path):
+    path = tmp_path / "c.pkl"
+
+    def fail_at_4(gen: int, best: float) -> None:
+        if gen == 4:
+            raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError, match="stop"):
+        run_ga(small, seed=7, profile="sctm", checkpoint=path, progress=fail_at_4)
+    data = read_checkpoint(path)
+    assert data.generation == 4 and data.profile == "sctm"
+    same_result(run_ga(small, profile="sctm", checkpoint=path, resume=True, workers=2), reference)
+    assert read_checkpoint(path).generation == 10
+    # a finished run resumes to itself, without evaluating anything
+    same_result(run_ga(small, profile="sctm", checkpoint=path, resume=True), reference)
+    with pytest.raises(CheckpointError, match="profile 'sctm', not 'paper'"):
+        run_ga(small, checkpoint=path, resume=True)
+    with pytest.raises(CheckpointError, match="finished 'sctm' run"):
+        run_ga(small, profile="sctm", generations=12, checkpoint=path, resume=True)
+
+
+def test_interrupted_refinement_restarts_from_the_end_of_the_ga(tmp_path: Path):
+    s = small_scenario(elite=2)  # 90 + 2 refinement rows: a signal can arrive between them
+    uninterrupted = run_ga(s, seed=2, profile="sctm")
+    g = uninterrupted.ga_generations
+    assert uninterrupted.generations - g == 2
+    path = tmp_path / "c.pkl"
+
+    def interrupt(gen: int, best: float) -> None:
+        if gen == g + 1:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(GAInterrupted) as info:
+        run_ga(s, seed=2, profile="sctm", checkpoint=path, progress=interrupt)
+    assert info.value.generation == g and read_checkpoint(path).generation == g
+    same_result(run_ga(s, profile="sctm", checkpoint=path, resume=True), uninterrupted)
+    assert math.isfinite(uninterrupted.best.total)
