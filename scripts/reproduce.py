@@ -116,10 +116,46 @@ def figures_for(case: str, profile: str, rows: list[dict]) -> list[str]:
             f"![{case} {profile} X-Y plane](figures/{xy.name})", f"![{case} {profile} states](figures/{st.name})", ""]
 
 
+def findings(results: dict, profiles: list[str], n: int) -> list[str]:
+    """What the runs say against the paper's claims, counted from the rows."""
+    out = ["## Findings", ""]
+    for prof in profiles:
+        rows = [r for case in CASES for r in results[case, prof]]
+        free = sum(r["free"] for r in rows)
+        meets = sum(r["meets"] for r in rows)
+        final = sum(r["pos"] <= TOL and r["vel"] <= TOL for r in rows)
+        out.append(f"- `{prof}`: collision-free by the exact check on {free} of {len(rows)} runs, final state "
+                   f"within {TOL} on {final}, all targets on {meets}.")
+    gap = [r for case in CASES for prof in profiles for r in results[case, prof] if r["penalty"] == 0 and not r["free"]]
+    out.append(f"- Runs with no penalised sample but an exact collision (the 0.01 s sampling or the ellipse "
+               f"inflation letting a collision through): {len(gap)}. The margin d = 0.1 m exceeds the obstacle "
+               "radius 0.08 m, so a sample outside the inflated ellipse is clear of the disc.")
+    if "paper" in profiles:
+        rows = [r for case in CASES for r in results[case, "paper"]]
+        coll = [r for r in rows if not r["free"]]
+        if coll:
+            out.append(f"- Where the paper-settings GA collides ({len(coll)} runs), its best sequence keeps penalised "
+                       "samples: at zeta = 1e4 per sample, a few samples inside the obstacle cost less than the "
+                       "detour costs in the tracking term, so eq. (30) itself prefers them. The paper's Figs. 7 and "
+                       "9 show avoidance; here avoidance with the paper's settings depends on the seed.")
+        out.append("- The paper claims the state converges to the goal (Figs. 5, 6). With its settings the final "
+                   f"errors reach {TOL} on {sum(r['pos'] <= TOL and r['vel'] <= TOL for r in rows)} of {len(rows)} runs "
+                   "here: the GA stalls once the 10 elites take over (see the evolution plots).")
+    if len(profiles) >= 2:
+        p0, p1 = profiles[:2]
+        wins = sum(r1["fitness"] < r0["fitness"] for case in CASES
+                   for r0, r1 in zip(results[case, p0], results[case, p1]))
+        out.append(f"- `{p1}` has a lower eq. (30) fitness than `{p0}` on {wins} of {2 * n} runs: it ranks "
+                   "collision-free sequences first, and eq. (30) alone rewards the colliding ones. It does not meet "
+                   "every target on every seed, so `paper` stays the default of `sctm-cosim run`.")
+    out.append("")
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    p.add_argument("--profiles", nargs="+", default=["paper", "default"])
+    p.add_argument("--profiles", nargs="+", default=["paper", "sctm"])
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--reuse", action="store_true", help="use existing run folders, run only missing ones")
     a = p.parse_args()
@@ -166,7 +202,11 @@ def main() -> None:
             wins = sum(r1["fitness"] < r0["fitness"] for r0, r1 in zip(results[case, p0], results[case, p1]))
             lines += ["Evolution histories (best seed of each profile, same budget of evaluations):", "",
                       f"![{case} evolution](figures/{hist.name})", "",
-                      f"`{p1}` has the lower fitness on {wins} of {len(a.seeds)} seeds.", ""]
+                      f"`{p1}` has the lower fitness on {wins} of {len(a.seeds)} seeds. The best `paper` seed may be one "
+                      "that collides. In `sctm`'s history the last rows are its refinement, whose objective also "
+                      "pulls the final state to the goal: eq. (30) may rise there, and the mean is over the "
+                      "refinement's candidate batches.", ""]
+    lines += findings(results, a.profiles, len(a.seeds))
     (DOCS / "REPRODUCTION.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'REPRODUCTION.md'}")
 

@@ -71,7 +71,7 @@ from deap import algorithms, base, creator, tools
 from .checkpoint import CheckpointData, CheckpointError, load_checkpoint, save_checkpoint, scenario_fingerprint
 from .evaluation import FAILED_FITNESS, LAWS, Evaluation
 from . import operators as ops
-from .parallel import Mapper, make_mapper
+from .parallel import CHUNKS_PER_WORKER, Mapper, make_mapper
 from .refine import refine
 from .scenario import GASettings, Scenario
 
@@ -536,6 +536,38 @@ def _evaluate(mapper: Mapper, individuals: list, score: Callable[[Evaluation], f
     return failed
 
 
+def _vary_and_evaluate(parents: list, toolbox: base.Toolbox, cxpb: float, mutpb: float, mapper: Mapper,
+                       rng: random.Random) -> tuple[list, int, int]:
+    """DEAP's varAnd (a crossover pass over the pairs, then a mutation pass), with the children
+    sent to the mapper in chunks as soon as they are mutated, so that making the next chunk
+    overlaps evaluating the last.  It draws from ``rng`` exactly as varAnd does, so the result
+    is varAnd's.  Returns the children, how many were evaluated and how many failed."""
+    offspring = [toolbox.clone(ind) for ind in parents]
+    for i in range(1, len(offspring), 2):
+        if rng.random() < cxpb:
+            offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
+            del offspring[i - 1].fitness.values, offspring[i].fitness.values
+    n = len(offspring)
+    parts = max(1, min(n, getattr(mapper, "workers", 1) * CHUNKS_PER_WORKER))
+    edges = [round(k * n / parts) for k in range(parts + 1)]
+    pending = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        for i in range(lo, hi):
+            if rng.random() < mutpb:
+                offspring[i], = toolbox.mutate(offspring[i])
+                del offspring[i].fitness.values
+        todo = [ind for ind in offspring[lo:hi] if not ind.fitness.valid]
+        pending.append((todo, mapper.submit([np.asarray(ind, dtype=np.int8) for ind in todo])))
+    failed = nevals = 0
+    for todo, collect in pending:
+        for ind, ev in zip(todo, collect(), strict=True):
+            ind.evaluation = ev
+            ind.fitness.values = (fitness_of(ev),)
+            failed += not math.isfinite(ind.fitness.values[0])
+        nevals += len(todo)
+    return offspring, nevals, failed
+
+
 def _record(state: _State, stats: tools.Statistics, gen: int, nevals: int, failed: int, wall: float) -> None:
     best = tools.selBest(state.population, 1)[0]
     state.logbook.record(gen=gen, nevals=nevals, **stats.compile(state.population), failed=failed,
@@ -791,7 +823,8 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                             parents = toolbox.select_parents(pool, n_children)
                             # mutpb = 1: every child goes through mutUniformInt, which mutates
                             # each gene with probability mutation_rate.
-                            offspring = toolbox.vary(parents, toolbox, settings.crossover_rate, 1.0)
+                            offspring, nevals, failed = _vary_and_evaluate(
+                                parents, toolbox, settings.crossover_rate, 1.0, mapper, state.rng)
                         if sctm:
                             nevals, failed = _evaluate_unique(mapper, state.population if gen > 0 else [],
                                                               offspring)
@@ -803,12 +836,12 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                                          tools.selBest(state.population, 1)[0],
                                          [fitness_of(ind.evaluation) for ind in state.population], "ga")
                         else:
-                            invalid = [ind for ind in offspring if not ind.fitness.valid]
-                            failed = _evaluate(mapper, invalid)
+                            if gen == 0:
+                                failed, nevals = _evaluate(mapper, offspring), len(offspring)
                             if gen > 0:
                                 state.population = elite + offspring
                             state.hall_of_fame.update(state.population)
-                            _record(state, stats, gen, len(invalid), failed, time.perf_counter() - t0)
+                            _record(state, stats, gen, nevals, failed, time.perf_counter() - t0)
                         snapshot = _Snapshot.take(state)
                         if gen % settings.checkpoint_every == 0 or (with_refinement and gen == ga_target):
                             save(snapshot)

@@ -41,7 +41,7 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from multiprocessing import util as _mp_util
-from typing import Any, Iterator, Protocol, Sequence
+from typing import Any, Callable, Iterator, Protocol, Sequence
 
 import numpy as np
 
@@ -73,6 +73,10 @@ class Mapper(Protocol):
     workers: int
 
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]: ...
+
+    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        """Start evaluating; the returned function waits for the results, in order."""
+        ...
 
 
 def _as_batch(genes_list: Sequence[Sequence[int]]) -> np.ndarray:
@@ -108,6 +112,10 @@ class SerialMapper:
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
         ev = self.evaluator
         return [ev.evaluate(g) for g in _as_batch(genes_list)]
+
+    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        results = self(genes_list)   # in this process there is nothing to overlap with
+        return lambda: results
 
     def close(self) -> None:
         self.evaluator.close()
@@ -206,6 +214,22 @@ class PoolMapper:
                 "was restarted once. Run with workers=1 to see the error in this process.")
         return [e for r in results for e in r]  # type: ignore[union-attr]
 
+    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        batch = _as_batch(genes_list)
+        try:
+            fut = self._pool.submit(_pool_eval, batch)
+        except BrokenProcessPool:
+            fut = None
+
+        def collect() -> list[Evaluation]:
+            if fut is not None:
+                try:
+                    return fut.result(timeout=CHUNK_TIMEOUT)
+                except (BrokenProcessPool, FutureTimeout):
+                    pass
+            return self(batch)   # the retrying path: a fresh pool, once
+        return collect
+
     def _stop_pool(self) -> None:
         """Shut the pool down without waiting on workers that may be dead or hung."""
         procs = list(self._pool._processes.values())  # noqa: SLF001
@@ -288,6 +312,16 @@ class DaskMapper:
             for f in futures:
                 f.release()
         return [e for part in parts for e in part]
+
+    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        fut = self.client.submit(_dask_eval, self._scenario, _as_batch(genes_list), pure=False, retries=2)
+
+        def collect() -> list[Evaluation]:
+            try:
+                return self.client.gather(fut)
+            finally:
+                fut.release()
+        return collect
 
     def close(self) -> None:
         try:

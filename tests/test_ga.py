@@ -305,3 +305,27 @@ def test_dask_survives_a_killed_worker(small: Scenario):
         timer.start()
         assert dask(genes) == expected
         timer.join()
+
+
+def test_pipelined_variation_is_vararnd(small: Scenario):
+    """The generation loop mutates and submits children chunk by chunk; it must draw from the
+    run's generator exactly as DEAP's varAnd does, so the children are varAnd's."""
+    import random as _random
+
+    from sctm_cosim.ga import _vary_and_evaluate, make_toolbox
+
+    settings = small.ga
+    for workers in (1, 2):
+        rng_a, rng_b = _random.Random(5), _random.Random(5)
+        tb_a = make_toolbox(settings, small.gene_count, rng_a)
+        tb_b = make_toolbox(settings, small.gene_count, rng_b)
+        parents_a = tb_a.population(n=12)
+        parents_b = tb_b.population(n=12)
+        expected = tb_a.vary(parents_a, tb_a, settings.crossover_rate, 1.0)
+        with make_mapper(small, workers=workers) as mapper:
+            got, nevals, failed = _vary_and_evaluate(parents_b, tb_b, settings.crossover_rate, 1.0, mapper, rng_b)
+            evaluations = mapper([np.asarray(ind, dtype=np.int8) for ind in got])
+        assert [list(i) for i in got] == [list(i) for i in expected]
+        assert rng_a.getstate() == rng_b.getstate()
+        assert nevals == 12 and failed == 0
+        assert [ind.evaluation for ind in got] == evaluations
