@@ -125,17 +125,22 @@ def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -
 
 
 def bench_ga(scenario: Scenario, generations: int, rounds: int) -> dict:
+    """Generations per second in steady state (median of the logbook's per-generation wall
+    times, after the first two) and over the whole call including the workers' start-up."""
     from sctm_cosim.ga import run_ga
 
     configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2},
                "Dask, 2 workers": {"workers": 1, "dask_local_workers": 2}}
-    out: dict[str, list[float]] = {k: [] for k in configs}
+    steady: dict[str, list[float]] = {k: [] for k in configs}
+    whole: dict[str, list[float]] = {k: [] for k in configs}
     for _ in range(rounds):
         for name, kw in configs.items():
             t = time.perf_counter()
             r = run_ga(scenario, generations=generations, seed=1, **kw)
-            out[name].append(r.generations / (time.perf_counter() - t))
-    return {k: statistics.median(v) for k, v in out.items()}
+            whole[name].append(r.generations / (time.perf_counter() - t))
+            walls = [row["wall"] for row in r.logbook][2:]
+            steady[name].append(1.0 / statistics.median(walls))
+    return {k: {"steady": statistics.median(steady[k]), "whole": statistics.median(whole[k])} for k in configs}
 
 
 def bench_full_run(scenario: Scenario) -> dict:
@@ -206,13 +211,17 @@ def write_report(path: Path, info: dict) -> None:
     ]
     if "ga" in info:
         ga = info["ga"]
+        one, pool = ga["1 worker"]["steady"], ga["2 workers"]["steady"]
         lines += ["## GA throughput", "",
-                  f"`run_ga` on the scenario, population 100, {info['ga_generations']} generations, "
-                  "including start-up of the workers.", "",
-                  "| configuration | generations/s | relative to 1 worker |", "|---|---|---|"]
+                  f"`run_ga` (profile `paper`) on the scenario, population 100, {info['ga_generations']} "
+                  "generations. Steady state: the median of the logbook's per-generation wall time after the "
+                  "first two generations; whole call: including the start-up of the workers or the cluster.", "",
+                  "| configuration | generations/s, steady | relative to 1 worker | generations/s, whole call |",
+                  "|---|---|---|---|"]
         for k, v in ga.items():
-            lines.append(f"| {k} | {v:.2f} | {v / ga['1 worker']:.2f} |")
-        lines.append("")
+            lines.append(f"| {k} | {v['steady']:.2f} | {v['steady'] / one:.2f} | {v['whole']:.2f} |")
+        lines += ["", f"2 workers: **{pool / one:.2f}x** one worker (target >= 1.8); the Dask cluster: "
+                  f"**{ga['Dask, 2 workers']['steady'] / pool:.2f}** of the process pool (target >= 0.8).", ""]
     if "full" in info:
         f = info["full"]
         lines += ["## The paper's full Case 1 run", "",
@@ -249,7 +258,7 @@ def main() -> None:
     print("evaluation ...", flush=True)
     info["evaluation"] = bench_evaluation(s, genes, rounds)
     print(info["evaluation"], flush=True)
-    info["ga_generations"] = 3 if a.quick else 8
+    info["ga_generations"] = 6 if a.quick else 14
     print("GA throughput ...", flush=True)
     info["ga"] = bench_ga(s, info["ga_generations"], 1 if a.quick else 3)
     print(info["ga"], flush=True)
