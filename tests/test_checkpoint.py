@@ -14,7 +14,6 @@ import textwrap
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from sctm_cosim.checkpoint import (
@@ -28,31 +27,11 @@ from sctm_cosim.checkpoint import (
 )
 from sctm_cosim.evaluation import Evaluator
 from sctm_cosim.ga import GAInterrupted, GAResult, run_ga
-from sctm_cosim.scenario import Scenario, Timing, load_scenario
+from sctm_cosim.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+from ga_helpers import same_result, small_scenario  # noqa: E402
 
-
-def small_scenario(**ga_changes) -> Scenario:
-    """Case 1 cut to 3.2 s and 100 genes; GA population 12, elite 4, 4 generations."""
-    s = load_scenario(ROOT / "scenarios" / "case1.toml")
-    settings = dict(population=12, elite=4, generations=4, checkpoint_every=1) | ga_changes
-    return s.with_overrides(timing=Timing(3.2, 0.01, 0.01), gene_count=100,
-                            weights=dataclasses.replace(s.weights, switch_sample=160),
-                            ga=dataclasses.replace(s.ga, **settings))
-
-
-def rows(result: GAResult) -> list[dict]:
-    return [{k: v for k, v in rec.items() if k != "wall"} for rec in result.logbook]
-
-
-def same_result(a: GAResult, b: GAResult) -> None:
-    assert rows(a) == rows(b)
-    assert np.array_equal(a.best_genes, b.best_genes)
-    assert a.best == b.best
-    assert [list(i) for i in a.hall_of_fame] == [list(i) for i in b.hall_of_fame]
-    assert [i.fitness.values for i in a.hall_of_fame] == [i.fitness.values for i in b.hall_of_fame]
-    assert (a.evaluations, a.failed, a.generations, a.seed) == (b.evaluations, b.failed, b.generations, b.seed)
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,6 @@ generation takes milliseconds.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import random
@@ -23,31 +22,11 @@ from sctm_cosim import ga as ga_module
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluation, Evaluator
 from sctm_cosim.ga import LOGBOOK_HEADER, PROFILES, GAResult, make_toolbox, run_ga
 from sctm_cosim.parallel import PoolMapper, WorkerCrashed, make_mapper
-from sctm_cosim.scenario import Scenario, Timing, load_scenario
+from sctm_cosim.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+from ga_helpers import rows, same_result, small_scenario  # noqa: E402
 
-
-def small_scenario(**ga_changes) -> Scenario:
-    """Case 1 cut to 3.2 s and 100 genes; GA population 12, elite 4, 4 generations."""
-    s = load_scenario(ROOT / "scenarios" / "case1.toml")
-    settings = dict(population=12, elite=4, generations=4, checkpoint_every=1) | ga_changes
-    ga = dataclasses.replace(s.ga, **settings)
-    return s.with_overrides(timing=Timing(3.2, 0.01, 0.01), gene_count=100,
-                            weights=dataclasses.replace(s.weights, switch_sample=160), ga=ga)
-
-
-def rows(result: GAResult) -> list[dict]:
-    """Logbook rows without the wall-time column."""
-    return [{k: v for k, v in rec.items() if k != "wall"} for rec in result.logbook]
-
-
-def same_result(a: GAResult, b: GAResult) -> None:
-    assert rows(a) == rows(b)
-    assert np.array_equal(a.best_genes, b.best_genes)
-    assert a.best == b.best
-    assert [list(i) for i in a.hall_of_fame] == [list(i) for i in b.hall_of_fame]
-    assert (a.evaluations, a.failed, a.generations, a.seed) == (b.evaluations, b.failed, b.generations, b.seed)
 
 
 @pytest.fixture(scope="module")

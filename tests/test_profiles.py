@@ -7,7 +7,6 @@ Scenario: Case 1 cut to 3.2 s and 100 genes (switch_sample 160), population 20, 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import random
@@ -15,39 +14,25 @@ import signal
 import statistics
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from sctm_cosim.checkpoint import CheckpointError, read_checkpoint
 from sctm_cosim.evaluation import Evaluator
 from sctm_cosim.ga import (LOGBOOK_HEADER, PROFILES, GAInterrupted, GAResult, refine_objective, run_ga,
                            selection_score)
-from sctm_cosim.scenario import Scenario, Timing, load_scenario
+from sctm_cosim.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-SEEDS = (1, 2, 3, 4, 5)
+from ga_helpers import rows, same_result  # noqa: E402
+from ga_helpers import small_scenario as _small  # noqa: E402
 
 
 def small_scenario(**ga_changes) -> Scenario:
-    s = load_scenario(ROOT / "scenarios" / "case1.toml")
-    settings = dict(population=20, elite=4, generations=10, checkpoint_every=1) | ga_changes
-    return s.with_overrides(timing=Timing(3.2, 0.01, 0.01), gene_count=100,
-                            weights=dataclasses.replace(s.weights, switch_sample=160),
-                            ga=dataclasses.replace(s.ga, **settings))
+    """The shared reduced scenario with population 20 and 10 generations."""
+    return _small(**(dict(population=20, generations=10) | ga_changes))
 
 
-def rows(result: GAResult) -> list[dict]:
-    return [{k: v for k, v in rec.items() if k != "wall"} for rec in result.logbook]
-
-
-def same_result(a: GAResult, b: GAResult) -> None:
-    assert rows(a) == rows(b)
-    assert np.array_equal(a.best_genes, b.best_genes)
-    assert a.best == b.best
-    assert [list(i) for i in a.hall_of_fame] == [list(i) for i in b.hall_of_fame]
-    assert [i.fitness.values for i in a.hall_of_fame] == [i.fitness.values for i in b.hall_of_fame]
-    assert (a.evaluations, a.failed, a.generations, a.seed, a.ga_generations, a.refine_evaluations) == \
-        (b.evaluations, b.failed, b.generations, b.seed, b.ga_generations, b.refine_evaluations)
+SEEDS = (1, 2, 3, 4, 5)
 
 
 def goal(s: Scenario) -> tuple[float, ...]:
