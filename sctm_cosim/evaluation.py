@@ -135,6 +135,8 @@ class Evaluator:
     def __init__(self, scenario: Scenario, fmu: str | Path | None = None, master: str = "c") -> None:
         self.scenario = scenario
         self._start_values = fmu_start_values(scenario)
+        self._prepared_for: dict | None = None
+        self._prepared: list = []
         self.fmu = FMUInstance(fmu or fmu_path("PPRSCTM"), instance_name=f"sctm_{scenario.name}")
         f = self.fmu
         t = scenario.timing
@@ -190,7 +192,10 @@ class Evaluator:
         return g.astype(np.int64, copy=False)
 
     def _start(self) -> None:
-        self.fmu.start(self._start_values, stop_time=self.t_end)
+        if self._prepared_for is not self._start_values:   # built once, not per candidate
+            self._prepared = self.fmu.prepare_values(self._start_values)
+            self._prepared_for = self._start_values
+        self.fmu.start(self._prepared, stop_time=self.t_end)
 
     def evaluate(self, genes: Sequence[int]) -> Evaluation:
         """Fitness of eq. (30) for one switching sequence.

@@ -180,28 +180,36 @@ class FMUInstance:
         if status > 1:
             raise FMUError(f"{what} returned status {status}: {self.log.take() or 'no message logged'}")
 
-    # Convenience wrappers for the cold path (setup, parameters).
-    def set_values(self, values: dict[str, float | int | bool]) -> None:
-        """Set variables of any type by name."""
+    # Setting values by name (parameters, start values).
+    def prepare_values(self, values: dict[str, float | int | bool]) -> list[tuple]:
+        """The fmi2Set* calls for ``values``, with their ctypes arrays built once."""
         groups: dict[str, list[tuple[int, object]]] = {"Real": [], "Integer": [], "Boolean": []}
         for name, value in values.items():
             v = self.variables.get(name)
             if v is None:
                 raise KeyError(f"{self.path.name} has no variable {name!r}")
             groups[v.type].append((v.valueReference, value))
+        calls = []
         for kind, items in groups.items():
             if not items:
                 continue
             refs = (ctypes.c_uint * len(items))(*[r for r, _ in items])
             if kind == "Real":
                 vals = (ctypes.c_double * len(items))(*[float(x) for _, x in items])
-                self.check(self.set_real_raw(self.component, refs, len(items), vals), "fmi2SetReal")
+                calls.append((self.set_real_raw, refs, len(items), vals, "fmi2SetReal"))
             elif kind == "Integer":
                 vals = (ctypes.c_int * len(items))(*[int(x) for _, x in items])
-                self.check(self.set_integer_raw(self.component, refs, len(items), vals), "fmi2SetInteger")
+                calls.append((self.set_integer_raw, refs, len(items), vals, "fmi2SetInteger"))
             else:
                 vals = (ctypes.c_int * len(items))(*[1 if x else 0 for _, x in items])
-                self.check(self.set_boolean_raw(self.component, refs, len(items), vals), "fmi2SetBoolean")
+                calls.append((self.set_boolean_raw, refs, len(items), vals, "fmi2SetBoolean"))
+        return calls
+
+    def set_values(self, values: dict[str, float | int | bool] | list[tuple]) -> None:
+        """Set variables of any type by name (or apply prepare_values' calls)."""
+        calls = values if isinstance(values, list) else self.prepare_values(values)
+        for fn, refs, n, vals, what in calls:
+            self.check(fn(self.component, refs, n, vals), what)
 
     def get_reals(self, names: Sequence[str]) -> list[float]:
         """Read Real variables by name."""
@@ -217,7 +225,7 @@ class FMUInstance:
         self.check(self.get_integer_raw(self.component, refs, len(names), out), "fmi2GetInteger")
         return list(out)
 
-    def start(self, values: dict[str, float | int | bool], stop_time: float | None = None) -> None:
+    def start(self, values: dict[str, float | int | bool] | list[tuple], stop_time: float | None = None) -> None:
         """Reset, set parameters and start values, and initialise at t = 0."""
         f = self._fmu
         self.check(f.dll.fmi2Reset(self.component), "fmi2Reset")
