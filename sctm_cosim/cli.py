@@ -220,7 +220,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         _print_summary(run_dir, summary)
         return 0
     from .plotting import plot_single_laws
-    from .results import atomic_write_text
+    from .atomic import atomic_write_text
 
     trajectories = {}
     with Evaluator(scenario) as ev:

@@ -27,7 +27,8 @@ from matplotlib.patches import Circle, Ellipse, Polygon
 
 from .evaluation import Trajectory
 from .geometry import link_ellipses, link_rectangles
-from .results import atomic_write_bytes, read_run
+from .atomic import atomic_write_bytes
+from .results import read_run
 from .scenario import Scenario
 
 DPI = 120

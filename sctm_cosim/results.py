@@ -43,7 +43,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
-from .atomic import atomic_write_bytes, atomic_write_text, fsync_dir  # noqa: F401 (re-exported)
+from .atomic import atomic_write_text, fsync_dir
 from .evaluation import STATE_NAMES, Evaluation, Trajectory
 from .scenario import Scenario, ScenarioError, parse_scenario
 

@@ -11,15 +11,14 @@ import numpy as np
 import pytest
 
 from sctm_cosim import results
-from sctm_cosim.evaluation import Evaluation, Evaluator
+from sctm_cosim.evaluation import Evaluator
 from sctm_cosim.geometry import clearance
+from sctm_cosim.atomic import atomic_write_bytes, atomic_write_text
 from sctm_cosim.results import (
     FIGURE_FILES,
     RESULT_FILES,
     RunDirError,
     RunDirExistsError,
-    atomic_write_bytes,
-    atomic_write_text,
     new_run_dir,
     read_run,
     write_run,
