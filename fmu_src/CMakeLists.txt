@@ -36,6 +36,16 @@ endif()
 set(CMAKE_C_STANDARD 99)
 set(CMAKE_C_STANDARD_REQUIRED ON)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+# Only the FMI functions (FMI2_Export) and the drivers' EXPORT entry points leave a
+# library: every other call is direct and may be inlined (default visibility would route
+# sctm_derivative and ppr_inverse_and_bias through the PLT, 4 calls per RK4 step), and
+# link-time optimisation inlines the model's equations across ppr.c and sctm.c.
+set(CMAKE_C_VISIBILITY_PRESET hidden)
+include(CheckIPOSupported)
+check_ipo_supported(RESULT SCTM_IPO OUTPUT SCTM_IPO_MESSAGE LANGUAGES C)
+if(SCTM_IPO AND NOT SCTM_SANITIZE)
+  set(CMAKE_INTERPROCEDURAL_OPTIMIZATION ON)
+endif()
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
@@ -61,7 +71,7 @@ function(add_fmu name)
   set(srcs "${FMI_DIR}/fmi2_layer.c" "${dir}/model.c" ${MODEL_SOURCES})
 
   add_library(${name} SHARED ${srcs})
-  set_target_properties(${name} PROPERTIES PREFIX "" C_VISIBILITY_PRESET default)
+  set_target_properties(${name} PROPERTIES PREFIX "")
   target_include_directories(${name} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}" "${FMI2_HEADERS_DIR}")
   target_compile_options(${name} PRIVATE ${SCTM_WARNINGS})
   if(NOT WIN32)

@@ -2,7 +2,7 @@
 Case 2 over five seeds with the paper's GA settings and with our default
 profile, each result checked by the exact clearance test.
 
-    python scripts/reproduce.py                 # all runs (~15 min on 2 cores)
+    python scripts/reproduce.py                 # all runs (~13 min on 2 cores)
     python scripts/reproduce.py --seeds 1 2     # fewer seeds
     python scripts/reproduce.py --reuse         # rebuild the report from runs/reproduction/
 
@@ -24,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 from sctm_cosim.evaluation import Evaluator  # noqa: E402
-from sctm_cosim.ga import PROFILES, run_ga  # noqa: E402
+from sctm_cosim.ga import DEFAULT_PROFILE, PROFILES, run_ga  # noqa: E402
 from sctm_cosim.geometry import clearance  # noqa: E402
 from sctm_cosim.plotting import plot_fitness, plot_single_laws, plot_states, plot_xy  # noqa: E402
 from sctm_cosim.results import read_run, write_run  # noqa: E402
@@ -116,6 +116,27 @@ def figures_for(case: str, profile: str, rows: list[dict]) -> list[str]:
             f"![{case} {profile} X-Y plane](figures/{xy.name})", f"![{case} {profile} states](figures/{st.name})", ""]
 
 
+def held_tail_effect(results: dict, profile: str) -> str:
+    """Evaluate each ``profile`` result with law 1 held from t_N / 2 on: how much of its
+    fitness the chattering tail costs."""
+    factors = []
+    for case in CASES:
+        for r in results[case, profile]:
+            data = read_run(r["dir"])
+            genes = data.genes.copy()
+            genes[len(genes) // 2:] = 1
+            with Evaluator(data.scenario) as ev:
+                e = ev.evaluate(genes)
+            if e.collisions == 0 and r["penalty"] == 0:
+                factors.append(r["fitness"] / e.total)
+    if not factors:
+        return ""
+    med = statistics.median(factors)
+    what = f"lowers their fitness {med:.1f} times" if med > 1 else f"raises their fitness {1 / med:.1f} times"
+    return (f"Holding law 1 from t = t_N / 2 on, in the collision-free `{profile}` results, {what} "
+            f"(median of {len(factors)}; fitness before / after from {min(factors):.2g} to {max(factors):.2g}).")
+
+
 def findings(results: dict, profiles: list[str], n: int) -> list[str]:
     """What the runs say against the paper's claims, counted from the rows."""
     out = ["## Findings", ""]
@@ -143,11 +164,22 @@ def findings(results: dict, profiles: list[str], n: int) -> list[str]:
                    "here: the GA stalls once the 10 elites take over (see the evolution plots).")
     if len(profiles) >= 2:
         p0, p1 = profiles[:2]
-        wins = sum(r1["fitness"] < r0["fitness"] for case in CASES
-                   for r0, r1 in zip(results[case, p0], results[case, p1]))
-        out.append(f"- `{p1}` has a lower eq. (30) fitness than `{p0}` on {wins} of {2 * n} runs: it ranks "
-                   "collision-free sequences first, and eq. (30) alone rewards the colliding ones. It does not meet "
-                   "every target on every seed, so `paper` stays the default of `sctm-cosim run`.")
+        pairs = [(r0, r1) for case in CASES for r0, r1 in zip(results[case, p0], results[case, p1])]
+        wins = sum(r1["fitness"] < r0["fitness"] for r0, r1 in pairs)
+        all_met = sum(r1["meets"] and r1["fitness"] < r0["fitness"] for r0, r1 in pairs)
+        out.append(f"- `{p1}` has a lower eq. (30) fitness than `{p0}` (same seed) on {wins} of {len(pairs)} runs, "
+                   f"and meets every target of the issue (collision-free, final state within {TOL}, lower fitness "
+                   f"than `{p0}`) on {all_met} of {len(pairs)}.")
+        if p1 == "sctm":
+            out.append("- What makes the difference: near the goal every further switch of a random sequence kicks "
+                       "the uncontrolled coordinate away again (law 2 is singular at theta = pi and saturates), so "
+                       "the paper-settings GA keeps a chattering tail that costs most of its eq. (30) after "
+                       "t = 16 s, where the weights are 1000 times larger. `sctm`'s hold move (one law from a "
+                       "random gene to the end) removes it at once. " + held_tail_effect(results, p0))
+        default = "the default of `sctm-cosim run` and `run_ga`" if DEFAULT_PROFILE == p1 else "not the default"
+        verdict = ("it meets them on every run" if all_met == len(pairs)
+                   else f"it misses them on {len(pairs) - all_met} run(s), see the tables")
+        out.append(f"- `{p1}` is {default}; {verdict}.")
     out.append("")
     return out
 

@@ -35,7 +35,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<date>-<time>)")
     r.add_argument("--resume", action="store_true", help="continue the interrupted run in --out from its checkpoint")
     r.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
-    r.add_argument("--profile", default=None, help="GA profile (see `sctm-cosim profiles`)")
+    r.add_argument("--profile", default=None,
+                   help="GA profile (default: sctm; `--profile paper` for the paper's Table 2; see `sctm-cosim profiles`)")
     g = r.add_mutually_exclusive_group()
     g.add_argument("--dask-scheduler", metavar="ADDRESS", help="evaluate on a running Dask cluster")
     g.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N workers")
@@ -171,7 +172,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "failed_evaluations": result.failed,
         "wall_time_s": wall,
         "evaluations_per_second": result.evaluations / wall if wall > 0 else None,
-        "profile": args.profile or "default",
+        "profile": result.profile,
         "workers": workers,
     }
     summary = _finish(run_dir, scenario, result.best_genes, rows, extra, not args.no_plots)
@@ -257,10 +258,10 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_profiles(args: argparse.Namespace) -> int:
-    from .ga import PROFILES
+    from .ga import DEFAULT_PROFILE, PROFILES
 
     for name, doc in PROFILES.items():
-        print(f"{name}: {doc}")
+        print(f"{name}{' (default)' if name == DEFAULT_PROFILE else ''}: {doc}")
     return 0
 
 

@@ -9,8 +9,10 @@ A chromosome is ``gene_count`` law numbers in ``LAWS`` = (1, 2, 3); its fitness 
    (``tools.selRandom``; the paper's "selection criteria: best 10");
 3. ``algorithms.varAnd`` pairs them: each pair is crossed with probability
    ``crossover_rate`` by ``tools.cxUniform`` (each gene swapped with probability
-   ``swap_probability``), then every child goes through ``tools.mutUniformInt(low=1,
-   up=3)`` with per-gene probability ``mutation_rate``;
+   ``swap_probability``), then every child goes through ``operators.mut_uniform_int(low=1,
+   up=3)`` with per-gene probability ``mutation_rate`` (DEAP's ``mutUniformInt`` in
+   distribution, drawn by geometric skipping: a few draws a child instead of 1000, which
+   took the master a third of the time it spent per generation);
 4. the children are evaluated; the population is elite + children.
 
 With ``elite = 0`` there is nothing to parent from, so parents are picked by
@@ -21,8 +23,8 @@ and is counted in the logbook's ``failed`` column and ``GAResult.failed``.
 Random numbers
 --------------
 Every draw of a run comes from ONE ``random.Random(seed)`` owned by the run: gene
-initialisation calls its ``choice``, and DEAP's operators (``cxUniform``,
-``mutUniformInt``, ``selRandom``, ``selTournament``, ``varAnd``) are used as *rebound
+initialisation calls its ``choice``, ``mut_uniform_int`` takes it as an argument, and
+DEAP's operators (``cxUniform``, ``selRandom``, ``selTournament``, ``varAnd``) are used as *rebound
 copies*: the same code objects with a globals dictionary in which the name ``random``
 is the run's generator instead of the ``random`` module (``_bind_rng``).  The global
 ``random`` module is never read nor reseeded.  This was preferred over swapping the
@@ -71,11 +73,11 @@ from deap import algorithms, base, creator, tools
 from .checkpoint import CheckpointData, CheckpointError, load_checkpoint, save_checkpoint, scenario_fingerprint
 from .evaluation import FAILED_FITNESS, LAWS, Evaluation
 from . import operators as ops
-from .parallel import CHUNKS_PER_WORKER, Mapper, make_mapper
+from .parallel import Mapper, make_mapper
 from .refine import refine
 from .scenario import GASettings, Scenario
 
-__all__ = ["GAResult", "GAInterrupted", "GAProfile", "PROFILES", "HALL_OF_FAME_SIZE", "LOGBOOK_HEADER",
+__all__ = ["GAResult", "GAInterrupted", "GAProfile", "PROFILES", "DEFAULT_PROFILE", "HALL_OF_FAME_SIZE", "LOGBOOK_HEADER",
            "run_ga", "make_toolbox", "fitness_of"]
 
 if not hasattr(creator, "SCTMFitness"):
@@ -84,10 +86,12 @@ if not hasattr(creator, "SCTMFitness"):
 
 def _deepcopy_individual(self: Any, memo: dict) -> Any:
     """Deep copy of an individual: genes are ints and ``evaluation`` is immutable, so only the
-    fitness needs copying (``copy.deepcopy`` of a 1000-gene list costs 100 times more)."""
-    new = self.__class__(self)
-    for key, value in self.__dict__.items():
-        new.__dict__[key] = copy.deepcopy(value, memo) if key == "fitness" else value
+    fitness needs copying (``copy.deepcopy`` of a 1000-gene list costs 100 times more, and
+    creator's ``__init__``, which builds a fresh fitness first, 10 times more)."""
+    new = list.__new__(self.__class__)
+    list.__init__(new, self)
+    new.__dict__.update(self.__dict__)
+    new.fitness = self.fitness.__deepcopy__(memo)
     return new
 
 
@@ -134,12 +138,18 @@ PROFILES: dict[str, GAProfile] = {
     "quick": GAProfile("quick", "population 20, elite 4, 20 generations, other settings from the "
                                 "scenario: for trying a scenario out", population=20, elite=4, generations=20),
     "sctm": GAProfile("sctm", "(mu + lambda) GA ranked by eq. 30 + 1e7 per penalised sample: 3-tournaments, uniform "
-                              "crossover, gene-wise + run-level mutation (switch shift/flip/insert/delete), "
-                              "duplicates not re-evaluated;\n"
+                              "crossover, gene-wise + run-level mutation (switch shift/flip/insert/delete; after 20 % "
+                              "of the generations also: hold one law to the end), duplicates not re-evaluated;\n"
                               "      for 6/7 of the population x generations budget, then a compass search on the "
                               "best one's switch times that also steers the final state to within 5e-4",
                       algorithm="sctm"),
 }
+
+
+DEFAULT_PROFILE = "sctm"
+"""The profile of ``run_ga`` and ``sctm-cosim run`` when none is named: it meets the issue's
+targets (collision-free, final state within 1e-3, lower eq. 30 than "paper") on every
+seed tried; "paper" is the reference reproduction of the publication."""
 
 
 def _profile(name: str) -> GAProfile:
@@ -184,7 +194,7 @@ def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> b
     """The DEAP toolbox of a run: every operator draws from ``rng`` only.
 
     Registered: ``individual``, ``population``, ``mate`` (cxUniform), ``mutate``
-    (mutUniformInt 1..3), ``select_elite`` (selBest), ``select_parents`` (selRandom, or
+    (operators.mut_uniform_int 1..3), ``select_elite`` (selBest), ``select_parents`` (selRandom, or
     2-tournaments when elite = 0) and ``vary`` (varAnd).
     """
     tb = base.Toolbox()
@@ -192,7 +202,7 @@ def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> b
     tb.register("individual", tools.initRepeat, creator.SCTMIndividual, tb.gene, gene_count)
     tb.register("population", tools.initRepeat, list, tb.individual)
     tb.register("mate", _bind_rng(tools.cxUniform, rng), indpb=settings.swap_probability)
-    tb.register("mutate", _bind_rng(tools.mutUniformInt, rng), low=LAWS[0], up=LAWS[-1],
+    tb.register("mutate", ops.mut_uniform_int, rng=rng, low=LAWS[0], up=LAWS[-1],
                 indpb=settings.mutation_rate)
     tb.register("select_elite", tools.selBest)
     sel_random = _bind_rng(tools.selRandom, rng)
@@ -221,10 +231,18 @@ class SCTMAlgorithm:
     Per generation ``population - elite`` children are made one at a time: two
     ``tournament_size``-tournaments over the whole population pick the parents, with
     probability ``crossover_rate`` ``cxUniform`` (``swap_probability``) crosses copies of
-    them and the first child is kept; the child then goes through ``mutUniformInt(1, 3,
-    mutation_rate)`` and, with probability ``run_mutation_probability``, one
+    them and the first child is kept; the child then goes through ``mut_uniform_int(1, 3,
+    mutation_rate)``, with probability ``run_mutation_probability`` one
     ``operators.mut_runs`` move (its default weights: shift 0.5, flip 0.1, insert 0.25,
-    delete 0.15).  A child with the genes of an individual of the population or of an
+    delete 0.15) and, in generations after ``hold_after`` of the GA's generations, with
+    probability ``hold_probability`` one ``operators.mut_hold_suffix`` (one law from a
+    uniform gene to the end).  The hold is what makes the profile reach the goal: near the
+    goal every further switch of a random sequence kicks the uncontrolled coordinate away
+    (law 2 saturates at theta = pi), so the paper's GA keeps a chattering tail; cutting it
+    off at a good place lowers eq. (30) 4 to 10 times in one move.  It waits for the first
+    20 % of the generations because it is so strong: used from generation 1 it lets the
+    straight-to-the-goal sequences, which cross Case 1's obstacle, take the population over
+    before a detour has been found (seen on 2 of 10 runs; none with the delay).  A child with the genes of an individual of the population or of an
     earlier child of the same generation takes that one's evaluation instead of being
     evaluated.  Survivors: the ``population`` best of parents + children.  Ranking
     (selection, survival, hall of fame): ``selection_score`` = eq. (30) +
@@ -241,6 +259,8 @@ class SCTMAlgorithm:
 
     tournament_size: int = 3
     run_mutation_probability: float = 0.3
+    hold_probability: float = 0.1
+    hold_after: float = 0.2
     collision_weight: float = 1e7
     ga_share: tuple[int, int] = (6, 7)
     final_tolerance: float = 5e-4
@@ -548,7 +568,7 @@ def _vary_and_evaluate(parents: list, toolbox: base.Toolbox, cxpb: float, mutpb:
             offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
             del offspring[i - 1].fitness.values, offspring[i].fitness.values
     n = len(offspring)
-    parts = max(1, min(n, getattr(mapper, "workers", 1) * CHUNKS_PER_WORKER))
+    parts = max(1, min(n, mapper.workers * mapper.chunks_per_worker))
     edges = [round(k * n / parts) for k in range(parts + 1)]
     pending = []
     for lo, hi in zip(edges[:-1], edges[1:]):
@@ -593,21 +613,56 @@ def _sctm_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> 
     return tb
 
 
-def _sctm_children(population: list, tb: base.Toolbox, settings: GASettings, n_children: int,
-                   rng: random.Random) -> list:
-    """``n_children`` unevaluated children (see ``SCTMAlgorithm``)."""
-    children = []
-    for _ in range(n_children):
-        p1, p2 = tb.select_parents(population, 2)
-        child = tb.clone(p1)
-        if rng.random() < settings.crossover_rate:
-            child, _ = tb.mate(child, tb.clone(p2))
-        tb.mutate(child)
-        if rng.random() < SCTM_ALGORITHM.run_mutation_probability:
-            ops.mut_runs(child, rng)
-        del child.fitness.values
-        children.append(child)
-    return children
+def _sctm_child(population: list, tb: base.Toolbox, settings: GASettings, rng: random.Random,
+                hold: bool) -> Any:
+    """One unevaluated child (see ``SCTMAlgorithm``); ``hold``: whether the hold-suffix move
+    is used in this generation."""
+    p1, p2 = tb.select_parents(population, 2)
+    child = tb.clone(p1)
+    if rng.random() < settings.crossover_rate:
+        child, _ = tb.mate(child, tb.clone(p2))
+    tb.mutate(child)
+    if rng.random() < SCTM_ALGORITHM.run_mutation_probability:
+        ops.mut_runs(child, rng)
+    if hold and rng.random() < SCTM_ALGORITHM.hold_probability:
+        ops.mut_hold_suffix(child, rng)
+    del child.fitness.values
+    return child
+
+
+def _sctm_children_evaluated(population: list, tb: base.Toolbox, settings: GASettings, n_children: int,
+                             rng: random.Random, hold: bool, mapper: Mapper) -> tuple[list, int, int]:
+    """``n_children`` children of ``population``, evaluated: made in chunks, each sent to the
+    mapper as soon as it is made (making the next overlaps evaluating the last).  A child with
+    the genes of an individual of the population or of an earlier child takes that one's
+    evaluation instead.  The same draws and results as making them all first.  Returns
+    (children, evaluations, failed)."""
+    known = {tuple(ind): ind for ind in population}
+    parts = max(1, min(n_children, mapper.workers * mapper.chunks_per_worker))
+    edges = [round(k * n_children / parts) for k in range(parts + 1)]
+    children, copies, pending = [], [], []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        fresh = []
+        for _ in range(lo, hi):
+            child = _sctm_child(population, tb, settings, rng, hold)
+            children.append(child)
+            source = known.setdefault(tuple(child), child)
+            if source is child:
+                fresh.append(child)
+            else:
+                copies.append((child, source))
+        pending.append((fresh, mapper.submit([np.asarray(ind, dtype=np.int8) for ind in fresh])))
+    failed = nevals = 0
+    for fresh, collect in pending:
+        for ind, ev in zip(fresh, collect(), strict=True):
+            ind.evaluation = ev
+            ind.fitness.values = (selection_score(ev),)
+            failed += not math.isfinite(ind.fitness.values[0])
+        nevals += len(fresh)
+    for ind, source in copies:
+        ind.evaluation = source.evaluation
+        ind.fitness.values = source.fitness.values
+    return children, nevals, failed
 
 
 def _evaluate_unique(mapper: Mapper, evaluated: list, candidates: list) -> tuple[int, int]:
@@ -704,7 +759,8 @@ def _sctm_refine(state: _State, mapper: Mapper, scenario: Scenario, settings: GA
 def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | None = None,
            workers: int = 1, dask_scheduler: str | None = None, dask_local_workers: int | None = None,
            checkpoint: Path | None = None, resume: bool = False,
-           progress: Callable[[int, float], None] | None = None, profile: str = "paper") -> GAResult:
+           progress: Callable[[int, float], None] | None = None,
+           profile: str = DEFAULT_PROFILE) -> GAResult:
     """Evolve switching sequences for ``scenario``; returns the best one and the run's records.
 
     ``generations`` (default: the profile's/scenario's) is the last generation to reach;
@@ -814,21 +870,22 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                             offspring = state.population
                         elif sctm:
                             gen = state.generation + 1
-                            offspring = _sctm_children(state.population, toolbox, settings, n_children,
-                                                       state.rng)
+                            hold = gen > SCTM_ALGORITHM.hold_after * ga_target
+                            offspring, nevals, failed = _sctm_children_evaluated(
+                                state.population, toolbox, settings, n_children, state.rng, hold, mapper)
                         else:
                             gen = state.generation + 1
                             elite = toolbox.select_elite(state.population, settings.elite)
                             pool = elite if settings.elite > 0 else state.population
                             parents = toolbox.select_parents(pool, n_children)
-                            # mutpb = 1: every child goes through mutUniformInt, which mutates
+                            # mutpb = 1: every child goes through mut_uniform_int, which mutates
                             # each gene with probability mutation_rate.
                             offspring, nevals, failed = _vary_and_evaluate(
                                 parents, toolbox, settings.crossover_rate, 1.0, mapper, state.rng)
                         if sctm:
-                            nevals, failed = _evaluate_unique(mapper, state.population if gen > 0 else [],
-                                                              offspring)
-                            if gen > 0:  # (mu + lambda); selBest's stable sort keeps parents first on ties
+                            if gen == 0:
+                                nevals, failed = _evaluate_unique(mapper, [], offspring)
+                            else:  # (mu + lambda); selBest's stable sort keeps parents first on ties
                                 state.population = tools.selBest(state.population + offspring,
                                                                  settings.population)
                             state.hall_of_fame.update(state.population)

@@ -56,6 +56,37 @@ def _log_uniform_int(rng: random.Random, max_value: int) -> int:
     return min(max_value, max(1, int(math.exp(rng.uniform(0.0, math.log(max_value + 1))))))
 
 
+# --------------------------------------------------------------------------- gene-wise operators
+
+
+def _bernoulli_positions(n: int, p: float, rng: random.Random) -> list[int]:
+    """The indices i < n chosen independently with probability ``p`` each, drawn by skipping
+    geometric gaps (about n * p draws instead of n: the GA's master spends its time here)."""
+    if p <= 0.0 or n <= 0:
+        return []
+    if p >= 1.0:
+        return list(range(n))
+    log_q = math.log1p(-p)
+    out: list[int] = []
+    i = -1
+    while True:
+        # P(gap >= k) = P(u <= (1 - p)^k) = (1 - p)^k with u uniform in (0, 1]
+        i += 1 + int(math.log(1.0 - rng.random()) / log_q)
+        if i >= n:
+            return out
+        out.append(i)
+
+
+def mut_uniform_int(ind: Individual, rng: random.Random, low: int, up: int,
+                    indpb: float) -> tuple[Individual]:
+    """DEAP's ``mutUniformInt``: each gene independently, with probability ``indpb``, gets a
+    value drawn uniformly from low..up (possibly its own).  Same distribution, drawn by
+    geometric skipping: at indpb = 1/1000 it costs a few draws a child, not a thousand."""
+    for i in _bernoulli_positions(len(ind), indpb, rng):
+        ind[i] = rng.randint(low, up)
+    return (ind,)
+
+
 # --------------------------------------------------------------------------- initialisation
 
 
@@ -147,6 +178,25 @@ def mut_delete_run(ind: Individual, rng: random.Random) -> tuple[Individual]:
     else:
         fill = rs[j - 1][0] if rng.random() < 0.5 else rs[j + 1][0]
     ind[a:b] = [fill] * (b - a)
+    return (ind,)
+
+
+def mut_hold_suffix(ind: Individual, rng: random.Random, laws: Sequence[int] = LAWS,
+                    min_start: int = 1) -> tuple[Individual]:
+    """Hold one law from a random gene to the end: ``ind[p:] = law`` with p uniform in
+    min_start..n-1 and law uniform in ``laws``.
+
+    Why: once the robot is near the goal, every further switch of a random sequence kicks
+    the uncontrolled coordinate away again (law 2 is singular at theta = pi), and gene-wise
+    mutation needs hundreds of draws to clear the chatter; this move clears it at once and
+    later moves (shift, insert) tune where the hold starts and add corrective pulses.
+    """
+    n = len(ind)
+    if n < 2:
+        return (ind,)
+    p = rng.randint(min(max(1, min_start), n - 1), n - 1)
+    law = rng.choice(list(laws))
+    ind[p:] = [law] * (n - p)
     return (ind,)
 
 

@@ -71,6 +71,9 @@ class Mapper(Protocol):
 
     kind: str
     workers: int
+    chunks_per_worker: int
+    """How many ``submit`` calls per worker a caller should split a batch into: enough to
+    overlap making candidates with evaluating them, few enough to keep the per-call cost small."""
 
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]: ...
 
@@ -105,6 +108,7 @@ class SerialMapper:
 
     kind = "serial"
     workers = 1
+    chunks_per_worker = 1   # nothing to overlap with
 
     def __init__(self, scenario: Scenario) -> None:
         self.evaluator = Evaluator(scenario)
@@ -151,6 +155,7 @@ class PoolMapper:
     """A ProcessPoolExecutor of ``workers`` processes, one Evaluator each."""
 
     kind = "pool"
+    chunks_per_worker = CHUNKS_PER_WORKER
 
     def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD) -> None:
         self.workers = workers
@@ -275,6 +280,7 @@ class DaskMapper:
     """Evaluates on a Dask distributed cluster (a remote scheduler or a LocalCluster)."""
 
     kind = "dask"
+    chunks_per_worker = DASK_CHUNKS_PER_WORKER
 
     def __init__(self, scenario: Scenario, scheduler: str | None = None,
                  local_workers: int | None = None) -> None:

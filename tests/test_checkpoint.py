@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import dataclasses
 import hashlib
 import os
@@ -26,7 +28,12 @@ from sctm_cosim.checkpoint import (
     scenario_fingerprint,
 )
 from sctm_cosim.evaluation import Evaluator
-from sctm_cosim.ga import GAInterrupted, GAResult, run_ga
+from sctm_cosim.ga import GAInterrupted, GAResult
+from sctm_cosim.ga import run_ga as _run_ga
+
+# These tests are about the paper's elitist generation (and its checkpoints and back-ends);
+# the default profile, "sctm", has tests of its own in test_profiles.py.
+run_ga = functools.partial(_run_ga, profile="paper")
 from sctm_cosim.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -201,7 +208,8 @@ SCRIPT = textwrap.dedent("""
 
     if __name__ == "__main__":
         s = small_scenario(mutation_rate=0.02)
-        run_ga(s, seed=5, generations=1_000_000, checkpoint=Path(sys.argv[1]), workers=int(sys.argv[2]))
+        run_ga(s, seed=5, generations=1_000_000, checkpoint=Path(sys.argv[1]), workers=int(sys.argv[2]),
+               profile="paper")
         print("finished?!")
 """)
 

@@ -80,12 +80,15 @@ def test_existing_folder_is_refused_without_force(small: Path, tmp_path: Path) -
 
 
 def test_resume_continues_to_the_uninterrupted_result(small: Path, tmp_path: Path) -> None:
+    """A shorter run extended by --resume: a feature of the generation-based profiles (an
+    "sctm" run's budget is fixed by its generations, so it cannot be extended)."""
+    paper = ("--profile", "paper")
     whole, part = tmp_path / "whole", tmp_path / "part"
-    assert cli("run", str(small), "--workers", "1", "--out", str(whole), "--no-plots", cwd=tmp_path).returncode == 0
-    r = cli("run", str(small), "--workers", "1", "--out", str(part), "--generations", "1", "--no-plots",
+    assert cli("run", str(small), "--workers", "1", *paper, "--out", str(whole), "--no-plots", cwd=tmp_path).returncode == 0
+    r = cli("run", str(small), "--workers", "1", *paper, "--out", str(part), "--generations", "1", "--no-plots",
             cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    r = cli("run", str(small), "--workers", "1", "--out", str(part), "--resume", "--no-plots", cwd=tmp_path)
+    r = cli("run", str(small), "--workers", "1", *paper, "--out", str(part), "--resume", "--no-plots", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     a = json.loads((whole / "summary.json").read_text())
     b = json.loads((part / "summary.json").read_text())

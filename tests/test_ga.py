@@ -6,6 +6,8 @@ generation takes milliseconds.
 
 from __future__ import annotations
 
+import functools
+
 import math
 import os
 import random
@@ -20,7 +22,12 @@ import pytest
 
 from sctm_cosim import ga as ga_module
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluation, Evaluator
-from sctm_cosim.ga import LOGBOOK_HEADER, PROFILES, GAResult, make_toolbox, run_ga
+from sctm_cosim.ga import LOGBOOK_HEADER, PROFILES, GAResult, make_toolbox
+from sctm_cosim.ga import run_ga as _run_ga
+
+# These tests are about the paper's elitist generation (and its checkpoints and back-ends);
+# the default profile, "sctm", has tests of its own in test_profiles.py.
+run_ga = functools.partial(_run_ga, profile="paper")
 from sctm_cosim.parallel import PoolMapper, WorkerCrashed, make_mapper
 from sctm_cosim.scenario import Scenario
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import random
 
 import numpy as np
@@ -26,6 +27,7 @@ MUTATIONS = {
     "insert": lambda ind, rng: ops.mut_insert_run(ind, rng),
     "delete": lambda ind, rng: ops.mut_delete_run(ind, rng),
     "runs": lambda ind, rng: ops.mut_runs(ind, rng),
+    "hold": lambda ind, rng: ops.mut_hold_suffix(ind, rng),
 }
 
 
@@ -52,6 +54,25 @@ def test_mutations_keep_length_and_alphabet(name, seed, structured):
     out = MUTATIONS[name](ind, random.Random(seed))
     assert isinstance(out, tuple) and out[0] is ind  # in place, DEAP style
     assert len(ind) == N and set(ind) <= set(ops.LAWS)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_hold_suffix_keeps_the_prefix_and_holds_one_law_to_the_end(seed):
+    before = _seq(seed, structured=False)
+    ind = list(before)
+    ops.mut_hold_suffix(ind, random.Random(seed), min_start=10)
+    assert any(ind[:p] == before[:p] and len(set(ind[p:])) == 1 for p in range(10, N))
+
+
+def test_hold_suffix_start_covers_the_horizon():
+    rng = random.Random(0)
+    starts = []
+    for _ in range(400):
+        ind = [0] * N   # 0 is no law: the held suffix is exactly the genes that changed
+        ops.mut_hold_suffix(ind, rng)
+        starts.append(min(i for i, g in enumerate(ind) if g != 0))
+        assert set(ind[starts[-1]:]) <= set(ops.LAWS) and len(set(ind[starts[-1]:])) == 1
+    assert min(starts) < N // 10 and max(starts) > N - N // 10
 
 
 @pytest.mark.parametrize("name", MUTATIONS)
@@ -141,3 +162,38 @@ def test_refine_deterministic():
     r1 = refine(start, _quadratic_evaluator(target, []), 200, random.Random(9))
     r2 = refine(start, _quadratic_evaluator(target, []), 200, random.Random(9))
     assert r1 == r2
+
+
+# --------------------------------------------------------------------------- gene-wise mutation
+
+
+def test_mut_uniform_int_edge_rates():
+    ind = [0] * 50
+    ops.mut_uniform_int(ind, random.Random(1), 1, 3, 0.0)
+    assert ind == [0] * 50
+    ops.mut_uniform_int(ind, random.Random(1), 2, 2, 1.0)
+    assert ind == [2] * 50
+
+
+def test_mut_uniform_int_has_deaps_distribution():
+    """Each gene independently with probability indpb, the value uniform in low..up: the
+    number, the positions and the values of the mutated genes over many children (5 sigma /
+    chi-square bounds; a biased skip, e.g. never index 0 or off by one, fails them)."""
+    rng = random.Random(11)
+    n, p, trials = 500, 0.01, 4000
+    per_pos = np.zeros(n)
+    values = {1: 0, 2: 0, 3: 0}
+    for _ in range(trials):
+        ind = [0] * n
+        ops.mut_uniform_int(ind, rng, 1, 3, p)
+        for i, g in enumerate(ind):
+            if g:
+                per_pos[i] += 1
+                values[g] += 1
+    total, expected = per_pos.sum(), n * p * trials
+    assert abs(total - expected) < 5 * math.sqrt(expected * (1 - p))
+    bins = per_pos.reshape(10, -1).sum(axis=1)
+    assert ((bins - total / 10) ** 2 / (total / 10)).sum() < 40   # chi-square, 9 dof
+    for i in (0, n - 1):   # both ends as likely as any gene
+        assert abs(per_pos[i] - p * trials) < 5 * math.sqrt(p * trials)
+    assert ((np.array(list(values.values())) - total / 3) ** 2 / (total / 3)).sum() < 25  # 2 dof

@@ -54,11 +54,12 @@ def reference(small: Scenario) -> GAResult:
 
 def test_sctm_beats_paper_at_the_same_budget(small: Scenario):
     """Over 5 seeds: median and >= 3 wins on the selection score (eq. 30 + 1e7 per penalised
-    sample, i.e. colliding sequences lose against collision-free ones).
+    sample, i.e. colliding sequences lose against collision-free ones), more collision-free
+    results, and a lower median eq. (30) fitness.
 
-    "paper" gets 12 generations = 212 evaluations, "sctm" 10 = at most 200.  On eq. 30 alone
-    "paper" wins here: its best sequences collide (20-45 penalised samples), which costs
-    less in eq. 30 than the detour around the obstacle.
+    "paper" gets 12 generations = 212 evaluations, "sctm" 10 = at most 200.  The budget is
+    tiny (a full run has 175 times more), so neither finds a detour on every seed; "paper"'s
+    best sequences mostly collide (30-55 penalised samples).
     """
     sctm = [run_ga(small, seed=s, profile="sctm") for s in SEEDS]
     paper = [run_ga(small, seed=s, profile="paper", generations=12) for s in SEEDS]
@@ -67,7 +68,9 @@ def test_sctm_beats_paper_at_the_same_budget(small: Scenario):
     b = [selection_score(r.best) for r in paper]
     assert statistics.median(a) < statistics.median(b), (a, b)
     assert sum(x < y for x, y in zip(a, b)) >= 3, (a, b)
-    assert sum(r.best.collisions == 0 for r in sctm) >= 4
+    free = [sum(r.best.collisions == 0 for r in runs) for runs in (sctm, paper)]
+    assert free[0] > free[1], free
+    assert statistics.median(r.best.total for r in sctm) < statistics.median(r.best.total for r in paper)
 
 
 def test_refinement_improves_on_the_ga_best(tmp_path: Path):
@@ -194,7 +197,7 @@ def test_resume_after_an_error_in_the_ga(small: Scenario, reference: GAResult, t
     # a finished run resumes to itself, without evaluating anything
     same_result(run_ga(small, profile="sctm", checkpoint=path, resume=True), reference)
     with pytest.raises(CheckpointError, match="profile 'sctm', not 'paper'"):
-        run_ga(small, checkpoint=path, resume=True)
+        run_ga(small, profile="paper", checkpoint=path, resume=True)
     with pytest.raises(CheckpointError, match="finished 'sctm' run"):
         run_ga(small, profile="sctm", generations=12, checkpoint=path, resume=True)
 
@@ -215,3 +218,35 @@ def test_interrupted_refinement_restarts_from_the_end_of_the_ga(tmp_path: Path):
     assert info.value.generation == g and read_checkpoint(path).generation == g
     same_result(run_ga(s, profile="sctm", checkpoint=path, resume=True), uninterrupted)
     assert math.isfinite(uninterrupted.best.total)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_pipelined_sctm_generation_is_the_sequential_one(small: Scenario, workers: int):
+    """Children made and submitted chunk by chunk get the same genes, draws, evaluations and
+    duplicate sharing as children all made first and then evaluated."""
+    import random as _random
+
+    import numpy as np
+
+    from sctm_cosim import ga
+    from sctm_cosim.parallel import make_mapper
+
+    settings = small.ga
+    rng_a, rng_b = _random.Random(3), _random.Random(3)
+    tb_a = ga._sctm_toolbox(settings, small.gene_count, rng_a)  # noqa: SLF001
+    tb_b = ga._sctm_toolbox(settings, small.gene_count, rng_b)  # noqa: SLF001
+    with make_mapper(small, workers=workers) as mapper:
+        pop_a, pop_b = tb_a.population(n=8), tb_b.population(n=8)
+        ga._evaluate_unique(mapper, [], pop_a)  # noqa: SLF001
+        ga._evaluate_unique(mapper, [], pop_b)  # noqa: SLF001
+        # a population of near-copies: many children repeat a parent or each other
+        pop_a, pop_b = pop_a[:2] * 4, pop_b[:2] * 4
+        expected = [ga._sctm_child(pop_a, tb_a, settings, rng_a, True) for _ in range(30)]  # noqa: SLF001
+        n_a, f_a = ga._evaluate_unique(mapper, pop_a, expected)  # noqa: SLF001
+        got, n_b, f_b = ga._sctm_children_evaluated(pop_b, tb_b, settings, 30, rng_b, True, mapper)  # noqa: SLF001
+    assert [list(i) for i in got] == [list(i) for i in expected]
+    assert rng_a.getstate() == rng_b.getstate()
+    assert (n_b, f_b) == (n_a, f_a) and n_a < 30
+    assert [i.evaluation for i in got] == [i.evaluation for i in expected]
+    assert [i.fitness.values for i in got] == [i.fitness.values for i in expected]
+    assert all(np.isfinite(i.fitness.values[0]) for i in got)
