@@ -117,24 +117,31 @@ def figures_for(case: str, profile: str, rows: list[dict]) -> list[str]:
 
 
 def held_tail_effect(results: dict, profile: str) -> str:
-    """Evaluate each ``profile`` result with law 1 held from t_N / 2 on: how much of its
-    fitness the chattering tail costs."""
+    """For each collision-free ``profile`` result: the best single hold move (law 1 or 3
+    from one of 40 evenly spaced genes to the end) that stays collision-free, and by how
+    much it lowers the fitness: how much the chattering tail costs."""
     factors = []
     for case in CASES:
         for r in results[case, profile]:
+            if r["penalty"] != 0:
+                continue
             data = read_run(r["dir"])
-            genes = data.genes.copy()
-            genes[len(genes) // 2:] = 1
+            n = len(data.genes)
+            best = r["fitness"]
             with Evaluator(data.scenario) as ev:
-                e = ev.evaluate(genes)
-            if e.collisions == 0 and r["penalty"] == 0:
-                factors.append(r["fitness"] / e.total)
+                for start in range(n // 40, n, n // 40):
+                    for law in (1, 3):
+                        genes = data.genes.copy()
+                        genes[start:] = law
+                        e = ev.evaluate(genes)
+                        if e.ok and e.collisions == 0:
+                            best = min(best, e.total)
+            factors.append(r["fitness"] / best)
     if not factors:
         return ""
-    med = statistics.median(factors)
-    what = f"lowers their fitness {med:.1f} times" if med > 1 else f"raises their fitness {1 / med:.1f} times"
-    return (f"Holding law 1 from t = t_N / 2 on, in the collision-free `{profile}` results, {what} "
-            f"(median of {len(factors)}; fitness before / after from {min(factors):.2g} to {max(factors):.2g}).")
+    return (f"On the collision-free `{profile}` results, the best such single hold (law 1 or 3 from one of 40 "
+            f"evenly spaced genes to the end, 80 evaluations) lowers the fitness {statistics.median(factors):.1f} "
+            f"times (median of {len(factors)}; {min(factors):.1f} to {max(factors):.1f} times).")
 
 
 def findings(results: dict, profiles: list[str], n: int) -> list[str]:
@@ -177,7 +184,7 @@ def findings(results: dict, profiles: list[str], n: int) -> list[str]:
                        "t = 16 s, where the weights are 1000 times larger. `sctm`'s hold move (one law from a "
                        "random gene to the end) removes it at once. " + held_tail_effect(results, p0))
         default = "the default of `sctm-cosim run` and `run_ga`" if DEFAULT_PROFILE == p1 else "not the default"
-        verdict = ("it meets them on every run" if all_met == len(pairs)
+        verdict = ("it meets every target on every run" if all_met == len(pairs)
                    else f"it misses them on {len(pairs) - all_met} run(s), see the tables")
         out.append(f"- `{p1}` is {default}; {verdict}.")
     out.append("")
