@@ -279,7 +279,7 @@ def test_operators_are_deap_functions_bound_to_the_run_generator():
 
 
 def test_dask_survives_a_killed_worker(small: Scenario):
-    genes = _candidates(800, seed=2)
+    genes = _candidates(4000, seed=2)   # about 0.2 s a worker: the kill at 0.05 s lands in the call
     with make_mapper(small) as serial:
         expected = serial(genes)
     with make_mapper(small, dask_local_workers=2) as dask:
@@ -287,10 +287,31 @@ def test_dask_survives_a_killed_worker(small: Scenario):
         assert dask(genes[:20]) == expected[:20]
         pids = list(dask.client.run(os.getpid).values())
         assert len(pids) == 2
-        timer = threading.Timer(0.1, os.kill, (pids[0], signal.SIGKILL))
+        assert len(dask._actors) == 2 and dask.chunks_per_worker == 1  # noqa: SLF001 - one actor a worker
+        timer = threading.Timer(0.05, os.kill, (pids[0], signal.SIGKILL))
         timer.start()
-        assert dask(genes) == expected
+        assert dask(genes) == expected   # the lost actor's batch is evaluated again as a task
         timer.join()
+        assert dask(genes[:20]) == expected[:20]
+        assert dask.rebuilds >= 1
+
+
+def test_dask_with_multithreaded_workers_uses_tasks(small: Scenario):
+    """Dask runs all actors of a worker in one thread: on a cluster of 2-thread workers the
+    mapper sends ordinary tasks instead, and still returns results in order."""
+    import logging
+
+    from distributed import LocalCluster
+
+    genes = _candidates(30, seed=4)
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:
+        with make_mapper(small, dask_scheduler=cluster.scheduler_address) as dask:
+            assert dask._actors == [] and dask.workers == 2 and dask.chunks_per_worker == 2  # noqa: SLF001
+            assert dask(genes) == expected
+            assert [e for part in (dask.submit(genes[:10]), dask.submit(genes[10:])) for e in part()] == expected
 
 
 def test_pipelined_variation_is_vararnd(small: Scenario):
