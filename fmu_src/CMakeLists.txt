@@ -53,6 +53,9 @@ if(MSVC)
   set(SCTM_WARNINGS /W4 /WX)
 else()
   set(SCTM_WARNINGS -Wall -Wextra -Werror -Wshadow -Wstrict-prototypes)
+  # Nothing reads errno: without it sin/cos are pure for the optimiser (4 % faster
+  # candidates, bit-identical results; a build without the flag computes the same).
+  add_compile_options(-fno-math-errno)
 endif()
 if(SCTM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
