@@ -224,7 +224,10 @@ def write_report(path: Path, info: dict) -> None:
         f"writes it, on the .fmu file (target >= 100); **{e['simulate_fmu'] / e['evaluator']:.0f} times** "
         "faster than `simulate_fmu` given the unzipped FMU and its model description, which saves it the "
         "unzipping and the XML parsing on every call. What remains there is fmpy's Python loop: one "
-        "`fmi2DoStep`, input and output exchange per 0.01 s output interval, 3200 a candidate.",
+        "`fmi2DoStep`, input and output exchange per 0.01 s output interval, 3200 a candidate. "
+        f"The native limit itself, no FMI at all, is {e['simulate_fmu_file'] / nat:.0f} times faster than "
+        "the first: with our path at 0.9 of it, 100 times needs the model's equations to compute faster, "
+        "not fewer crossings (4 derivative evaluations per RK4 step, a quarter of their time in sin/cos).",
         "",
     ]
     if "ga" in info:
@@ -239,7 +242,13 @@ def write_report(path: Path, info: dict) -> None:
         for k, v in ga.items():
             lines.append(f"| {k} | {v['steady']:.2f} | {v['steady'] / one:.2f} | {v['whole']:.2f} |")
         lines += ["", f"2 workers: **{pool / one:.2f}x** one worker (target >= 1.8); the Dask cluster: "
-                  f"**{ga['Dask, 2 workers']['steady'] / pool:.2f}** of the process pool (target >= 0.8).", ""]
+                  f"**{ga['Dask, 2 workers']['steady'] / pool:.2f}** of the process pool (target >= 0.8).",
+                  "",
+                  "A generation is 90 evaluations of about 0.9 ms; the GA's own work between them (selection, "
+                  "crossover, mutation, statistics, hall of fame) runs in the master process, partly before the "
+                  "first candidate can be sent and after the last result is back, and shares the 2 cores with the "
+                  "2 workers. Dask evaluates through one actor per worker (client to worker directly); with one "
+                  "scheduled task per batch it reached 0.70 of the pool.", ""]
     if "full" in info:
         f = info["full"]
         lines += ["## The full Case 1 run", "",

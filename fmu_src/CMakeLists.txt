@@ -37,15 +37,9 @@ set(CMAKE_C_STANDARD 99)
 set(CMAKE_C_STANDARD_REQUIRED ON)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 # Only the FMI functions (FMI2_Export) and the drivers' EXPORT entry points leave a
-# library: every other call is direct and may be inlined (default visibility would route
-# sctm_derivative and ppr_inverse_and_bias through the PLT, 4 calls per RK4 step), and
-# link-time optimisation inlines the model's equations across ppr.c and sctm.c.
+# library; every other call is direct, not through the PLT.  (Link-time optimisation was
+# measured too: 3 % faster for the native driver, 8 % slower for PPRSCTM.fmu, so it is off.)
 set(CMAKE_C_VISIBILITY_PRESET hidden)
-include(CheckIPOSupported)
-check_ipo_supported(RESULT SCTM_IPO OUTPUT SCTM_IPO_MESSAGE LANGUAGES C)
-if(SCTM_IPO AND NOT SCTM_SANITIZE)
-  set(CMAKE_INTERPROCEDURAL_OPTIMIZATION ON)
-endif()
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
@@ -53,8 +47,8 @@ if(MSVC)
   set(SCTM_WARNINGS /W4 /WX)
 else()
   set(SCTM_WARNINGS -Wall -Wextra -Werror -Wshadow -Wstrict-prototypes)
-  # Nothing reads errno: without it sin/cos are pure for the optimiser (4 % faster
-  # candidates, bit-identical results; a build without the flag computes the same).
+  # Nothing reads errno: sin/cos may then be treated as pure by the optimiser (the same
+  # results; a build without the flag, e.g. fmpy's from the FMU's sources, computes the same).
   add_compile_options(-fno-math-errno)
 endif()
 if(SCTM_SANITIZE)
