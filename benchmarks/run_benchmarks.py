@@ -288,9 +288,9 @@ def main() -> None:
     print("evaluation ...", flush=True)
     info["evaluation"] = bench_evaluation(s, genes, rounds)
     print(info["evaluation"], flush=True)
-    info["ga_generations"] = 6 if a.quick else 14
+    info["ga_generations"] = 6 if a.quick else 20
     print("GA throughput ...", flush=True)
-    info["ga"] = bench_ga(s, info["ga_generations"], 1 if a.quick else 3)
+    info["ga"] = bench_ga(s, info["ga_generations"], 1 if a.quick else 5)
     print(info["ga"], flush=True)
     if not a.no_full and not a.quick:
         print("full Case 1 run ...", flush=True)

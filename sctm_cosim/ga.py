@@ -551,15 +551,30 @@ def _genes(ind: Any) -> np.ndarray:
     return np.frombuffer(bytes(ind), dtype=np.int8)
 
 
+def _collect(pending: list[tuple[list, Callable[[], list[Evaluation]]]],
+             score: Callable[[Evaluation], float]) -> tuple[int, int]:
+    """Wait for each (individuals, collect) in order and give the individuals their
+    evaluations and ``score`` fitness; returns (evaluations, failed)."""
+    failed = nevals = 0
+    for inds, collect in pending:
+        for ind, ev in zip(inds, collect(), strict=True):
+            ind.evaluation = ev
+            ind.fitness.values = (score(ev),)
+            failed += not math.isfinite(ind.fitness.values[0])
+        nevals += len(inds)
+    return nevals, failed
+
+
+def _chunk_edges(n: int, mapper: Mapper) -> list[tuple[int, int]]:
+    """(lo, hi) index ranges splitting n candidates into the mapper's submit chunks."""
+    parts = max(1, min(n, mapper.workers * mapper.chunks_per_worker))
+    edges = [round(k * n / parts) for k in range(parts + 1)]
+    return list(zip(edges[:-1], edges[1:]))
+
+
 def _evaluate(mapper: Mapper, individuals: list, score: Callable[[Evaluation], float] = fitness_of) -> int:
     """Evaluate ``individuals`` in order, set their fitness; returns how many failed."""
-    results = mapper([_genes(ind) for ind in individuals])
-    failed = 0
-    for ind, ev in zip(individuals, results, strict=True):
-        ind.evaluation = ev
-        ind.fitness.values = (score(ev),)
-        failed += not math.isfinite(ind.fitness.values[0])
-    return failed
+    return _collect([(individuals, lambda: mapper([_genes(ind) for ind in individuals]))], score)[1]
 
 
 def _vary_and_evaluate(parents: list, toolbox: base.Toolbox, cxpb: float, mutpb: float, mapper: Mapper,
@@ -573,24 +588,15 @@ def _vary_and_evaluate(parents: list, toolbox: base.Toolbox, cxpb: float, mutpb:
         if rng.random() < cxpb:
             offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
             del offspring[i - 1].fitness.values, offspring[i].fitness.values
-    n = len(offspring)
-    parts = max(1, min(n, mapper.workers * mapper.chunks_per_worker))
-    edges = [round(k * n / parts) for k in range(parts + 1)]
     pending = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for lo, hi in _chunk_edges(len(offspring), mapper):
         for i in range(lo, hi):
             if rng.random() < mutpb:
                 offspring[i], = toolbox.mutate(offspring[i])
                 del offspring[i].fitness.values
         todo = [ind for ind in offspring[lo:hi] if not ind.fitness.valid]
         pending.append((todo, mapper.submit([_genes(ind) for ind in todo])))
-    failed = nevals = 0
-    for todo, collect in pending:
-        for ind, ev in zip(todo, collect(), strict=True):
-            ind.evaluation = ev
-            ind.fitness.values = (fitness_of(ev),)
-            failed += not math.isfinite(ind.fitness.values[0])
-        nevals += len(todo)
+    nevals, failed = _collect(pending, fitness_of)
     return offspring, nevals, failed
 
 
@@ -644,10 +650,8 @@ def _sctm_children_evaluated(population: list, tb: base.Toolbox, settings: GASet
     evaluation instead.  The same draws and results as making them all first.  Returns
     (children, evaluations, failed)."""
     known = {tuple(ind): ind for ind in population}
-    parts = max(1, min(n_children, mapper.workers * mapper.chunks_per_worker))
-    edges = [round(k * n_children / parts) for k in range(parts + 1)]
     children, copies, pending = [], [], []
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for lo, hi in _chunk_edges(n_children, mapper):
         fresh = []
         for _ in range(lo, hi):
             child = _sctm_child(population, tb, settings, rng, hold)
@@ -658,13 +662,7 @@ def _sctm_children_evaluated(population: list, tb: base.Toolbox, settings: GASet
             else:
                 copies.append((child, source))
         pending.append((fresh, mapper.submit([_genes(ind) for ind in fresh])))
-    failed = nevals = 0
-    for fresh, collect in pending:
-        for ind, ev in zip(fresh, collect(), strict=True):
-            ind.evaluation = ev
-            ind.fitness.values = (selection_score(ev),)
-            failed += not math.isfinite(ind.fitness.values[0])
-        nevals += len(fresh)
+    nevals, failed = _collect(pending, selection_score)
     for ind, source in copies:
         ind.evaluation = source.evaluation
         ind.fitness.values = source.fitness.values
