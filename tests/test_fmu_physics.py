@@ -236,3 +236,33 @@ def test_law2_approaches_its_singularity(law_runs):
     f = np.array([r[6:8] for r in rows])
     assert np.all(np.abs(f) <= nm.Servo().f_max)
     assert any(r[SCTM_OUT.index("saturated")] for r in rows)
+
+
+def test_outputs_follow_a_controller_change_and_steps_read_or_not(sctm):
+    """fx, fy, det_Mc are computed when read (not after every step or set): after steps
+    nobody read, and after switching the law without a step, they are numpy's eq. (6)
+    force and det(Mc) of the law now set, at the state now reached; reading them changes
+    nothing of the trajectory."""
+    robot, servo = nm.Robot(), nm.Servo()
+    vals = {**robot.as_dict(), **initial(CASE1_START), "step_size": LAW_DT, "sample_period": LAW_DT,
+            **{f"Kp[{i + 1}]": servo.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": servo.Kv[i] for i in range(3)},
+            "f_max": servo.f_max, "controller": 1}
+    finals = []
+    for read_every_step in (False, True):
+        with sctm.instantiate() as inst:
+            inst.ok_setup(vals)
+            for k in range(150):
+                inst.ok(inst.do_step(k * LAW_DT, LAW_DT), "step")
+                if read_every_step:
+                    inst.get(["fx", "fy", "det_Mc"])
+            for law in (3, 2, 1, 3):
+                inst.ok(inst.set({"controller": law}), "set controller")
+                z = np.array(inst.get(STATE))
+                fx, fy, det = inst.get(["fx", "fy", "det_Mc"])
+                F = nm.law_force(robot, servo, z, law)
+                np.testing.assert_allclose([fx, fy], F, rtol=1e-9, atol=1e-9 * (1 + np.abs(F).max()))
+                _, Mc = nm.law_matrices(robot, z, law)
+                assert abs(det - np.linalg.det(Mc)) <= 1e-9 * abs(np.linalg.det(Mc)) + 1e-15
+            inst.ok(inst.do_step(150 * LAW_DT, LAW_DT), "step")
+            finals.append(inst.get(STATE + ["fx", "fy"]))
+    assert finals[0] == finals[1]

@@ -82,6 +82,5 @@ int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
                                  &d->sampler, msg, msg_len);
     d->saturated = ctx.any_saturated;
     d->near_singular = ctx.any_near_singular;
-    model_update_outputs(d);
-    return rc;
+    return rc;   /* fx, fy, det_Mc: model_update_outputs, when the layer reads them */
 }

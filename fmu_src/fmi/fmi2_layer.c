@@ -39,6 +39,10 @@ typedef struct {
     int stop_defined;
     double stop_time;
     ModelData data;
+    /* The calculated outputs (model_update_outputs) are behind the state or the inputs:
+     * they are computed when a value is read, not after every step or set.  A master that
+     * steps once per switch and reads only at the end skips two law evaluations a step. */
+    int outputs_stale;
 } Run;
 
 typedef struct {
@@ -55,7 +59,7 @@ typedef struct {
 } Instance;
 
 #define SNAPSHOT_MAGIC "PPRFMUS"
-#define SNAPSHOT_VERSION 1u
+#define SNAPSHOT_VERSION 2u   /* 2: Run has outputs_stale */
 
 typedef struct {
     char magic[8];
@@ -176,9 +180,15 @@ static fmi2Status check_range(Instance *c, const char *fname, const VarInfo *v, 
     return fmi2OK;
 }
 
-/* Outputs in initialisation mode follow from the parameters set so far. */
+/* Outputs in initialisation mode follow from the parameters set so far; after a step or
+ * a set of an input they are computed on the first read. */
 static void refresh_outputs(Instance *c) {
-    if (c->run.state == ST_INIT) model_initialize(&c->run.data);
+    if (c->run.state == ST_INIT) {
+        model_initialize(&c->run.data);
+    } else if (c->run.outputs_stale) {
+        model_update_outputs(&c->run.data);
+    }
+    c->run.outputs_stale = 0;
 }
 
 /* ------------------------------------------------------------------ */
@@ -347,7 +357,7 @@ fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size
 
 /* After a set: inputs change the outputs that depend on them. */
 static fmi2Status after_set(Instance *c, int input_changed) {
-    if (input_changed && c->run.state == ST_STEP_COMPLETE) model_update_outputs(&c->run.data);
+    if (input_changed && c->run.state == ST_STEP_COMPLETE) c->run.outputs_stale = 1;
     return fmi2OK;
 }
 
@@ -417,6 +427,10 @@ static int check_run(const Run *r, char *msg, size_t msg_len) {
     const unsigned st = (unsigned)r->state;
     if (!st || (st & ~(unsigned)ST_ANY) || (st & (st - 1))) {
         snprintf(msg, msg_len, "state word 0x%x is not one FMI state", st);
+        return -1;
+    }
+    if (r->outputs_stale != 0 && r->outputs_stale != 1) {
+        snprintf(msg, msg_len, "outputs flag %d is neither 0 nor 1", r->outputs_stale);
         return -1;
     }
     if (!isfinite(r->data.time) || (r->stop_defined && !isfinite(r->stop_time))) {
@@ -599,6 +613,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
             "fmi2DoStep: t + h = %.17g is past the stopTime %.17g given to fmi2SetupExperiment",
             t + h, c->run.stop_time);
     char msg[512];
+    c->run.outputs_stale = 1;
     if (model_do_step(d, t + h, msg, sizeof msg) != 0) return fail(c, "fmi2DoStep: %s", msg);
     return fmi2OK;
 }

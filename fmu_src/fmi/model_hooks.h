@@ -18,11 +18,12 @@ int model_check_state(const ModelData *d, char *msg, size_t msg_len);
  * (entering and leaving initialisation mode). */
 void model_initialize(ModelData *d);
 
-/* Recomputes the outputs that depend on inputs (after an input is set). */
+/* Recomputes the calculated outputs from the state and the inputs.  The layer calls it
+ * before a value is read after a step or after an input was set (not after each). */
 void model_update_outputs(ModelData *d);
 
 /* Advances from d->time to t_end; 0 on success, else writes why to msg and
- * leaves d at the last good state. */
+ * leaves d at the last good state.  Need not update the calculated outputs. */
 int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len);
 
 #endif
