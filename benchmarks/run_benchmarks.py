@@ -153,6 +153,24 @@ def bench_ga(scenario: Scenario, generations: int, rounds: int) -> dict:
     return {k: {"steady": statistics.median(steady[k]), "whole": statistics.median(whole[k])} for k in configs}
 
 
+def bench_mappers(scenario: Scenario, rounds: int) -> dict:
+    """One batch of 90 candidates (a generation's children) through each mapper, without
+    the GA: how far the evaluation back-ends themselves scale."""
+    from sctm_cosim.parallel import make_mapper
+
+    genes = candidates(scenario, 90, seed=3)
+    configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}, "Dask, 2 workers": {"dask_local_workers": 2}}
+    times: dict[str, list[float]] = {k: [] for k in configs}
+    for name, kw in configs.items():
+        with make_mapper(scenario, **kw) as mapper:
+            mapper(genes)   # warm up
+            for _ in range(rounds):
+                t = time.perf_counter()
+                mapper(genes)
+                times[name].append(time.perf_counter() - t)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
 def bench_full_run(scenario: Scenario) -> dict:
     """The full run (the scenario's 100 x 350) with 2 workers, for both profiles."""
     from sctm_cosim.ga import run_ga
@@ -226,7 +244,8 @@ def write_report(path: Path, info: dict) -> None:
         "unzipping and the XML parsing on every call. What remains there is fmpy's Python loop: one "
         "`fmi2DoStep`, input and output exchange per 0.01 s output interval, 3200 a candidate. "
         f"The native limit itself, no FMI at all, is {e['simulate_fmu_file'] / nat:.0f} times faster than "
-        "the first: with our path at 0.9 of it, 100 times needs the model's equations to compute faster, "
+        f"the first: with our path at {nat / e['evaluator']:.2f} of it, 100 times needs the model's equations to "
+        "compute faster, "
         "not fewer crossings (4 derivative evaluations per RK4 step, a quarter of their time in sin/cos).",
         "",
     ]
@@ -244,6 +263,11 @@ def write_report(path: Path, info: dict) -> None:
         lines += ["", f"2 workers: **{pool / one:.2f}x** one worker (target >= 1.8); the Dask cluster: "
                   f"**{ga['Dask, 2 workers']['steady'] / pool:.2f}** of the process pool (target >= 0.8).",
                   "",
+                  "The back-ends alone, one batch of 90 candidates (median of the rounds): "
+                  + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in info["mappers"].items())
+                  + f", so 2 workers are **{info['mappers']['1 worker'] / info['mappers']['2 workers']:.2f}x** one "
+                  "worker before the GA adds its own work (2 processes on the 2 cores each evaluate a few per cent "
+                  "slower than one alone).", "",
                   "A generation is 90 evaluations of about 0.9 ms; the GA's own work between them (selection, "
                   "crossover, mutation, statistics, hall of fame) runs in the master process, partly before the "
                   "first candidate can be sent and after the last result is back, and shares the 2 cores with the "
@@ -289,6 +313,9 @@ def main() -> None:
     info["evaluation"] = bench_evaluation(s, genes, rounds)
     print(info["evaluation"], flush=True)
     info["ga_generations"] = 6 if a.quick else 20
+    print("mappers ...", flush=True)
+    info["mappers"] = bench_mappers(s, 3 if a.quick else 9)
+    print(info["mappers"], flush=True)
     print("GA throughput ...", flush=True)
     info["ga"] = bench_ga(s, info["ga_generations"], 1 if a.quick else 5)
     print(info["ga"], flush=True)

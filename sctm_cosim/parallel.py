@@ -7,7 +7,7 @@ depend on how (or on how many workers) candidates were evaluated.
 
 * serial (``workers == 1``): one ``Evaluator`` in this process;
 * process pool (``workers > 1``): a ``ProcessPoolExecutor`` whose initializer builds ONE
-  ``Evaluator`` per worker process, once; candidates go out in chunks (about four per
+  ``Evaluator`` per worker process, once; candidates go out in chunks (two per
   worker per call) as one ``(n, genes)`` int8 array each, which pickles as a single
   buffer.  Workers use the ``START_METHOD`` start method, "forkserver": no fork of a
   parent that holds threads (Dask, the GA's caller) or loaded FMUs, as "fork" would do, and
@@ -61,7 +61,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 START_METHOD = "forkserver"
 """multiprocessing start method of the pool's workers (see the module docstring)."""
 
-CHUNKS_PER_WORKER = 4
+CHUNKS_PER_WORKER = 2   # per call and worker: enough to overlap making and evaluating (measured: 2 beats 3 and 4)
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
 """Seconds a pool chunk may take before its workers are taken for hung and replaced."""
 
