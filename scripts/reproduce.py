@@ -116,6 +116,11 @@ def figures_for(case: str, profile: str, rows: list[dict]) -> list[str]:
             f"![{case} {profile} X-Y plane](figures/{xy.name})", f"![{case} {profile} states](figures/{st.name})", ""]
 
 
+def hold_starts(n: int) -> list[int]:
+    """39 evenly spaced start genes 1/40 .. 39/40 of the way (fewer for short sequences)."""
+    return sorted({max(1, round(k * n / 40)) for k in range(1, 40)} - {n})
+
+
 def held_tail_effect(results: dict, profile: str) -> str:
     """For each collision-free ``profile`` result: the best single hold move (law 1 or 3
     from one of 40 evenly spaced genes to the end) that stays collision-free, and by how
@@ -129,7 +134,7 @@ def held_tail_effect(results: dict, profile: str) -> str:
             n = len(data.genes)
             best = r["fitness"]
             with Evaluator(data.scenario) as ev:
-                for start in range(n // 40, n, n // 40):
+                for start in hold_starts(n):
                     for law in (1, 3):
                         genes = data.genes.copy()
                         genes[start:] = law
@@ -139,8 +144,9 @@ def held_tail_effect(results: dict, profile: str) -> str:
             factors.append(r["fitness"] / best)
     if not factors:
         return ""
-    return (f"On the collision-free `{profile}` results, the best such single hold (law 1 or 3 from one of 40 "
-            f"evenly spaced genes to the end, 80 evaluations) lowers the fitness {statistics.median(factors):.1f} "
+    k = len(hold_starts(len(read_run(results[CASES[0], profile][0]["dir"]).genes)))
+    return (f"On the collision-free `{profile}` results, the best such single hold (law 1 or 3 from one of {k} "
+            f"evenly spaced genes to the end, {2 * k} evaluations) lowers the fitness {statistics.median(factors):.1f} "
             f"times (median of {len(factors)}; {min(factors):.1f} to {max(factors):.1f} times).")
 
 

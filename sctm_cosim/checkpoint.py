@@ -1,6 +1,6 @@
 """GA checkpoints: one file that lets ``run_ga(..., resume=True)`` continue a run exactly.
 
-File format (version 1)
+File format (version 2)
 -----------------------
 ::
 
@@ -20,9 +20,10 @@ and the file does not depend on DEAP's or numpy's pickling internals.
 
 The scenario fingerprint is the sha256 of ``scenario.to_toml()`` of the scenario with the
 GA's ``generations``, ``seed`` and ``checkpoint_every`` set to fixed values: those three
-do not change what a generation computes, so a run can be extended (more generations) or
-checkpointed at another interval; the seed is checked on its own so the message can say
-so.  The scenario's TOML is stored too, so a refusal names the fields that differ.
+do not change what a generation of the "paper" profile computes, so such a run can be
+extended (more generations) or checkpointed at another interval; an "sctm" run's budget
+is its generations, stored in ``settings["target_generations"]`` and checked by
+``run_ga`` on resume.  The seed is checked on its own so the message can say so.  The scenario's TOML is stored too, so a refusal names the fields that differ.
 
 Files are written atomically: a temporary file in the same directory, flushed and
 fsync'ed, then ``os.replace`` over the target (and the directory fsync'ed), so a crash
@@ -49,7 +50,9 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
 MAGIC = b"SCTM-GA-CHECKPOINT\n"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+"""2: the "paper" profile's mutation draws by geometric skipping and "sctm" has the hold move
+(a version-1 run would continue with other operators); "sctm" runs store their budget."""
 _HEADER = struct.Struct(">IQ32s")
 _HEADER_SIZE = len(MAGIC) + _HEADER.size
 

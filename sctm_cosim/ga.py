@@ -70,7 +70,8 @@ from typing import Any, Callable
 import numpy as np
 from deap import algorithms, base, creator, tools
 
-from .checkpoint import CheckpointData, CheckpointError, load_checkpoint, save_checkpoint, scenario_fingerprint
+from .checkpoint import (CheckpointData, CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint,
+                         scenario_fingerprint)
 from .evaluation import FAILED_FITNESS, LAWS, Evaluation
 from . import operators as ops
 from .parallel import Mapper, make_mapper
@@ -358,7 +359,7 @@ class GAResult:
     wall_time: float
     generations: int
     seed: int
-    profile: str = "paper"
+    profile: str = DEFAULT_PROFILE
     ga_generations: int | None = None
     refine_evaluations: int = 0
 
@@ -506,15 +507,17 @@ class _Snapshot:
         )
 
 
-def _identity(scenario: Scenario, profile: str, settings: GASettings) -> dict[str, Any]:
-    """The checkpoint fields that name the run's scenario and settings."""
+def _identity(scenario: Scenario, profile: str, settings: GASettings,
+              target: int | None = None) -> dict[str, Any]:
+    """The checkpoint fields that name the run's scenario and settings; ``target``: the
+    generations an "sctm" run was started with (its budget; resuming needs the same)."""
     return dict(
         fingerprint=scenario_fingerprint(scenario),
         scenario_toml=scenario.with_overrides(
             ga=dataclasses.replace(scenario.ga, generations=1, seed=0, checkpoint_every=1)).to_toml(),
         scenario_name=scenario.name,
         profile=profile,
-        settings=dataclasses.asdict(settings),
+        settings=dataclasses.asdict(settings) | ({} if target is None else {"target_generations": target}),
     )
 
 
@@ -764,7 +767,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
            workers: int = 1, dask_scheduler: str | None = None, dask_local_workers: int | None = None,
            checkpoint: Path | None = None, resume: bool = False,
            progress: Callable[[int, float], None] | None = None,
-           profile: str = DEFAULT_PROFILE) -> GAResult:
+           profile: str | None = None) -> GAResult:
     """Evolve switching sequences for ``scenario``; returns the best one and the run's records.
 
     ``generations`` (default: the profile's/scenario's) is the last generation to reach;
@@ -777,11 +780,15 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     included), at the end, on SIGINT/SIGTERM and when an error stops the run (a fresh run
     overwrites it); ``resume=True`` continues from it (``CheckpointError`` if it is missing,
     damaged, of another scenario, profile or seed, or beyond ``generations``).
-    ``progress(gen, best_fitness)`` is called after every generation.
+    ``progress(gen, best_fitness)`` is called after every generation.  ``profile`` (see
+    ``PROFILES``): by default ``DEFAULT_PROFILE`` for a fresh run and the checkpoint's own
+    profile when resuming.
 
     Profile "sctm" (``SCTMAlgorithm``): ``generations`` sets the budget, population *
     generations evaluations; the GA's generations are 0..G and the refinement's logbook
-    rows G+1..generations.  Its checkpoints are written as for the other profiles during
+    rows G+1..generations.  The budget is fixed when the run starts (it sets G, when the
+    hold move starts and the refinement): its checkpoints store it, a resume without
+    ``generations`` uses it and a resume with other ``generations`` is refused.  Its checkpoints are written as for the other profiles during
     the GA, always at generation G (before the refinement), and after the refinement
     (generation = ``generations``; resuming it returns the finished run; it cannot be
     extended to more generations).  A run stopped during the refinement is resumed from
@@ -791,17 +798,28 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     Raises ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after writing the
     checkpoint of the last complete generation.
     """
+    path = Path(checkpoint) if checkpoint is not None else None
+    if resume and path is None:
+        raise ValueError("resume=True needs the checkpoint path to resume from")
+    stored = read_checkpoint(path) if resume else None  # type: ignore[arg-type]
+    if profile is None:
+        profile = stored.profile if stored is not None else DEFAULT_PROFILE
     prof = _profile(profile)
     settings = prof.apply(scenario.ga)
-    target = settings.generations if generations is None else int(generations)
+    sctm = prof.algorithm == "sctm"
+    stored_target = stored.settings.get("target_generations") if stored is not None and sctm else None
+    if generations is not None:
+        target = int(generations)
+    else:
+        target = stored_target if stored_target is not None else settings.generations
     if target < 0:
         raise ValueError(f"generations must be >= 0, got {generations}")
     if settings.elite >= settings.population:
         raise ValueError(f"elite = {settings.elite} must be < population = {settings.population}")
-    path = Path(checkpoint) if checkpoint is not None else None
-    if resume and path is None:
-        raise ValueError("resume=True needs the checkpoint path to resume from")
-    sctm = prof.algorithm == "sctm"
+    if stored_target is not None and stored_target != target:
+        raise CheckpointError(path, f"holds an '{profile}' run of {stored_target} generations, not {target}",  # type: ignore[arg-type]
+                              f"resume with generations={stored_target} (or without generations): an "
+                              f"'{profile}' run's budget, hold schedule and refinement are fixed when it starts")
     score = selection_score if sctm else fitness_of
     # the last GA generation (sctm: G, followed by the refinement if target >= 1)
     ga_target = _sctm_plan(settings, target)[1] if sctm else target
@@ -830,7 +848,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     toolbox = (_sctm_toolbox if sctm else make_toolbox)(settings, scenario.gene_count, state.rng)
     stats = _statistics()
     n_children = settings.population - settings.elite
-    identity = _identity(scenario, profile, settings) if path is not None else {}
+    identity = _identity(scenario, profile, settings, target if sctm else None) if path is not None else {}
     snapshot = _Snapshot.take(state) if state.generation is not None else None
     if state.refined:
         snapshot = dataclasses.replace(snapshot, best=state.best)  # type: ignore[arg-type]

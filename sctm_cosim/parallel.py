@@ -64,6 +64,8 @@ START_METHOD = "forkserver"
 CHUNKS_PER_WORKER = 2   # per call and worker: enough to overlap making and evaluating (measured: 2 beats 3 and 4)
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
 """Seconds a pool chunk may take before its workers are taken for hung and replaced."""
+ACTOR_START_TIMEOUT = 60.0
+"""Seconds a Dask worker may take to start its evaluator actor; after that, tasks are used."""
 
 
 class WorkerCrashed(RuntimeError):
@@ -327,6 +329,7 @@ class DaskMapper:
         self._actor_futures: list[Any] = []
         self._actors: list[Any] = []
         self._stale = False
+        self._pending = 0   # actor calls started and not yet collected
         self._layout: dict[str, int] = {}
         self._turn = 0
         self._calls = 0
@@ -353,12 +356,20 @@ class DaskMapper:
         self._actor_futures = [self.client.submit(DaskEvaluatorActor, *self._spec, actor=True, workers=[addr],
                                                   allow_other_workers=False, pure=False)
                                for addr in addresses]
-        self._actors = [f.result() for f in self._actor_futures]
+        try:
+            self._actors = [f.result(timeout=ACTOR_START_TIMEOUT) for f in self._actor_futures]
+        except Exception:   # noqa: BLE001 - a worker gone or stuck while starting: use tasks for now
+            for f in self._actor_futures:
+                f.release()
+            self._actor_futures, self._actors = [], []
         self.workers = max(1, sum(self._layout.values()))
 
     def _check_actors(self) -> None:
-        """Rebuild the actors if one was lost or (every 10th call) the workers changed."""
+        """Rebuild the actors if one was lost or (every 10th call) the workers changed, but
+        not while an actor call is pending (releasing its actor would make it fail)."""
         self._calls += 1
+        if self._pending:
+            return
         lost = self._stale or any(f.status != "finished" for f in self._actor_futures)
         if lost or (self._calls % 10 == 0 and self._worker_layout() != self._layout):
             self.rebuilds += 1
@@ -375,13 +386,20 @@ class DaskMapper:
                 self._stale = True
         if fut is None:
             return self._start_task(batch)
+        self._pending += 1
+        done = False
 
         def collect() -> list[Evaluation]:
+            nonlocal done
             try:
                 return fut.result(timeout=CHUNK_TIMEOUT)
             except Exception:   # noqa: BLE001 - lost worker, closed comm, timeout: as a task
                 self._stale = True   # rebuild the actors at the next call
                 return self._start_task(batch)()
+            finally:
+                if not done:
+                    done = True
+                    self._pending -= 1
         return collect
 
     def _start_task(self, batch: np.ndarray) -> Callable[[], list[Evaluation]]:

@@ -306,3 +306,13 @@ def test_an_error_keeps_the_last_complete_generation(tmp_path: Path, uninterrupt
         run_ga(s, seed=5, generations=6, checkpoint=path, progress=progress)
     assert read_checkpoint(path).generation == 3
     same_result(run_ga(s, generations=6, checkpoint=path, resume=True), uninterrupted)
+
+
+def test_resume_without_a_profile_takes_the_checkpoints(small: Scenario, tmp_path: Path):
+    """run_ga's default profile is "sctm"; resuming a "paper" checkpoint without naming a
+    profile continues it as "paper", to the uninterrupted result."""
+    path = tmp_path / "c.pkl"
+    run_ga(small, seed=5, generations=2, checkpoint=path)
+    resumed = _run_ga(small, generations=6, checkpoint=path, resume=True)
+    assert resumed.profile == "paper"
+    same_result(resumed, run_ga(small, seed=5, generations=6))

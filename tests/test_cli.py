@@ -81,19 +81,33 @@ def test_existing_folder_is_refused_without_force(small: Path, tmp_path: Path) -
 
 def test_resume_continues_to_the_uninterrupted_result(small: Path, tmp_path: Path) -> None:
     """A shorter run extended by --resume: a feature of the generation-based profiles (an
-    "sctm" run's budget is fixed by its generations, so it cannot be extended)."""
+    "sctm" run's budget is fixed by its generations, so it cannot be extended).  The resume
+    names no profile: it comes from the checkpoint."""
     paper = ("--profile", "paper")
     whole, part = tmp_path / "whole", tmp_path / "part"
     assert cli("run", str(small), "--workers", "1", *paper, "--out", str(whole), "--no-plots", cwd=tmp_path).returncode == 0
     r = cli("run", str(small), "--workers", "1", *paper, "--out", str(part), "--generations", "1", "--no-plots",
             cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    r = cli("run", str(small), "--workers", "1", *paper, "--out", str(part), "--resume", "--no-plots", cwd=tmp_path)
+    r = cli("run", str(small), "--workers", "1", "--out", str(part), "--resume", "--no-plots", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     a = json.loads((whole / "summary.json").read_text())
     b = json.loads((part / "summary.json").read_text())
     assert a["fitness"] == b["fitness"]
     assert (whole / "best_sequence.csv").read_text() == (part / "best_sequence.csv").read_text()
+
+
+def test_resume_of_an_sctm_run_keeps_its_generations(small: Path, tmp_path: Path) -> None:
+    """The resume command the CLI prints has no --generations: an "sctm" run started with
+    --generations 3 resumes (here: its finished checkpoint) as a 3-generation run."""
+    out = tmp_path / "run"
+    r = cli("run", str(small), "--workers", "1", "--out", str(out), "--generations", "3", "--no-plots", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    before = json.loads((out / "summary.json").read_text())
+    r = cli("run", str(small), "--workers", "1", "--out", str(out), "--resume", "--no-plots", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    after = json.loads((out / "summary.json").read_text())
+    assert after["fitness"] == before["fitness"] and after["generations"] == 3 and after["profile"] == "sctm"
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "missing"])

@@ -198,7 +198,7 @@ def test_resume_after_an_error_in_the_ga(small: Scenario, reference: GAResult, t
     same_result(run_ga(small, profile="sctm", checkpoint=path, resume=True), reference)
     with pytest.raises(CheckpointError, match="profile 'sctm', not 'paper'"):
         run_ga(small, profile="paper", checkpoint=path, resume=True)
-    with pytest.raises(CheckpointError, match="finished 'sctm' run"):
+    with pytest.raises(CheckpointError, match="'sctm' run of 10 generations, not 12"):
         run_ga(small, profile="sctm", generations=12, checkpoint=path, resume=True)
 
 
@@ -250,3 +250,22 @@ def test_pipelined_sctm_generation_is_the_sequential_one(small: Scenario, worker
     assert [i.evaluation for i in got] == [i.evaluation for i in expected]
     assert [i.fitness.values for i in got] == [i.fitness.values for i in expected]
     assert all(np.isfinite(i.fitness.values[0]) for i in got)
+
+
+def test_sctm_resume_keeps_the_budget_it_started_with(small: Scenario, tmp_path: Path):
+    """An "sctm" run's generations fix its budget (G, the hold's start, the refinement): a
+    resume without generations uses the stored ones and ends as the uninterrupted run; a
+    resume with others is refused, naming the stored number."""
+    path = tmp_path / "c.pkl"
+
+    def stop_at_3(gen: int, best: float) -> None:
+        if gen == 3:
+            raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError, match="stop"):
+        run_ga(small, seed=7, profile="sctm", generations=8, checkpoint=path, progress=stop_at_3)
+    with pytest.raises(CheckpointError, match="run of 8 generations, not 12"):
+        run_ga(small, profile="sctm", generations=12, checkpoint=path, resume=True)
+    resumed = run_ga(small, checkpoint=path, resume=True)   # profile and budget from the checkpoint
+    same_result(resumed, run_ga(small, seed=7, profile="sctm", generations=8))
+    assert resumed.profile == "sctm" and resumed.generations == 8
