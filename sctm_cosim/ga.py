@@ -8,8 +8,8 @@ A chromosome is ``gene_count`` law numbers in ``LAWS`` = (1, 2, 3); its fitness 
 2. ``population - elite`` parents are drawn uniformly from the elite
    (``tools.selRandom``; the paper's "selection criteria: best 10");
 3. ``algorithms.varAnd`` pairs them: each pair is crossed with probability
-   ``crossover_rate`` by ``tools.cxUniform`` (each gene swapped with probability
-   ``swap_probability``), then every child goes through ``operators.mut_uniform_int(low=1,
+   ``crossover_rate`` by ``operators.cx_uniform`` (DEAP's ``cxUniform`` draw for draw, in
+   bulk: each gene swapped with probability ``swap_probability``), then every child goes through ``operators.mut_uniform_int(low=1,
    up=3)`` with per-gene probability ``mutation_rate`` (DEAP's ``mutUniformInt`` in
    distribution, drawn by geometric skipping: a few draws a child instead of 1000, which
    took the master a third of the time it spent per generation);
@@ -23,8 +23,8 @@ and is counted in the logbook's ``failed`` column and ``GAResult.failed``.
 Random numbers
 --------------
 Every draw of a run comes from ONE ``random.Random(seed)`` owned by the run: gene
-initialisation calls its ``choice``, ``mut_uniform_int`` takes it as an argument, and
-DEAP's operators (``cxUniform``, ``selRandom``, ``selTournament``, ``varAnd``) are used as *rebound
+initialisation calls its ``choice``, ``mut_uniform_int`` and ``cx_uniform`` take it as an
+argument, and DEAP's operators (``selRandom``, ``selTournament``, ``varAnd``) are used as *rebound
 copies*: the same code objects with a globals dictionary in which the name ``random``
 is the run's generator instead of the ``random`` module (``_bind_rng``).  The global
 ``random`` module is never read nor reseeded.  This was preferred over swapping the
@@ -194,7 +194,8 @@ def _bind_rng(func: Callable, rng: random.Random, **overrides: Any) -> Callable:
 def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> base.Toolbox:
     """The DEAP toolbox of a run: every operator draws from ``rng`` only.
 
-    Registered: ``individual``, ``population``, ``mate`` (cxUniform), ``mutate``
+    Registered: ``individual``, ``population``, ``mate`` (operators.cx_uniform: DEAP's
+    cxUniform, draw for draw), ``mutate``
     (operators.mut_uniform_int 1..3), ``select_elite`` (selBest), ``select_parents`` (selRandom, or
     2-tournaments when elite = 0) and ``vary`` (varAnd).
     """
@@ -202,7 +203,7 @@ def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> b
     tb.register("gene", rng.choice, LAWS)
     tb.register("individual", tools.initRepeat, creator.SCTMIndividual, tb.gene, gene_count)
     tb.register("population", tools.initRepeat, list, tb.individual)
-    tb.register("mate", _bind_rng(tools.cxUniform, rng), indpb=settings.swap_probability)
+    tb.register("mate", ops.cx_uniform, rng=rng, indpb=settings.swap_probability)
     tb.register("mutate", ops.mut_uniform_int, rng=rng, low=LAWS[0], up=LAWS[-1],
                 indpb=settings.mutation_rate)
     tb.register("select_elite", tools.selBest)
@@ -231,7 +232,7 @@ class SCTMAlgorithm:
 
     Per generation ``population - elite`` children are made one at a time: two
     ``tournament_size``-tournaments over the whole population pick the parents, with
-    probability ``crossover_rate`` ``cxUniform`` (``swap_probability``) crosses copies of
+    probability ``crossover_rate`` ``cx_uniform`` (DEAP's cxUniform, ``swap_probability``) crosses copies of
     them and the first child is kept; the child then goes through ``mut_uniform_int(1, 3,
     mutation_rate)``, with probability ``run_mutation_probability`` one
     ``operators.mut_runs`` move (its default weights: shift 0.5, flip 0.1, insert 0.25,

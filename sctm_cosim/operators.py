@@ -19,6 +19,8 @@ import math
 import random
 from typing import MutableSequence, Sequence
 
+import numpy as np
+
 LAWS = (1, 2, 3)
 
 Individual = MutableSequence[int]
@@ -85,6 +87,49 @@ def mut_uniform_int(ind: Individual, rng: random.Random, low: int, up: int,
     for i in _bernoulli_positions(len(ind), indpb, rng):
         ind[i] = rng.randint(low, up)
     return (ind,)
+
+
+def _uniform_draws_bulk(rng: random.Random, n: int) -> np.ndarray:
+    """n doubles equal to n successive ``rng.random()`` calls, from one ``getrandbits``: CPython's
+    random() is (a * 2^26 + b) / 2^53 with a, b the next two 32-bit Mersenne Twister words
+    shifted right by 5 and 6, and getrandbits(32 k) returns the next k words, first word least
+    significant.  Used only when ``_BULK_DRAWS_EXACT`` confirmed that on this interpreter."""
+    words = np.frombuffer(rng.getrandbits(64 * n).to_bytes(8 * n, "little"), dtype="<u4")
+    return ((words[0::2] >> 5) * 67108864.0 + (words[1::2] >> 6)) * (1.0 / 9007199254740992.0)
+
+
+def _bulk_draws_exact() -> bool:
+    a, b = random.Random(20261213), random.Random(20261213)
+    try:
+        bulk = _uniform_draws_bulk(b, 257).tolist()
+    except Exception:   # noqa: BLE001 - any failure: use the plain loop
+        return False
+    return bulk == [a.random() for _ in range(257)] and a.getstate() == b.getstate()
+
+
+_BULK_DRAWS_EXACT = _bulk_draws_exact()
+
+
+def uniform_draws(rng: random.Random, n: int) -> np.ndarray:
+    """The next n ``rng.random()`` values as an array, with the generator left where n calls
+    leave it (in bulk, several times faster, where that is verified to give the same numbers)."""
+    if n <= 0:
+        return np.zeros(0)
+    if _BULK_DRAWS_EXACT:
+        return _uniform_draws_bulk(rng, n)
+    return np.array([rng.random() for _ in range(n)])
+
+
+def cx_uniform(ind1: Individual, ind2: Individual, rng: random.Random,
+               indpb: float) -> tuple[Individual, Individual]:
+    """DEAP's ``cxUniform`` drawing from ``rng``: position i is swapped if the i-th of
+    min(len) draws is < indpb.  The same draws, the same children and the same generator
+    state after it as ``tools.cxUniform`` with ``random`` = rng, about twice as fast (it
+    was most of the GA master's serial time per generation)."""
+    u = uniform_draws(rng, min(len(ind1), len(ind2)))
+    for i in np.flatnonzero(u < indpb).tolist():
+        ind1[i], ind2[i] = ind2[i], ind1[i]
+    return ind1, ind2
 
 
 # --------------------------------------------------------------------------- initialisation

@@ -197,3 +197,42 @@ def test_mut_uniform_int_has_deaps_distribution():
     for i in (0, n - 1):   # both ends as likely as any gene
         assert abs(per_pos[i] - p * trials) < 5 * math.sqrt(p * trials)
     assert ((np.array(list(values.values())) - total / 3) ** 2 / (total / 3)).sum() < 25  # 2 dof
+
+
+# --------------------------------------------------------------------------- uniform crossover
+
+
+def _deap_cx_uniform(rng: random.Random):
+    """DEAP's tools.cxUniform with its global ``random`` bound to ``rng``."""
+    import types
+
+    from deap import tools
+    cx = tools.cxUniform
+    return types.FunctionType(cx.__code__, {**cx.__globals__, "random": rng}, cx.__name__, cx.__defaults__)
+
+
+@pytest.mark.parametrize("bulk", [True, False])
+@pytest.mark.parametrize("indpb", [0.0, 0.3, 0.5, 1.0])
+@pytest.mark.parametrize("sizes", [(1000, 1000), (7, 10), (10, 7), (0, 5), (1, 1)])
+def test_cx_uniform_is_deaps_cxuniform_draw_for_draw(monkeypatch, bulk, indpb, sizes):
+    """The same children and the same generator state afterwards as DEAP's cxUniform, in
+    bulk and in the plain loop used where bulk drawing is not verified."""
+    monkeypatch.setattr(ops, "_BULK_DRAWS_EXACT", bulk and ops._BULK_DRAWS_EXACT)  # noqa: SLF001
+    for seed in range(5):
+        src = random.Random(100 + seed)
+        a = [src.randint(1, 3) for _ in range(sizes[0])]
+        b = [src.randint(1, 3) for _ in range(sizes[1])]
+        ra, rb = random.Random(seed), random.Random(seed)
+        expected = _deap_cx_uniform(ra)(list(a), list(b), indpb)
+        got = ops.cx_uniform(list(a), list(b), rb, indpb)
+        assert [list(x) for x in got] == [list(x) for x in expected]
+        assert ra.getstate() == rb.getstate()
+
+
+def test_bulk_draws_are_verified_on_this_interpreter():
+    """CPython's random() and getrandbits() fit the bulk path here (else it would fall back
+    to the plain loop, correct but slower)."""
+    assert ops._BULK_DRAWS_EXACT  # noqa: SLF001
+    r1, r2 = random.Random(3), random.Random(3)
+    assert ops.uniform_draws(r1, 1001).tolist() == [r2.random() for _ in range(1001)]
+    assert r1.getstate() == r2.getstate()
