@@ -11,9 +11,10 @@ depend on how (or on how many workers) candidates were evaluated.
   worker per call) as one ``(n, genes)`` int8 array each, which pickles as a single
   buffer.  Workers use the ``START_METHOD`` start method, "forkserver": no fork of a
   parent that holds threads (Dask, the GA's caller) or loaded FMUs, as "fork" would do, and
-  cheaper than "spawn": the server (started once per process, preloading numpy, fmpy and
-  this module) forks each worker with everything imported.  Measured on 2 workers with the
-  Case 1 FMU: first pool 0.40 s, later pools 0.06 s; spawn 0.53 s every time; fork 0.03 s.
+  cheaper than "spawn": the server (started once per process, preloading numpy and
+  fmpy) forks each worker with them imported; the worker then imports sctm_cosim from
+  the parent's sys.path, so it runs the same package as the parent.  Measured on 2 workers with the
+  Case 1 FMU: first pool 0.15-0.40 s, later pools 0.05 s; spawn 0.53 s every time; fork 0.03 s.
   Workers ignore SIGINT, so Ctrl-C reaches only the GA, which ends the generation and
   writes its checkpoint.  A script using workers > 1 needs the usual
   ``if __name__ == "__main__":`` guard.  If a worker dies (segfault, OOM killer,
@@ -168,10 +169,14 @@ class PoolMapper:
         self._initargs = (scenario.to_toml(), scenario.source)
         self._context = multiprocessing.get_context(start_method)
         if start_method == "forkserver":
-            # the server imports numpy, fmpy and sctm_cosim once; each worker forks from it
-            # with them imported and only loads its FMU (a restart costs ~0.06 s, not ~0.4 s).
-            # Takes effect when the server starts (first forkserver use in this process).
-            self._context.set_forkserver_preload(["__main__", __name__])
+            # The server imports numpy and fmpy once; each worker forks from it with them
+            # imported.  Not sctm_cosim nor __main__: up to Python 3.12 the server imports its
+            # preloads with the parent's working directory first on sys.path, so in a
+            # checkout the workers got the source tree's sctm_cosim (and its stale FMU
+            # builds) while the parent used the installed one.  Workers import sctm_cosim
+            # after they have taken the parent's sys.path.  Takes effect when the server
+            # starts (first forkserver use in this process).
+            self._context.set_forkserver_preload(["numpy", "fmpy"])
         self.restarts = 0
         self._pool = self._new_pool()
         try:

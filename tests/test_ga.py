@@ -12,6 +12,9 @@ import math
 import os
 import random
 import signal
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -336,3 +339,34 @@ def test_pipelined_variation_is_vararnd(small: Scenario):
         assert rng_a.getstate() == rng_b.getstate()
         assert nevals == 12 and failed == 0
         assert [ind.evaluation for ind in got] == evaluations
+
+
+def test_pool_workers_use_the_parents_sctm_cosim_not_one_in_the_working_directory(tmp_path: Path):
+    """A script run from a folder that holds another ``sctm_cosim`` (a checkout, say): the
+    workers must import the package the parent imported.  Here the other one is an empty
+    package, so a worker that imported it could not start."""
+    shadow = tmp_path / "work" / "sctm_cosim"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("SHADOW = True\n")
+    script = tmp_path / "scripts" / "run.py"
+    script.parent.mkdir()
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(ROOT / "tests")!r})
+        import sctm_cosim
+        from ga_helpers import small_scenario
+        from sctm_cosim.parallel import make_mapper
+
+        def where(_):
+            import sctm_cosim
+            return sctm_cosim.__file__
+
+        if __name__ == "__main__":
+            with make_mapper(small_scenario(), workers=2) as pool:
+                assert pool._pool.submit(where, 0).result(timeout=60) == sctm_cosim.__file__
+                assert len(pool([[1] * small_scenario().gene_count] * 4)) == 4
+            print("same package")
+    """))
+    r = subprocess.run([sys.executable, str(script)], cwd=shadow.parent, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "same package" in r.stdout
