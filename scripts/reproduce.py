@@ -123,18 +123,19 @@ def hold_starts(n: int) -> list[int]:
 
 def held_tail_effect(results: dict, profile: str) -> str:
     """For each collision-free ``profile`` result: the best single hold move (law 1 or 3
-    from one of 40 evenly spaced genes to the end) that stays collision-free, and by how
+    from one of ``hold_starts`` genes to the end) that stays collision-free, and by how
     much it lowers the fitness: how much the chattering tail costs."""
     factors = []
+    starts: list[int] = []
     for case in CASES:
         for r in results[case, profile]:
             if r["penalty"] != 0:
                 continue
             data = read_run(r["dir"])
-            n = len(data.genes)
+            starts = hold_starts(len(data.genes))
             best = r["fitness"]
             with Evaluator(data.scenario) as ev:
-                for start in hold_starts(n):
+                for start in starts:
                     for law in (1, 3):
                         genes = data.genes.copy()
                         genes[start:] = law
@@ -144,7 +145,7 @@ def held_tail_effect(results: dict, profile: str) -> str:
             factors.append(r["fitness"] / best)
     if not factors:
         return ""
-    k = len(hold_starts(len(read_run(results[CASES[0], profile][0]["dir"]).genes)))
+    k = len(starts)
     return (f"On the collision-free `{profile}` results, the best such single hold (law 1 or 3 from one of {k} "
             f"evenly spaced genes to the end, {2 * k} evaluations) lowers the fitness {statistics.median(factors):.1f} "
             f"times (median of {len(factors)}; {min(factors):.1f} to {max(factors):.1f} times).")

@@ -217,7 +217,12 @@ def load_checkpoint(path: str | Path, scenario: Scenario, *, profile: str | None
     Raises CheckpointError naming the problem: missing, not a checkpoint, wrong version,
     truncated, corrupt, another scenario (with the differing fields), another profile or seed.
     """
-    data = read_checkpoint(path)
+    return check_checkpoint(read_checkpoint(path), path, scenario, profile=profile, seed=seed)
+
+
+def check_checkpoint(data: CheckpointData, path: str | Path, scenario: Scenario, *, profile: str | None = None,
+                     seed: int | None = None) -> CheckpointData:
+    """``load_checkpoint``'s checks on checkpoint ``data`` already read from ``path``; returns it."""
     if data.fingerprint != scenario_fingerprint(scenario):
         diff = _differences(data.scenario_toml, scenario)
         shown = ", ".join(diff[:6]) + (f" and {len(diff) - 6} more" if len(diff) > 6 else "")

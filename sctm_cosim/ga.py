@@ -65,12 +65,12 @@ import time
 import types
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 from deap import algorithms, base, creator, tools
 
-from .checkpoint import (CheckpointData, CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint,
+from .checkpoint import (CheckpointData, CheckpointError, check_checkpoint, read_checkpoint, save_checkpoint,
                          scenario_fingerprint)
 from .evaluation import FAILED_FITNESS, LAWS, Evaluation
 from . import operators as ops
@@ -646,52 +646,37 @@ def _sctm_child(population: list, tb: base.Toolbox, settings: GASettings, rng: r
     return child
 
 
-def _sctm_children_evaluated(population: list, tb: base.Toolbox, settings: GASettings, n_children: int,
-                             rng: random.Random, hold: bool, mapper: Mapper) -> tuple[list, int, int]:
-    """``n_children`` children of ``population``, evaluated: made in chunks, each sent to the
-    mapper as soon as it is made (making the next overlaps evaluating the last).  A child with
-    the genes of an individual of the population or of an earlier child takes that one's
-    evaluation instead.  The same draws and results as making them all first.  Returns
-    (children, evaluations, failed)."""
-    known = {tuple(ind): ind for ind in population}
-    children, copies, pending = [], [], []
+def _sctm_offspring(population: list, tb: base.Toolbox, settings: GASettings, n_children: int,
+                    rng: random.Random, hold: bool, mapper: Mapper) -> Iterator[Iterator[Any]]:
+    """``n_children`` children of ``population`` as the mapper's submit chunks, each made
+    lazily when ``_evaluate_unique`` reaches it (making the next overlaps evaluating the last;
+    the draws are the same as making them all first)."""
     for lo, hi in _chunk_edges(n_children, mapper):
+        yield (_sctm_child(population, tb, settings, rng, hold) for _ in range(lo, hi))
+
+
+def _evaluate_unique(mapper: Mapper, evaluated: list, chunks: Iterable[Iterable[Any]]) -> tuple[list, int, int]:
+    """Evaluate the candidates of ``chunks`` (ranked by ``selection_score``; each chunk is
+    submitted once consumed), except those with the genes of an individual of ``evaluated``
+    or of an earlier candidate: they take its evaluation.  Returns (candidates, evaluations,
+    failed)."""
+    known = {tuple(ind): ind for ind in evaluated}
+    candidates, copies, pending = [], [], []
+    for chunk in chunks:
         fresh = []
-        for _ in range(lo, hi):
-            child = _sctm_child(population, tb, settings, rng, hold)
-            children.append(child)
-            source = known.setdefault(tuple(child), child)
-            if source is child:
-                fresh.append(child)
+        for ind in chunk:
+            candidates.append(ind)
+            source = known.setdefault(tuple(ind), ind)
+            if source is ind:
+                fresh.append(ind)
             else:
-                copies.append((child, source))
+                copies.append((ind, source))
         pending.append((fresh, mapper.submit([_genes(ind) for ind in fresh])))
     nevals, failed = _collect(pending, selection_score)
     for ind, source in copies:
         ind.evaluation = source.evaluation
         ind.fitness.values = source.fitness.values
-    return children, nevals, failed
-
-
-def _evaluate_unique(mapper: Mapper, evaluated: list, candidates: list) -> tuple[int, int]:
-    """Evaluate ``candidates`` (ranked by ``selection_score``), except those with the genes of
-    an individual of ``evaluated`` or of an earlier candidate: they take its evaluation.
-    Returns (evaluations, failed)."""
-    known = {tuple(ind): ind for ind in evaluated}
-    fresh, copies = [], []
-    for ind in candidates:
-        key = tuple(ind)
-        source = known.get(key)
-        if source is None:
-            known[key] = ind
-            fresh.append(ind)
-        else:
-            copies.append((ind, source))
-    failed = _evaluate(mapper, fresh, selection_score)
-    for ind, source in copies:
-        ind.evaluation = source.evaluation
-        ind.fitness.values = source.fitness.values
-    return len(fresh), failed
+    return candidates, nevals, failed
 
 
 def _record_sctm(state: _State, gen: int, nevals: int, failed: int, wall: float, best: Any,
@@ -789,10 +774,10 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     generations evaluations; the GA's generations are 0..G and the refinement's logbook
     rows G+1..generations.  The budget is fixed when the run starts (it sets G, when the
     hold move starts and the refinement): its checkpoints store it, a resume without
-    ``generations`` uses it and a resume with other ``generations`` is refused.  Its checkpoints are written as for the other profiles during
-    the GA, always at generation G (before the refinement), and after the refinement
-    (generation = ``generations``; resuming it returns the finished run; it cannot be
-    extended to more generations).  A run stopped during the refinement is resumed from
+    ``generations`` uses it and a resume with other ``generations`` is refused.  Its
+    checkpoints are written as for the other profiles during the GA, always at generation
+    G (before the refinement), and after the refinement (generation = ``generations``;
+    resuming it returns the finished run).  A run stopped during the refinement is resumed from
     generation G's checkpoint: the refinement starts again from there, exactly as the
     uninterrupted run did it.
 
@@ -828,7 +813,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
 
     if resume:
         assert path is not None
-        state = _restore(load_checkpoint(path, scenario, profile=profile, seed=seed), path, score)
+        state = _restore(check_checkpoint(stored, path, scenario, profile=profile, seed=seed), path, score)  # type: ignore[arg-type]
         if state.refined:
             if state.generation != target:
                 raise CheckpointError(path, f"holds a finished '{profile}' run of {state.generation} "
@@ -894,8 +879,8 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                         elif sctm:
                             gen = state.generation + 1
                             hold = gen > SCTM_ALGORITHM.hold_after * ga_target
-                            offspring, nevals, failed = _sctm_children_evaluated(
-                                state.population, toolbox, settings, n_children, state.rng, hold, mapper)
+                            offspring, nevals, failed = _evaluate_unique(mapper, state.population, _sctm_offspring(
+                                state.population, toolbox, settings, n_children, state.rng, hold, mapper))
                         else:
                             gen = state.generation + 1
                             elite = toolbox.select_elite(state.population, settings.elite)
@@ -907,7 +892,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                                 parents, toolbox, settings.crossover_rate, 1.0, mapper, state.rng)
                         if sctm:
                             if gen == 0:
-                                nevals, failed = _evaluate_unique(mapper, [], offspring)
+                                _, nevals, failed = _evaluate_unique(mapper, [], [offspring])
                             else:  # (mu + lambda); selBest's stable sort keeps parents first on ties
                                 state.population = tools.selBest(state.population + offspring,
                                                                  settings.population)

@@ -514,6 +514,14 @@ class Fuzzer:
     PROGRESS = {INST: ["init", "init", "setReal", "setup"], INIT: ["exit", "exit", "setReal", "getReal"],
                 STEP: ["step", "step", "step", "input", "getReal", "terminate"], TERM: ["reset", "getReal"]}
 
+    FMI_CALLS = {"enter": "fmi2EnterInitializationMode", "exit": "fmi2ExitInitializationMode",
+                 "terminate": "fmi2Terminate", "reset": "fmi2Reset"}
+    """Operations that are one argument-free FMI call."""
+    ACTIONS = {"setup": "op_setup", "step": "op_do_step", "input": "op_input", "getState": "op_get_state",
+               "setState": "op_set_state", "freeState": "op_free_state", "serialize": "op_serialize",
+               "deserialize": "op_deserialize", "instantiate": "op_instantiate"}
+    """Operations that are one op_ method without arguments."""
+
     def step(self) -> None:
         k = self.ch.int(0, 9)
         if k < 5 and self.state == ERR:          # leave the Error state often, so that all states are visited
@@ -522,40 +530,16 @@ class Fuzzer:
             op = self.ch.pick(self.PROGRESS[self.state])
         else:
             op = self.ch.pick(self.OPS)
-        if op == "setup":
-            self.op_setup()
-        elif op == "enter":
-            self.op_simple("fmi2EnterInitializationMode")
-        elif op == "exit":
-            self.op_simple("fmi2ExitInitializationMode")
-        elif op == "terminate":
-            self.op_simple("fmi2Terminate")
-        elif op == "reset":
-            self.op_simple("fmi2Reset")
+        if op in self.FMI_CALLS:
+            self.op_simple(self.FMI_CALLS[op])
+        elif op in self.ACTIONS:
+            getattr(self, self.ACTIONS[op])()
         elif op == "init":   # the usual path, so that StepComplete is reached often
             self.op_setup(start=self.ch.pick([0.0, 0.0, 2.0, -1.0]))
             self.op_simple("fmi2EnterInitializationMode")
             self.op_simple("fmi2ExitInitializationMode")
-        elif op == "step":
-            self.op_do_step()
-        elif op == "input":
-            self.op_input()
-        elif op.startswith("set") and op[3:] in self.vrs_of:
-            self.op_set(op[3:])
-        elif op.startswith("get") and op[3:] in self.vrs_of:
-            self.op_get(op[3:])
-        elif op == "getState":
-            self.op_get_state()
-        elif op == "setState":
-            self.op_set_state()
-        elif op == "freeState":
-            self.op_free_state()
-        elif op == "serialize":
-            self.op_serialize()
-        elif op == "deserialize":
-            self.op_deserialize()
-        elif op == "instantiate":
-            self.op_instantiate()
+        elif op[:3] in ("set", "get") and op[3:] in self.vrs_of:
+            (self.op_set if op[:3] == "set" else self.op_get)(op[3:])
         else:
             self.op_debug_logging()
 

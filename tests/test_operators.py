@@ -7,8 +7,10 @@ import random
 
 import numpy as np
 import pytest
+from deap import tools
 
 from sctm_cosim import operators as ops
+from sctm_cosim.ga import _bind_rng
 from sctm_cosim.refine import refine
 
 N = 200
@@ -202,15 +204,6 @@ def test_mut_uniform_int_has_deaps_distribution():
 # --------------------------------------------------------------------------- uniform crossover
 
 
-def _deap_cx_uniform(rng: random.Random):
-    """DEAP's tools.cxUniform with its global ``random`` bound to ``rng``."""
-    import types
-
-    from deap import tools
-    cx = tools.cxUniform
-    return types.FunctionType(cx.__code__, {**cx.__globals__, "random": rng}, cx.__name__, cx.__defaults__)
-
-
 @pytest.mark.parametrize("bulk", [True, False])
 @pytest.mark.parametrize("indpb", [0.0, 0.3, 0.5, 1.0])
 @pytest.mark.parametrize("sizes", [(1000, 1000), (7, 10), (10, 7), (0, 5), (1, 1)])
@@ -223,7 +216,7 @@ def test_cx_uniform_is_deaps_cxuniform_draw_for_draw(monkeypatch, bulk, indpb, s
         a = [src.randint(1, 3) for _ in range(sizes[0])]
         b = [src.randint(1, 3) for _ in range(sizes[1])]
         ra, rb = random.Random(seed), random.Random(seed)
-        expected = _deap_cx_uniform(ra)(list(a), list(b), indpb)
+        expected = _bind_rng(tools.cxUniform, ra)(list(a), list(b), indpb)
         got = ops.cx_uniform(list(a), list(b), rb, indpb)
         assert [list(x) for x in got] == [list(x) for x in expected]
         assert ra.getstate() == rb.getstate()

@@ -237,13 +237,14 @@ def test_pipelined_sctm_generation_is_the_sequential_one(small: Scenario, worker
     tb_b = ga._sctm_toolbox(settings, small.gene_count, rng_b)  # noqa: SLF001
     with make_mapper(small, workers=workers) as mapper:
         pop_a, pop_b = tb_a.population(n=8), tb_b.population(n=8)
-        ga._evaluate_unique(mapper, [], pop_a)  # noqa: SLF001
-        ga._evaluate_unique(mapper, [], pop_b)  # noqa: SLF001
+        ga._evaluate_unique(mapper, [], [pop_a])  # noqa: SLF001
+        ga._evaluate_unique(mapper, [], [pop_b])  # noqa: SLF001
         # a population of near-copies: many children repeat a parent or each other
         pop_a, pop_b = pop_a[:2] * 4, pop_b[:2] * 4
         expected = [ga._sctm_child(pop_a, tb_a, settings, rng_a, True) for _ in range(30)]  # noqa: SLF001
-        n_a, f_a = ga._evaluate_unique(mapper, pop_a, expected)  # noqa: SLF001
-        got, n_b, f_b = ga._sctm_children_evaluated(pop_b, tb_b, settings, 30, rng_b, True, mapper)  # noqa: SLF001
+        _, n_a, f_a = ga._evaluate_unique(mapper, pop_a, [expected])  # noqa: SLF001
+        chunks = ga._sctm_offspring(pop_b, tb_b, settings, 30, rng_b, True, mapper)  # noqa: SLF001
+        got, n_b, f_b = ga._evaluate_unique(mapper, pop_b, chunks)  # noqa: SLF001
     assert [list(i) for i in got] == [list(i) for i in expected]
     assert rng_a.getstate() == rng_b.getstate()
     assert (n_b, f_b) == (n_a, f_a) and n_a < 30
