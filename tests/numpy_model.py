@@ -8,7 +8,8 @@ not from the C sources, so that the FMUs can be checked against it:
 * ``law_force``: eq. (6), F = Mc^-1 (s*'' + N h), N = rows s of M^-1,
   Mc = the actuated columns (x, y) of N, with the PD servo of eq. (7);
   the FMU's documented actuator limit ``f_max`` (each force clipped) is
-  applied; the singularity guard is not modelled (callers stay away from it);
+  applied, and where |det(Mc)| < ``det_min`` the documented damped least
+  squares F = Mc^T (Mc Mc^T + det_min I)^-1 (s*'' + N h) (m_u = 2);
 * ``rk4``: the classical fourth-order Runge-Kutta step.
 
 Laws are numbered as in the paper: 1 = (x, y), 2 = (y, theta), 3 = (x, theta).
@@ -51,6 +52,7 @@ class Servo:
     Kv: tuple[float, float, float] = (4.0, 4.0, 1.0)
     goal: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     f_max: float = 50.0
+    det_min: float = 0.0   # 0: the singularity guard never acts
 
 
 def mass_matrix(r: Robot, theta: float) -> np.ndarray:
@@ -114,7 +116,11 @@ def law_force(r: Robot, s: Servo, z: np.ndarray, law: int) -> np.ndarray:
     Kp, Kv = np.asarray(s.Kp)[idx], np.asarray(s.Kv)[idx]
     sdd_star = Kv * (goal[3:][idx] - v[idx]) + Kp * (goal[:3][idx] - q[idx])
     N, Mc = law_matrices(r, z, law)
-    F = np.linalg.solve(Mc, sdd_star + N @ bias(r, z))
+    rhs = sdd_star + N @ bias(r, z)
+    if abs(np.linalg.det(Mc)) >= s.det_min:
+        F = np.linalg.solve(Mc, rhs)
+    else:
+        F = Mc.T @ np.linalg.solve(Mc @ Mc.T + s.det_min * np.eye(2), rhs)
     return np.clip(F, -s.f_max, s.f_max)
 
 

@@ -238,6 +238,37 @@ def test_law2_approaches_its_singularity(law_runs):
     assert any(r[SCTM_OUT.index("saturated")] for r in rows)
 
 
+@pytest.mark.parametrize("law", [1, 2, 3])
+def test_singularity_guard_uses_damped_least_squares(sctm, law):
+    """With det_min above every |det(Mc)| met, each law is solved by damped least
+    squares at every evaluation: near_singular is reported at every step, fx, fy
+    are numpy's damped force at the reported state, and the 1 s trajectory equals
+    numpy's RK4 with that force to 1e-9 relative."""
+    robot, servo = nm.Robot(), nm.Servo(det_min=5.0)
+    vals = {**robot.as_dict(), **initial(CASE1_START), "step_size": LAW_DT, "sample_period": LAW_DT,
+            **{f"Kp[{i + 1}]": servo.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": servo.Kv[i] for i in range(3)},
+            "f_max": servo.f_max, "det_min": servo.det_min, "controller": law}
+    n = 100
+    with sctm.instantiate() as inst:
+        rows = run(inst, vals, LAW_DT, n, record=SCTM_OUT)
+    rhs = nm.closed_loop_rhs(robot, servo, law)
+    z, zs = CASE1_START.copy(), []
+    for _ in range(n):
+        z = nm.rk4(rhs, z, LAW_DT)
+        zs.append(z)
+    assert rel_err([r[:6] for r in rows], zs) < 1e-9
+    assert all(r[SCTM_OUT.index("near_singular")] for r in rows)
+    for row in rows[::10]:
+        z = np.array(row[:6])
+        _, Mc = nm.law_matrices(robot, z, law)
+        assert abs(np.linalg.det(Mc)) < servo.det_min
+        F = nm.law_force(robot, servo, z, law)
+        np.testing.assert_allclose(row[6:8], F, rtol=1e-9, atol=1e-9 * (1 + np.abs(F).max()))
+    # the damped force is not the plain eq. (6) force
+    plain = nm.law_force(robot, nm.Servo(), np.array(rows[0][:6]), law)
+    assert np.abs(np.array(rows[0][6:8]) - plain).max() > 1e-3
+
+
 def test_outputs_follow_a_controller_change_and_steps_read_or_not(sctm):
     """fx, fy, det_Mc are computed when read (not after every step or set): after steps
     nobody read, and after switching the law without a step, they are numpy's eq. (6)

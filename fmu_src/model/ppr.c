@@ -7,23 +7,33 @@
 #include <stdio.h>
 #include <string.h>
 
-void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
-                          double Minv[PPR_N * PPR_N], double h[PPR_N]) {
+double ppr_mass_and_bias(const PPRParams *p, const double z[PPR_NZ],
+                         double M[PPR_N * PPR_N], double h[PPR_N]) {
     const double s = sin(z[2]), c = cos(z[2]);
     const double mlg = p->m * p->l_g;
     const double a = p->m_x + p->m_y + p->m, b = p->m_y + p->m, e = p->m * p->l_g * p->l_g + p->I;
-    const double m13 = -mlg * s, m23 = mlg * c;   /* M12 = 0 */
-    /* Cofactors of the symmetric M (eq. 12) and D = det(M). */
-    const double c11 = b * e - m23 * m23, c12 = m23 * m13, c13 = -m13 * b;
-    const double c22 = a * e - m13 * m13, c23 = -a * m23, c33 = a * b;
-    const double inv_d = 1.0 / (a * c11 + m13 * c13);
-    Minv[0] = c11 * inv_d; Minv[1] = c12 * inv_d; Minv[2] = c13 * inv_d;
-    Minv[3] = Minv[1];     Minv[4] = c22 * inv_d; Minv[5] = c23 * inv_d;
-    Minv[6] = Minv[2];     Minv[7] = Minv[5];     Minv[8] = c33 * inv_d;
+    const double m13 = -mlg * s, m23 = mlg * c;
+    M[0] = a;   M[1] = 0.0; M[2] = m13;
+    M[3] = 0.0; M[4] = b;   M[5] = m23;
+    M[6] = m13; M[7] = m23; M[8] = e;
     const double w2 = z[5] * z[5];
     h[0] = -mlg * c * w2 + p->d_x * z[3];
     h[1] = -mlg * s * w2 + p->d_y * z[4];
     h[2] = p->d_theta * z[5];
+    return a * (b * e - m23 * m23) - m13 * m13 * b;
+}
+
+void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
+                          double Minv[PPR_N * PPR_N], double h[PPR_N]) {
+    double M[PPR_N * PPR_N];
+    const double inv_d = 1.0 / ppr_mass_and_bias(p, z, M, h);
+    const double a = M[0], b = M[4], e = M[8], m13 = M[2], m23 = M[5];   /* M12 = 0 */
+    /* Cofactors of the symmetric M (eq. 12). */
+    const double c11 = b * e - m23 * m23, c12 = m23 * m13, c13 = -m13 * b;
+    const double c22 = a * e - m13 * m13, c23 = -a * m23, c33 = a * b;
+    Minv[0] = c11 * inv_d; Minv[1] = c12 * inv_d; Minv[2] = c13 * inv_d;
+    Minv[3] = Minv[1];     Minv[4] = c22 * inv_d; Minv[5] = c23 * inv_d;
+    Minv[6] = Minv[2];     Minv[7] = Minv[5];     Minv[8] = c33 * inv_d;
 }
 
 int ppr_integrate(DerivFn f, void *ctx, double z[PPR_NZ], double *t, double t_end,

@@ -18,8 +18,12 @@ typedef struct {
     double d_x, d_y, d_theta;
 } PPRParams;
 
-/* M^-1 of M(q), eq. (9), through the adjugate as in eq. (2), and h(q, q')
- * of eq. (10), at state z (one sin/cos pair). */
+/* M(q) of eq. (9) and h(q, q') of eq. (10) at state z (one sin/cos pair);
+ * returns det(M). */
+double ppr_mass_and_bias(const PPRParams *p, const double z[PPR_NZ],
+                         double M[PPR_N * PPR_N], double h[PPR_N]);
+
+/* M^-1 of M(q) through the adjugate as in eq. (2), and h(q, q'), at state z. */
 void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
                           double Minv[PPR_N * PPR_N], double h[PPR_N]);
 

@@ -1,5 +1,5 @@
 /* The generic partly stable computed-torque law of eq. (4)-(6) for any m_u
- * controlled coordinates out of n, with a dense solver.  Inline so that a
+ * controlled coordinates out of n, with dense solvers.  Inline so that a
  * caller with constant n and m_u gets code specialised to its sizes. */
 #ifndef PSC_H
 #define PSC_H
@@ -9,10 +9,24 @@
 
 #include "ppr.h"
 
+/* psc_control is forced inline: a caller with a constant law (indices) then
+ * gets it specialised, which the compiler does not do by itself for a body
+ * this size. */
+#if defined(__GNUC__)
+#define PSC_INLINE static inline __attribute__((always_inline))
+#else
+#define PSC_INLINE static inline
+#endif
+
 /* Solve A x = b (A is n x n row-major, destroyed) by Gaussian elimination
  * with partial pivoting; returns the determinant of A (0 when singular, then
  * x is left untouched). */
 static inline double dense_solve(int n, double *A, double *b, double *x) {
+    if (n == 1) {
+        if (A[0] == 0.0) return 0.0;
+        x[0] = b[0] / A[0];
+        return A[0];
+    }
     if (n == 2) {   /* Cramer's rule: same result class, no pivoting branches */
         const double det2 = A[0] * A[3] - A[1] * A[2];
         if (det2 == 0.0) return 0.0;
@@ -49,52 +63,106 @@ static inline double dense_solve(int n, double *A, double *b, double *x) {
     return det;
 }
 
-/* Eq. (6): F = Mc^-1 (s*'' + N h) with N = rows `controlled` of M^-1 and
- * Mc = the actuated columns (joints 0 .. mu-1) of N.  Minv is n x n,
- * sdd_star has mu entries.  Where |det(Mc)| < det_min the solve is replaced
- * by damped least squares (damping det_min^(1/mu)), so the force stays
- * finite; each force is then clipped to [-f_max, f_max]. */
-static inline void psc_force(int n, int mu, const int *controlled, const double *Minv,
-                             const double *h, const double *sdd_star, double det_min,
-                             double f_max, double *F, PSCInfo *info) {
-    double Mc[PSC_MAX_N * PSC_MAX_N], rhs[PSC_MAX_N];
+/* Damped least squares for eq. (6) where Mc (mu x mu, row-major) is near
+ * singular: F = Mc^T (Mc Mc^T + lambda^2 I)^-1 rhs, lambda = det_min^(1/mu),
+ * so the force stays finite. */
+static inline void psc_dls(int mu, const double *Mc, const double *rhs, double det_min, double *F) {
+    const double lambda = pow(det_min, 1.0 / mu);
+    double A[PSC_MAX_N * PSC_MAX_N], b[PSC_MAX_N], y[PSC_MAX_N] = {0.0};
     for (int i = 0; i < mu; i++) {
-        const double *row = Minv + controlled[i] * n;
-        double Nh = 0.0;
-        for (int j = 0; j < n; j++) Nh += row[j] * h[j];
-        rhs[i] = sdd_star[i] + Nh;
-        for (int j = 0; j < mu; j++) Mc[i * mu + j] = row[j];
-    }
-    double A[PSC_MAX_N * PSC_MAX_N], b[PSC_MAX_N];
-    memcpy(A, Mc, sizeof(double) * (size_t)(mu * mu));
-    memcpy(b, rhs, sizeof(double) * (size_t)mu);
-    for (int j = 0; j < mu; j++) F[j] = 0.0;
-    const double det = dense_solve(mu, A, b, F);
-    info->det = det;
-    info->near_singular = !(fabs(det) >= det_min);
-    if (info->near_singular) {
-        /* Damped least squares: F = Mc^T (Mc Mc^T + lambda^2 I)^-1 rhs. */
-        const double lambda = pow(det_min, 1.0 / mu);
-        double y[PSC_MAX_N] = {0.0};
-        for (int i = 0; i < mu; i++)
-            for (int j = 0; j < mu; j++) {
-                double s = (i == j) ? lambda * lambda : 0.0;
-                for (int k = 0; k < mu; k++) s += Mc[i * mu + k] * Mc[j * mu + k];
-                A[i * mu + j] = s;
-            }
-        memcpy(b, rhs, sizeof(double) * (size_t)mu);
-        dense_solve(mu, A, b, y);
         for (int j = 0; j < mu; j++) {
-            double s = 0.0;
-            for (int i = 0; i < mu; i++) s += Mc[i * mu + j] * y[i];
+            double s = (i == j) ? lambda * lambda : 0.0;
+            for (int k = 0; k < mu; k++) s += Mc[i * mu + k] * Mc[j * mu + k];
+            A[i * mu + j] = s;
+        }
+        b[i] = rhs[i];
+    }
+    dense_solve(mu, A, b, y);
+    for (int j = 0; j < mu; j++) {
+        double s = 0.0;
+        for (int i = 0; i < mu; i++) s += Mc[i * mu + j] * y[i];
+        F[j] = s;
+    }
+}
+
+/* The partly stable computed-torque law, eq. (4)-(6), for any m_u = mu
+ * controlled coordinates out of n, with the actuators on joints 0 .. mu-1.
+ * M (n x n, row-major, symmetric positive definite, determinant det_m) and
+ * h are those of M q'' + h = [F; 0]; sdd_star holds s*'' of the controlled
+ * coordinates.  Writes the forces to F and the closed loop's q'' to qdd.
+ *
+ * Eq. (6), F = Mc^-1 (s*'' + N h) with N = rows `controlled` of M^-1 and Mc
+ * its actuated columns, is solved in its equivalent inverse-dynamics form,
+ * without M^-1: with q''_c = s*'' prescribed, the n - mu unactuated rows give
+ * the free accelerations (K q''_free = -h_u - M[u, c] s*'', K = M[unactuated,
+ * free]) and the actuated rows then give F = M[a, :] q'' + h_a.  Jacobi's
+ * complementary-minor identity gives det(Mc) = (-1)^(sum c + sum a) det(K) /
+ * det(M), so the singularity test and info->det are those of eq. (6).
+ * Where |det(Mc)| < det_min, eq. (6) is solved by damped least squares
+ * (psc_dls) instead.  Each force is clipped to [-f_max, f_max]; after a
+ * clip (or damped least squares) q'' is solved from M q'' = [F; 0] - h. */
+PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *M, double det_m,
+                            const double *h, const double *sdd_star, double det_min, double f_max,
+                            double *F, double *qdd, PSCInfo *info) {
+    int is_controlled[PSC_MAX_N] = {0}, free_idx[PSC_MAX_N];
+    int parity = 0, nf = 0;
+    for (int i = 0; i < mu; i++) {
+        is_controlled[controlled[i]] = 1;
+        qdd[controlled[i]] = sdd_star[i];
+        parity += controlled[i] + i;
+    }
+    for (int j = 0; j < n; j++)
+        if (!is_controlled[j]) free_idx[nf++] = j;
+    double K[PSC_MAX_N * PSC_MAX_N], b[PSC_MAX_N], x[PSC_MAX_N] = {0.0};
+    for (int r = 0; r < nf; r++) {
+        const double *row = M + (mu + r) * n;
+        double s = -h[mu + r];
+        for (int i = 0; i < mu; i++) s -= row[controlled[i]] * sdd_star[i];
+        b[r] = s;
+        for (int c = 0; c < nf; c++) K[r * nf + c] = row[free_idx[c]];
+    }
+    const double det_k = dense_solve(nf, K, b, x);
+    const double det = ((parity & 1) ? -det_k : det_k) / det_m;
+    const int near_singular = !(fabs(det) >= det_min);
+    if (near_singular) {
+        /* Rows `controlled` of M^-1, column by column, then eq. (6) by DLS. */
+        double N[PSC_MAX_N * PSC_MAX_N], Mc[PSC_MAX_N * PSC_MAX_N], rhs[PSC_MAX_N];
+        for (int c = 0; c < n; c++) {
+            double A[PSC_MAX_N * PSC_MAX_N], e[PSC_MAX_N] = {0.0}, col[PSC_MAX_N] = {0.0};
+            memcpy(A, M, sizeof(double) * (size_t)(n * n));
+            e[c] = 1.0;
+            dense_solve(n, A, e, col);
+            for (int i = 0; i < mu; i++) N[i * n + c] = col[controlled[i]];
+        }
+        for (int i = 0; i < mu; i++) {
+            double Nh = 0.0;
+            for (int j = 0; j < n; j++) Nh += N[i * n + j] * h[j];
+            rhs[i] = sdd_star[i] + Nh;
+            for (int j = 0; j < mu; j++) Mc[i * mu + j] = N[i * n + j];
+        }
+        psc_dls(mu, Mc, rhs, det_min, F);
+    } else {
+        for (int c = 0; c < nf; c++) qdd[free_idx[c]] = x[c];
+        for (int j = 0; j < mu; j++) {
+            double s = h[j];
+            for (int k = 0; k < n; k++) s += M[j * n + k] * qdd[k];
             F[j] = s;
         }
     }
-    info->saturated = 0;
+    int saturated = 0;
     for (int j = 0; j < mu; j++) {
-        if (F[j] > f_max) { F[j] = f_max; info->saturated = 1; }
-        else if (F[j] < -f_max) { F[j] = -f_max; info->saturated = 1; }
+        if (F[j] > f_max) { F[j] = f_max; saturated = 1; }
+        else if (F[j] < -f_max) { F[j] = -f_max; saturated = 1; }
     }
+    if (near_singular || saturated) {
+        double A[PSC_MAX_N * PSC_MAX_N], r[PSC_MAX_N];
+        memcpy(A, M, sizeof(double) * (size_t)(n * n));
+        for (int j = 0; j < n; j++) r[j] = (j < mu ? F[j] : 0.0) - h[j];
+        dense_solve(n, A, r, qdd);
+    }
+    info->det = det;
+    info->near_singular = near_singular;
+    info->saturated = saturated;
 }
 
 #endif

@@ -1,0 +1,107 @@
+"""The generic partly stable law of fmu_src/model/psc.h (psc_control) against
+numpy's eq. (6) for systems other than the PPR robot: random symmetric
+positive definite M(q) with n = 2 .. 6 and m_u = 1 .. n - 1 actuators, every
+choice of controlled coordinates.
+
+psc_control solves eq. (6) in its inverse-dynamics form (no M^-1) and gets
+det(Mc) from Jacobi's complementary-minor identity; numpy here takes eq. (6)
+literally: N = rows `controlled` of inv(M), Mc = N's actuated columns,
+F = solve(Mc, s*'' + N h), q'' = solve(M, [F; 0] - h)."""
+
+from __future__ import annotations
+
+import ctypes
+import itertools
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MAX_N = 6   # PSC_MAX_N in fmu_src/model/ppr.h
+
+
+@pytest.fixture(scope="module")
+def psc(tmp_path_factory: pytest.TempPathFactory):
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.fail("no C compiler on PATH (cc/gcc): the generic-law checks need one")
+    lib = tmp_path_factory.mktemp("psc") / "libpsc_wrapper.so"
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-Wall", "-Wextra", "-Werror",
+                    f"-I{ROOT / 'fmu_src' / 'model'}", str(ROOT / "tests" / "c" / "psc_wrapper.c"),
+                    "-o", str(lib), "-lm"], check=True)
+    f = ctypes.CDLL(str(lib)).psc_control_export
+    dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+    f.argtypes = [ctypes.c_int, ctypes.c_int, ip, dp, ctypes.c_double, dp, dp, ctypes.c_double,
+                  ctypes.c_double, dp, dp, dp, ip]
+    f.restype = None
+    return f
+
+
+def control(psc, M, h, controlled, sdd, det_min, f_max):
+    """psc_control through ctypes: (F, q'', det, near_singular, saturated)."""
+    n, mu = len(h), len(controlled)
+    d = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+    M_, h_, s_ = d(M), d(h), d(sdd)
+    c_ = np.ascontiguousarray(controlled, dtype=np.intc)
+    F, qdd, det, flags = np.zeros(mu), np.zeros(n), ctypes.c_double(), np.zeros(2, dtype=np.intc)
+    ptr = lambda a, t=ctypes.c_double: a.ctypes.data_as(ctypes.POINTER(t))  # noqa: E731
+    psc(n, mu, ptr(c_, ctypes.c_int), ptr(M_), float(np.linalg.det(M)), ptr(h_), ptr(s_), det_min, f_max,
+        ptr(F), ptr(qdd), ctypes.byref(det), ptr(flags, ctypes.c_int))
+    return F, qdd, det.value, bool(flags[0]), bool(flags[1])
+
+
+def eq6(M, h, controlled, sdd, det_min, f_max):
+    """Eq. (6) as written, with damped least squares below det_min and the clip."""
+    mu = len(controlled)
+    N = np.linalg.inv(M)[list(controlled), :]
+    Mc, rhs = N[:, :mu], sdd + N @ h
+    det = np.linalg.det(Mc)
+    if abs(det) >= det_min:
+        F = np.linalg.solve(Mc, rhs)
+    else:
+        lam2 = det_min ** (2.0 / mu)
+        F = Mc.T @ np.linalg.solve(Mc @ Mc.T + lam2 * np.eye(mu), rhs)
+    F = np.clip(F, -f_max, f_max)
+    qdd = np.linalg.solve(M, np.concatenate([F, np.zeros(len(h) - mu)]) - h)
+    return F, qdd, det
+
+
+def random_system(rng, n):
+    A = rng.normal(size=(n, n))
+    return A @ A.T + 0.5 * np.eye(n), rng.normal(size=n)
+
+
+CASES = [(n, mu, c) for n in range(2, MAX_N + 1) for mu in range(1, n)
+         for c in itertools.combinations(range(n), mu)]
+
+
+@pytest.mark.parametrize("n,mu,controlled", CASES, ids=[f"n{n}-mu{mu}-{''.join(map(str, c))}"
+                                                        for n, mu, c in CASES])
+def test_generic_law_equals_eq6(psc, n, mu, controlled):
+    """Unclipped, clipped and damped-least-squares cases: F and q'' equal
+    numpy's eq. (6) to 1e-9 (relative to 1 + |.|), det equals det(Mc), the
+    controlled coordinates get s*'' exactly where nothing is clipped, and the
+    flags say which case it was."""
+    rng = np.random.default_rng(1000 * n + 10 * mu + sum(controlled))
+    seen = set()
+    for trial in range(30):
+        M, h = random_system(rng, n)
+        sdd = rng.normal(size=mu)
+        det_true = np.linalg.det(np.linalg.inv(M)[list(controlled), :][:, :mu])
+        # trial % 3: 0 = free, 1 = guard above |det| (damped least squares), 2 = tight clip
+        det_min = 1e-12 if trial % 3 != 1 else 2.0 * abs(det_true) + 1e-3
+        f_max = 1e6 if trial % 3 != 2 else 0.05
+        F, qdd, det, near, sat = control(psc, M, h, controlled, sdd, det_min, f_max)
+        F_ref, qdd_ref, det_ref = eq6(M, h, controlled, sdd, det_min, f_max)
+        assert abs(det - det_ref) <= 1e-9 * abs(det_ref) + 1e-14, (det, det_ref)
+        assert near == (abs(det_ref) < det_min)
+        assert sat == bool(np.any(np.abs(F_ref) >= f_max * (1 - 1e-12)))
+        np.testing.assert_allclose(F, F_ref, rtol=1e-9, atol=1e-9 * (1 + np.abs(F_ref).max()))
+        np.testing.assert_allclose(qdd, qdd_ref, rtol=1e-9, atol=1e-9 * (1 + np.abs(qdd_ref).max()))
+        if not near and not sat:
+            np.testing.assert_array_equal(qdd[list(controlled)], sdd)
+        seen.add((near, sat))
+    assert {(False, False), (True, False)} <= seen and any(s for _, s in seen), seen
