@@ -100,6 +100,7 @@ if not hasattr(creator, "SCTMIndividual"):
     creator.create("SCTMIndividual", list, fitness=creator.SCTMFitness, __deepcopy__=_deepcopy_individual)
 
 HALL_OF_FAME_SIZE = 10
+ELITE_ZERO_TOURNAMENT = 2   # tournament size of the parent selection when elite = 0
 LOGBOOK_HEADER = ("gen", "nevals", "min", "avg", "max", "failed", "best_collisions", "wall")
 """Logbook columns: ``min`` over the population (inf if all failed), ``avg`` and ``max`` over
 its finite fitnesses (nan if none), ``failed`` = failed evaluations in that generation,
@@ -211,7 +212,8 @@ def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> b
     if settings.elite > 0:
         tb.register("select_parents", sel_random)
     else:
-        tb.register("select_parents", _bind_rng(tools.selTournament, rng, selRandom=sel_random), tournsize=2)
+        tb.register("select_parents", _bind_rng(tools.selTournament, rng, selRandom=sel_random),
+                    tournsize=ELITE_ZERO_TOURNAMENT)
     tb.register("vary", _bind_rng(algorithms.varAnd, rng))
     return tb
 
@@ -487,10 +489,12 @@ class _Snapshot:
     best: Any = None  # "sctm" after the refinement: the run's best, stored first in hall_of_fame
 
     @classmethod
-    def take(cls, state: _State) -> "_Snapshot":
+    def take(cls, state: _State, rng_state: tuple | None = None) -> "_Snapshot":
+        """``rng_state``: the generator's state at the generation's end, if it has since
+        drawn ahead (the elitist loop draws the next generation's plan early)."""
         return cls(int(state.generation), state.population, list(state.hall_of_fame.items),  # type: ignore[arg-type]
-                   len(state.logbook), state.rng.getstate(), state.evaluations, state.failed,
-                   state.wall_time)
+                   len(state.logbook), state.rng.getstate() if rng_state is None else rng_state,
+                   state.evaluations, state.failed, state.wall_time)
 
     def data(self, state: _State, identity: dict[str, Any]) -> CheckpointData:
         return CheckpointData(
@@ -576,32 +580,86 @@ def _chunk_edges(n: int, mapper: Mapper) -> list[tuple[int, int]]:
     return list(zip(edges[:-1], edges[1:]))
 
 
-def _evaluate(mapper: Mapper, individuals: list, score: Callable[[Evaluation], float] = fitness_of) -> int:
-    """Evaluate ``individuals`` in order, set their fitness; returns how many failed."""
-    return _collect([(individuals, lambda: mapper([_genes(ind) for ind in individuals]))], score)[1]
+@dataclass(frozen=True)
+class _Plan:
+    """The random draws of one elitist generation, in the order DEAP makes them: the parent
+    selection (``selRandom`` over the elite, or ``selTournament`` over the population when
+    elite = 0), then ``varAnd``'s crossover pass over the pairs and its mutation pass with
+    mutpb = 1.  None of them depends on the individuals, only on the sizes, so the next
+    generation's plan is drawn while this generation is evaluated (``_draw_plan``) and
+    applied once the elite is known (``_apply_plan``): the master's serial work between two
+    generations shrinks to selecting and copying genes."""
+
+    aspirants: list[list[int]]              # per child: pool indices (1, or a tournament's)
+    crossovers: list[tuple[int, np.ndarray]]  # (i, mask): children i-1 and i swap where mask
+    mutations: list[list[tuple[int, int]]]  # per child: (gene, new law) in drawing order
 
 
-def _vary_and_evaluate(parents: list, toolbox: base.Toolbox, cxpb: float, mutpb: float, mapper: Mapper,
-                       rng: random.Random) -> tuple[list, int, int]:
-    """DEAP's varAnd (a crossover pass over the pairs, then a mutation pass), with the children
-    sent to the mapper in chunks as soon as they are mutated, so that making the next chunk
-    overlaps evaluating the last.  It draws from ``rng`` exactly as varAnd does, so the result
-    is varAnd's.  Returns the children, how many were evaluated and how many failed."""
-    offspring = [toolbox.clone(ind) for ind in parents]
-    for i in range(1, len(offspring), 2):
-        if rng.random() < cxpb:
-            offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
-            del offspring[i - 1].fitness.values, offspring[i].fitness.values
-    pending = []
-    for lo, hi in _chunk_edges(len(offspring), mapper):
-        for i in range(lo, hi):
-            if rng.random() < mutpb:
-                offspring[i], = toolbox.mutate(offspring[i])
-                del offspring[i].fitness.values
-        todo = [ind for ind in offspring[lo:hi] if not ind.fitness.valid]
-        pending.append((todo, mapper.submit([_genes(ind) for ind in todo])))
+def _draw_plan(settings: GASettings, gene_count: int, rng: random.Random) -> _Plan:
+    """``_Plan`` of one generation of ``make_toolbox``'s operators, drawn from ``rng`` exactly
+    as ``select_parents`` + ``vary(parents, toolbox, crossover_rate, 1.0)`` would draw."""
+    n = settings.population - settings.elite
+    pool = range(settings.elite if settings.elite > 0 else settings.population)
+    k = 1 if settings.elite > 0 else ELITE_ZERO_TOURNAMENT
+    aspirants = [[rng.choice(pool) for _ in range(k)] for _ in range(n)]   # selRandom's draws
+    crossovers = [(i, ops.uniform_swap_mask(gene_count, rng, settings.swap_probability))
+                  for i in range(1, n, 2) if rng.random() < settings.crossover_rate]
+    mutations = []
+    for _ in range(n):
+        rng.random()   # varAnd's "< mutpb" draw; with mutpb = 1 every child is mutated
+        mutations.append(ops.uniform_int_mutations(gene_count, rng, LAWS[0], LAWS[-1], settings.mutation_rate))
+    return _Plan(aspirants, crossovers, mutations)
+
+
+def _apply_plan(plan: _Plan, pool: list) -> np.ndarray:
+    """The children's genes, one (children, genes) int8 row each, of ``plan`` applied to
+    ``pool`` (the elite in selBest order, or the population)."""
+    genes = np.stack([_genes(ind) for ind in pool])
+    # a tournament's winner: max by fitness, the first on ties, as selTournament picks it
+    parents = [row[0] if len(row) == 1 else max(row, key=lambda j: pool[j].fitness) for row in plan.aspirants]
+    children = genes[parents]
+    if plan.crossovers:   # all pairs at once: the rows of each pair are disjoint from the others'
+        second = np.array([i for i, _ in plan.crossovers])
+        masks = np.stack([mask for _, mask in plan.crossovers])
+        a, b = children[second - 1], children[second]
+        children[second - 1], children[second] = np.where(masks, b, a), np.where(masks, a, b)
+    for i, changes in enumerate(plan.mutations):
+        for gene, law in changes:
+            children[i, gene] = law
+    return children
+
+
+def _submit(mapper: Mapper, genes: np.ndarray) -> tuple[list, list[tuple[list, Callable[[], list[Evaluation]]]]]:
+    """Send ``genes`` (a row a candidate) to the mapper in its submit chunks, then make their
+    individuals while they are evaluated; returns (individuals, pending) for ``_collect``."""
+    edges = _chunk_edges(len(genes), mapper)
+    collects = [mapper.submit(genes[lo:hi]) for lo, hi in edges]
+    individuals = [creator.SCTMIndividual(row) for row in genes.tolist()]
+    return individuals, [(individuals[lo:hi], c) for (lo, hi), c in zip(edges, collects)]
+
+
+def _elitist_generation(state: _State, toolbox: base.Toolbox, settings: GASettings, gene_count: int,
+                        mapper: Mapper, plan: _Plan | None, last: int) -> tuple[int, int, int, _Plan | None, tuple]:
+    """The next generation of the paper's GA (module docstring; generation 0: the random
+    population), with ``plan`` its draws if already made.  While it is evaluated, the draws
+    of the generation after it are made (up to generation ``last``).  Sets the population;
+    returns (generation, evaluations, failed, the next plan, the generator's state at this
+    generation's end: what its checkpoint stores)."""
+    if state.generation is None:
+        gen, elite = 0, []
+        genes = np.stack([_genes(ind) for ind in toolbox.population(n=settings.population)])
+    else:
+        gen = state.generation + 1
+        elite = toolbox.select_elite(state.population, settings.elite)
+        if plan is None:   # the first generation of a run or of a resume
+            plan = _draw_plan(settings, gene_count, state.rng)
+        genes = _apply_plan(plan, elite if settings.elite > 0 else state.population)
+    offspring, pending = _submit(mapper, genes)
+    rng_state = state.rng.getstate()
+    plan = _draw_plan(settings, gene_count, state.rng) if gen < last else None
     nevals, failed = _collect(pending, fitness_of)
-    return offspring, nevals, failed
+    state.population = elite + offspring
+    return gen, nevals, failed, plan, rng_state
 
 
 def _record(state: _State, stats: tools.Statistics, gen: int, nevals: int, failed: int, wall: float) -> None:
@@ -677,6 +735,23 @@ def _evaluate_unique(mapper: Mapper, evaluated: list, chunks: Iterable[Iterable[
         ind.evaluation = source.evaluation
         ind.fitness.values = source.fitness.values
     return candidates, nevals, failed
+
+
+def _sctm_generation(state: _State, toolbox: base.Toolbox, settings: GASettings, n_children: int,
+                     mapper: Mapper, ga_target: int) -> tuple[int, int, int]:
+    """The next generation of the "sctm" GA (``SCTMAlgorithm``; generation 0: the random
+    population).  Sets the population; returns (generation, evaluations, failed)."""
+    if state.generation is None:
+        state.population = toolbox.population(n=settings.population)
+        _, nevals, failed = _evaluate_unique(mapper, [], [state.population])
+        return 0, nevals, failed
+    gen = state.generation + 1
+    hold = gen > SCTM_ALGORITHM.hold_after * ga_target
+    offspring, nevals, failed = _evaluate_unique(mapper, state.population, _sctm_offspring(
+        state.population, toolbox, settings, n_children, state.rng, hold, mapper))
+    # (mu + lambda); selBest's stable sort keeps parents first on ties
+    state.population = tools.selBest(state.population + offspring, settings.population)
+    return gen, nevals, failed
 
 
 def _record_sctm(state: _State, gen: int, nevals: int, failed: int, wall: float, best: Any,
@@ -840,6 +915,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
         snapshot = dataclasses.replace(snapshot, best=state.best)  # type: ignore[arg-type]
     written = state.generation if resume else None
     guard = _SignalGuard()
+    plan: _Plan | None = None   # the elitist loop's next generation, drawn ahead
 
     def save(snap: _Snapshot) -> None:
         nonlocal written
@@ -872,42 +948,20 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                 try:
                     while not ga_done() and guard.received is None:
                         t0 = time.perf_counter()
-                        if state.generation is None:
-                            gen = 0
-                            state.population = toolbox.population(n=settings.population)
-                            offspring = state.population
-                        elif sctm:
-                            gen = state.generation + 1
-                            hold = gen > SCTM_ALGORITHM.hold_after * ga_target
-                            offspring, nevals, failed = _evaluate_unique(mapper, state.population, _sctm_offspring(
-                                state.population, toolbox, settings, n_children, state.rng, hold, mapper))
-                        else:
-                            gen = state.generation + 1
-                            elite = toolbox.select_elite(state.population, settings.elite)
-                            pool = elite if settings.elite > 0 else state.population
-                            parents = toolbox.select_parents(pool, n_children)
-                            # mutpb = 1: every child goes through mut_uniform_int, which mutates
-                            # each gene with probability mutation_rate.
-                            offspring, nevals, failed = _vary_and_evaluate(
-                                parents, toolbox, settings.crossover_rate, 1.0, mapper, state.rng)
                         if sctm:
-                            if gen == 0:
-                                _, nevals, failed = _evaluate_unique(mapper, [], [offspring])
-                            else:  # (mu + lambda); selBest's stable sort keeps parents first on ties
-                                state.population = tools.selBest(state.population + offspring,
-                                                                 settings.population)
+                            gen, nevals, failed = _sctm_generation(state, toolbox, settings, n_children, mapper,
+                                                                   ga_target)
+                            rng_state = None
                             state.hall_of_fame.update(state.population)
                             _record_sctm(state, gen, nevals, failed, time.perf_counter() - t0,
                                          tools.selBest(state.population, 1)[0],
                                          [fitness_of(ind.evaluation) for ind in state.population], "ga")
                         else:
-                            if gen == 0:
-                                failed, nevals = _evaluate(mapper, offspring), len(offspring)
-                            if gen > 0:
-                                state.population = elite + offspring
+                            gen, nevals, failed, plan, rng_state = _elitist_generation(
+                                state, toolbox, settings, scenario.gene_count, mapper, plan, ga_target)
                             state.hall_of_fame.update(state.population)
                             _record(state, stats, gen, nevals, failed, time.perf_counter() - t0)
-                        snapshot = _Snapshot.take(state)
+                        snapshot = _Snapshot.take(state, rng_state)
                         if gen % settings.checkpoint_every == 0 or (with_refinement and gen == ga_target):
                             save(snapshot)
                         if progress is not None:

@@ -29,9 +29,21 @@ Individual = MutableSequence[int]
 # --------------------------------------------------------------------------- run helpers
 
 
+def _as_array(ind: Sequence[int]) -> np.ndarray:
+    """The genes as an array; a list of small ints through ``bytes`` (ten times faster than
+    ``np.asarray`` on a list)."""
+    if isinstance(ind, np.ndarray):
+        return ind
+    try:
+        return np.frombuffer(bytes(ind), dtype=np.uint8)
+    except (TypeError, ValueError):   # not all ints in 0..255
+        return np.asarray(ind)
+
+
 def switch_positions(ind: Sequence[int]) -> list[int]:
     """Gene indices p (1..n-1) where a new run starts: ind[p] != ind[p - 1]."""
-    return [p for p in range(1, len(ind)) if ind[p] != ind[p - 1]]
+    a = _as_array(ind)
+    return (np.flatnonzero(a[1:] != a[:-1]) + 1).tolist()
 
 
 def runs(ind: Sequence[int]) -> list[tuple[int, int, int]]:
@@ -79,13 +91,20 @@ def _bernoulli_positions(n: int, p: float, rng: random.Random) -> list[int]:
         out.append(i)
 
 
+def uniform_int_mutations(n: int, rng: random.Random, low: int, up: int,
+                          indpb: float) -> list[tuple[int, int]]:
+    """The (gene, value) changes ``mut_uniform_int`` makes to an individual of n genes,
+    drawn as it draws them: they do not depend on the genes."""
+    return [(i, rng.randint(low, up)) for i in _bernoulli_positions(n, indpb, rng)]
+
+
 def mut_uniform_int(ind: Individual, rng: random.Random, low: int, up: int,
                     indpb: float) -> tuple[Individual]:
     """DEAP's ``mutUniformInt``: each gene independently, with probability ``indpb``, gets a
     value drawn uniformly from low..up (possibly its own).  Same distribution, drawn by
     geometric skipping: at indpb = 1/1000 it costs a few draws a child, not a thousand."""
-    for i in _bernoulli_positions(len(ind), indpb, rng):
-        ind[i] = rng.randint(low, up)
+    for i, value in uniform_int_mutations(len(ind), rng, low, up, indpb):
+        ind[i] = value
     return (ind,)
 
 
@@ -120,14 +139,19 @@ def uniform_draws(rng: random.Random, n: int) -> np.ndarray:
     return np.array([rng.random() for _ in range(n)])
 
 
+def uniform_swap_mask(n: int, rng: random.Random, indpb: float) -> np.ndarray:
+    """The genes ``cx_uniform`` swaps between two individuals of n genes (a bool mask),
+    drawn as it draws them: they do not depend on the genes."""
+    return uniform_draws(rng, n) < indpb
+
+
 def cx_uniform(ind1: Individual, ind2: Individual, rng: random.Random,
                indpb: float) -> tuple[Individual, Individual]:
     """DEAP's ``cxUniform`` drawing from ``rng``: position i is swapped if the i-th of
     min(len) draws is < indpb.  The same draws, the same children and the same generator
     state after it as ``tools.cxUniform`` with ``random`` = rng, about twice as fast (it
     was most of the GA master's serial time per generation)."""
-    u = uniform_draws(rng, min(len(ind1), len(ind2)))
-    for i in np.flatnonzero(u < indpb).tolist():
+    for i in np.flatnonzero(uniform_swap_mask(min(len(ind1), len(ind2)), rng, indpb)).tolist():
         ind1[i], ind2[i] = ind2[i], ind1[i]
     return ind1, ind2
 

@@ -93,6 +93,8 @@ def _as_batch(genes_list: Sequence[Sequence[int]]) -> np.ndarray:
     """Candidates as one (n, genes) int8 array: cheap to pickle."""
     if len(genes_list) == 0:
         return np.zeros((0, 0), dtype=np.int8)
+    if isinstance(genes_list, np.ndarray) and genes_list.ndim == 2:
+        return np.ascontiguousarray(genes_list, dtype=np.int8)
     return np.stack([np.asarray(g, dtype=np.int8) for g in genes_list])
 
 

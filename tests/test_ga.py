@@ -317,28 +317,37 @@ def test_dask_with_multithreaded_workers_uses_tasks(small: Scenario):
             assert [e for part in (dask.submit(genes[:10]), dask.submit(genes[10:])) for e in part()] == expected
 
 
-def test_pipelined_variation_is_vararnd(small: Scenario):
-    """The generation loop mutates and submits children chunk by chunk; it must draw from the
-    run's generator exactly as DEAP's varAnd does, so the children are varAnd's."""
-    import random as _random
+@pytest.mark.parametrize("elite", [3, 0])
+def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: int):
+    """The elitist loop draws a generation's randomness ahead (``_draw_plan``) and applies it
+    once the parents' pool is known (``_apply_plan``).  That must draw from the run's
+    generator exactly as ``select_parents`` (selRandom over the elite, or 2-tournaments when
+    elite = 0) followed by DEAP's varAnd does, and give the same children; several
+    generations in a row, with fitness ties in the tournaments."""
+    import dataclasses
 
-    from sctm_cosim.ga import _vary_and_evaluate, make_toolbox
+    from deap import creator
 
-    settings = small.ga
-    for workers in (1, 2):
-        rng_a, rng_b = _random.Random(5), _random.Random(5)
-        tb_a = make_toolbox(settings, small.gene_count, rng_a)
-        tb_b = make_toolbox(settings, small.gene_count, rng_b)
-        parents_a = tb_a.population(n=12)
-        parents_b = tb_b.population(n=12)
-        expected = tb_a.vary(parents_a, tb_a, settings.crossover_rate, 1.0)
-        with make_mapper(small, workers=workers) as mapper:
-            got, nevals, failed = _vary_and_evaluate(parents_b, tb_b, settings.crossover_rate, 1.0, mapper, rng_b)
-            evaluations = mapper([np.asarray(ind, dtype=np.int8) for ind in got])
-        assert [list(i) for i in got] == [list(i) for i in expected]
-        assert rng_a.getstate() == rng_b.getstate()
-        assert nevals == 12 and failed == 0
-        assert [ind.evaluation for ind in got] == evaluations
+    from sctm_cosim.ga import _apply_plan, _draw_plan
+
+    settings = dataclasses.replace(small.ga, population=12, elite=elite, mutation_rate=0.02)
+    rng_a, rng_b = random.Random(5), random.Random(5)
+    tb_a = make_toolbox(settings, small.gene_count, rng_a)
+    tb_b = make_toolbox(settings, small.gene_count, rng_b)
+    pop_a, pop_b = tb_a.population(n=settings.population), tb_b.population(n=settings.population)
+    for gen in range(4):
+        for pop in (pop_a, pop_b):
+            for k, ind in enumerate(pop):
+                ind.fitness.values = (float(sum(ind) % 7 + (k % 3 == 0)),)   # ties on purpose
+        pool_a = tb_a.select_elite(pop_a, elite) if elite else pop_a
+        pool_b = tb_b.select_elite(pop_b, elite) if elite else pop_b
+        expected = tb_a.vary(tb_a.select_parents(pool_a, settings.population - elite), tb_a,
+                             settings.crossover_rate, 1.0)
+        got = _apply_plan(_draw_plan(settings, small.gene_count, rng_b), pool_b)
+        assert got.dtype == np.int8 and got.tolist() == [list(ind) for ind in expected], gen
+        assert rng_a.getstate() == rng_b.getstate(), gen
+        pop_a = (pool_a if elite else []) + expected
+        pop_b = (pool_b if elite else []) + [creator.SCTMIndividual(row) for row in got.tolist()]
 
 
 def test_pool_workers_use_the_parents_sctm_cosim_not_one_in_the_working_directory(tmp_path: Path):
