@@ -1,6 +1,6 @@
 """GA checkpoints: one file that lets ``run_ga(..., resume=True)`` continue a run exactly.
 
-File format (version 2)
+File format (version 3)
 -----------------------
 ::
 
@@ -50,9 +50,12 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[no-redef]
 
 MAGIC = b"SCTM-GA-CHECKPOINT\n"
-CHECKPOINT_VERSION = 2
+CHECKPOINT_VERSION = 3
 """2: the "paper" profile's mutation draws by geometric skipping and "sctm" has the hold move
-(a version-1 run would continue with other operators); "sctm" runs store their budget."""
+(a version-1 run would continue with other operators); "sctm" runs store their budget.
+3: "sctm" restarts a population stuck in an obstacle (a version-2 run may have passed a
+generation where this version restarts), and both profiles evaluate the laws in their
+inverse-dynamics form, which differs from version 2's in the last bits."""
 _HEADER = struct.Struct(">IQ32s")
 _HEADER_SIZE = len(MAGIC) + _HEADER.size
 

@@ -36,7 +36,10 @@ and theirs by us.  The rebound copies touch no shared state and need no lock.
 future DEAP that imports its functions differently fails loudly instead of silently
 using the global generator.  Evaluation order cannot matter either: a mapper returns
 results in submission order and evaluations are independent (fmi2Reset each time), so
-serial, pool and Dask runs with the same seed give identical results.
+serial, pool and Dask runs with the same seed give identical results.  In profile "paper"
+the draws of steps 2-3 depend on the population's size only, not on its individuals, so
+those of generation g + 1 are made while generation g is evaluated (``_Plan``), in the
+order selRandom and varAnd make them; the children are the same.
 
 Checkpoints and signals
 -----------------------
@@ -141,7 +144,8 @@ PROFILES: dict[str, GAProfile] = {
                                 "scenario: for trying a scenario out", population=20, elite=4, generations=20),
     "sctm": GAProfile("sctm", "(mu + lambda) GA ranked by eq. 30 + 1e7 per penalised sample: 3-tournaments, uniform "
                               "crossover, gene-wise + run-level mutation (switch shift/flip/insert/delete; after 20 % "
-                              "of the generations also: hold one law to the end), duplicates not re-evaluated;\n"
+                              "of the generations also: hold one law to the end), duplicates not re-evaluated, a fresh "
+                              "population when the best's collisions stall;\n"
                               "      for 6/7 of the population x generations budget, then a compass search on the "
                               "best one's switch times that also steers the final state to within 5e-4",
                       algorithm="sctm"),
@@ -149,9 +153,9 @@ PROFILES: dict[str, GAProfile] = {
 
 
 DEFAULT_PROFILE = "sctm"
-"""The profile of ``run_ga`` and ``sctm-cosim run`` when none is named: it meets the issue's
-targets (collision-free, final state within 1e-3, lower eq. 30 than "paper") on every
-seed tried; "paper" is the reference reproduction of the publication."""
+"""The profile of ``run_ga`` and ``sctm-cosim run`` when none is named: it met the issue's
+targets (collision-free, final state within 1e-3, lower eq. 30 than "paper") on the 10
+runs of docs/REPRODUCTION.md; "paper" is the reference reproduction of the publication."""
 
 
 def _profile(name: str) -> GAProfile:
@@ -252,6 +256,14 @@ class SCTMAlgorithm:
     (selection, survival, hall of fame): ``selection_score`` = eq. (30) +
     ``collision_weight`` * penalised samples.
 
+    Restart: a population whose best still has penalised samples, their number unchanged
+    for ``restart_after`` of the GA's generations (at least 2), is replaced by a fresh random
+    one (logbook ``phase`` "restart"; the hall of fame is kept), in the GA's first half
+    only; the hold move's delay counts from the restart.  Such a population has converged
+    on a path through an obstacle and does not leave it: the penalty counts samples and
+    says nothing of how far inside they are (seen on 2 of 10 runs at seeds 1-5 before this
+    rule, stuck from about generation 15 to the end).
+
     Budget: ``population * generations`` evaluations (``generations`` = the run's target,
     ``max(1, ...)``).  The GA runs the largest number of generations G < target whose
     evaluations cannot exceed ``ga_share`` of the budget even without duplicates; then
@@ -265,6 +277,7 @@ class SCTMAlgorithm:
     run_mutation_probability: float = 0.3
     hold_probability: float = 0.1
     hold_after: float = 0.2
+    restart_after: float = 0.05
     collision_weight: float = 1e7
     ga_share: tuple[int, int] = (6, 7)
     final_tolerance: float = 5e-4
@@ -347,7 +360,8 @@ class GAResult:
     fame's first entry if the refinement found nothing better by ``refine_objective``);
     the hall of fame is ranked by ``selection_score`` (its entries' ``fitness.values``)
     and holds the refined sequence only if it ranks there; ``ga_generations`` is the
-    GA's last generation G, the logbook rows G+1..``generations`` (``phase`` "refine")
+    GA's last generation G (``phase`` "ga", or "restart" where the population was
+    replaced), the logbook rows G+1..``generations`` (``phase`` "refine")
     are the refinement's ``refine_evaluations`` evaluations; ``evaluations`` and
     ``wall_time`` include them.  For the other profiles ``ga_generations`` =
     ``generations`` and ``refine_evaluations`` = 0.
@@ -737,21 +751,40 @@ def _evaluate_unique(mapper: Mapper, evaluated: list, chunks: Iterable[Iterable[
     return candidates, nevals, failed
 
 
+def _sctm_epoch_start(logbook: tools.Logbook) -> int:
+    """The generation the current "sctm" population started from: 0, or the last restart."""
+    return max((int(rec["gen"]) for rec in logbook if rec.get("phase") == "restart"), default=0)
+
+
+def _sctm_stuck(logbook: tools.Logbook, gen: int, ga_target: int) -> bool:
+    """Whether generation ``gen`` restarts the "sctm" population (``SCTMAlgorithm``): its best
+    still has penalised samples, their number has not fallen for ``restart_after`` of the
+    GA's generations, and ``gen`` is in the GA's first half."""
+    window = max(2, round(SCTM_ALGORITHM.restart_after * ga_target))
+    start = _sctm_epoch_start(logbook)
+    best = {int(rec["gen"]): int(rec["best_collisions"]) for rec in logbook if rec.get("phase") != "refine"}
+    last, before = best.get(gen - 1), best.get(gen - 1 - window)
+    return (2 * gen <= ga_target and gen - 1 - window >= start and last is not None and before is not None
+            and last > 0 and last >= before)
+
+
 def _sctm_generation(state: _State, toolbox: base.Toolbox, settings: GASettings, n_children: int,
-                     mapper: Mapper, ga_target: int) -> tuple[int, int, int]:
-    """The next generation of the "sctm" GA (``SCTMAlgorithm``; generation 0: the random
-    population).  Sets the population; returns (generation, evaluations, failed)."""
-    if state.generation is None:
+                     mapper: Mapper, ga_target: int) -> tuple[int, int, int, str]:
+    """The next generation of the "sctm" GA (``SCTMAlgorithm``; generation 0 or a restart: a
+    random population).  Sets the population; returns (generation, evaluations, failed,
+    logbook phase: "ga", or "restart")."""
+    gen = 0 if state.generation is None else state.generation + 1
+    restart = gen > 0 and _sctm_stuck(state.logbook, gen, ga_target)
+    if gen == 0 or restart:
         state.population = toolbox.population(n=settings.population)
         _, nevals, failed = _evaluate_unique(mapper, [], [state.population])
-        return 0, nevals, failed
-    gen = state.generation + 1
-    hold = gen > SCTM_ALGORITHM.hold_after * ga_target
+        return gen, nevals, failed, "restart" if restart else "ga"
+    hold = gen - _sctm_epoch_start(state.logbook) > SCTM_ALGORITHM.hold_after * ga_target
     offspring, nevals, failed = _evaluate_unique(mapper, state.population, _sctm_offspring(
         state.population, toolbox, settings, n_children, state.rng, hold, mapper))
     # (mu + lambda); selBest's stable sort keeps parents first on ties
     state.population = tools.selBest(state.population + offspring, settings.population)
-    return gen, nevals, failed
+    return gen, nevals, failed, "ga"
 
 
 def _record_sctm(state: _State, gen: int, nevals: int, failed: int, wall: float, best: Any,
@@ -949,13 +982,13 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                     while not ga_done() and guard.received is None:
                         t0 = time.perf_counter()
                         if sctm:
-                            gen, nevals, failed = _sctm_generation(state, toolbox, settings, n_children, mapper,
-                                                                   ga_target)
+                            gen, nevals, failed, phase = _sctm_generation(state, toolbox, settings, n_children,
+                                                                          mapper, ga_target)
                             rng_state = None
                             state.hall_of_fame.update(state.population)
                             _record_sctm(state, gen, nevals, failed, time.perf_counter() - t0,
                                          tools.selBest(state.population, 1)[0],
-                                         [fitness_of(ind.evaluation) for ind in state.population], "ga")
+                                         [fitness_of(ind.evaluation) for ind in state.population], phase)
                         else:
                             gen, nevals, failed, plan, rng_state = _elitist_generation(
                                 state, toolbox, settings, scenario.gene_count, mapper, plan, ga_target)

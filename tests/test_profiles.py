@@ -270,3 +270,64 @@ def test_sctm_resume_keeps_the_budget_it_started_with(small: Scenario, tmp_path:
     resumed = run_ga(small, checkpoint=path, resume=True)   # profile and budget from the checkpoint
     same_result(resumed, run_ga(small, seed=7, profile="sctm", generations=8))
     assert resumed.profile == "sctm" and resumed.generations == 8
+
+
+# --------------------------------------------------------------------------- restarts
+
+
+def _logbook(best_collisions: list[int], restarts: tuple[int, ...] = ()):
+    from deap import tools
+
+    book = tools.Logbook()
+    for gen, c in enumerate(best_collisions):
+        book.record(gen=gen, best_collisions=c, phase="restart" if gen in restarts else "ga")
+    return book
+
+
+def test_restart_rule():
+    """A population restarts when its best has had the same number of penalised samples (> 0)
+    for restart_after of the GA's generations (here 100 * 0.05 = 5), counted from the last
+    restart, in the GA's first half only."""
+    from sctm_cosim.ga import SCTM_ALGORITHM, _sctm_stuck
+
+    assert SCTM_ALGORITHM.restart_after == 0.05
+    stuck = _logbook([9, 7, 7, 7, 7, 7, 7])
+    assert _sctm_stuck(stuck, 7, 100)            # 7 at generation 6 and at generation 1
+    assert not _sctm_stuck(stuck, 6, 100)        # only 4 generations unchanged
+    assert not _sctm_stuck(_logbook([9, 7, 7, 7, 7, 7, 6]), 7, 100)         # still falling
+    assert not _sctm_stuck(_logbook([9, 0, 0, 0, 0, 0, 0]), 7, 100)         # collision-free
+    assert not _sctm_stuck(_logbook([7] * 60), 60, 100) and _sctm_stuck(_logbook([7] * 50), 50, 100)
+    after = [9, 7, 7, 7, 7, 7, 7, 8, 8, 8, 8, 8]   # restarted at generation 7
+    assert not _sctm_stuck(_logbook(after, restarts=(7,)), 12, 100)          # 4 generations since
+    assert _sctm_stuck(_logbook(after + [8], restarts=(7,)), 13, 100)
+    assert _sctm_stuck(_logbook([3, 3, 3]), 3, 10)   # at least 2 generations
+
+
+def test_a_population_stuck_in_an_obstacle_restarts_and_resumes_exactly(tmp_path: Path):
+    """An obstacle on the arm at its start position: every sequence collides for a few
+    samples, the best's count stops falling and the population is restarted (logbook phase
+    "restart", a fresh population's worth of evaluations), never in the second half; a run
+    resumed from a checkpoint after a restart gives the uninterrupted result."""
+    import dataclasses
+
+    from sctm_cosim.scenario import Obstacle
+
+    s = small_scenario(generations=40)
+    s = dataclasses.replace(s, obstacles=(Obstacle(0.608, 0.668, 0.03),))
+    full = run_ga(s, seed=3, profile="sctm")
+    ga_rows = [r for r in full.logbook if r["phase"] != "refine"]
+    restarts = [r["gen"] for r in ga_rows if r["phase"] == "restart"]
+    assert restarts, [r["best_collisions"] for r in ga_rows]
+    assert all(2 * g <= full.ga_generations for g in restarts)
+    assert all(r["nevals"] == 20 for r in ga_rows if r["phase"] == "restart")
+    assert all(r["best_collisions"] > 0 for r in ga_rows)
+    path = tmp_path / "c.pkl"
+
+    def stop_after_restart(gen: int, best: float) -> None:
+        if gen == restarts[0] + 1:
+            raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError, match="stop"):
+        run_ga(s, seed=3, profile="sctm", checkpoint=path, progress=stop_after_restart)
+    assert read_checkpoint(path).generation == restarts[0] + 1
+    same_result(run_ga(s, profile="sctm", checkpoint=path, resume=True), full)
