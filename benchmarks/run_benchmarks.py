@@ -18,6 +18,7 @@ It first checks that 1, 2 and 3 give the same fitness for the same candidates.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import os
 import platform
@@ -134,37 +135,41 @@ def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -
     return {k: statistics.median(v) for k, v in res.items()} | {"rounds": rounds}
 
 
-def bench_ga(scenario: Scenario, generations: int, rounds: int) -> dict:
+def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) -> dict:
     """Generations per second in steady state (median of the logbook's per-generation wall
-    times, after the first two) and over the whole call including the workers' start-up."""
+    times, after the first two), over the whole call including the workers' start-up, and
+    the master process's CPU time per generation (over the whole call)."""
     from sctm_cosim.ga import run_ga
 
     configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2},
                "Dask, 2 workers": {"workers": 1, "dask_local_workers": 2}}
-    steady: dict[str, list[float]] = {k: [] for k in configs}
-    whole: dict[str, list[float]] = {k: [] for k in configs}
+    out: dict[str, dict[str, list[float]]] = {k: {"steady": [], "whole": [], "master_cpu": []} for k in configs}
     for _ in range(rounds):
         for name, kw in configs.items():
-            t = time.perf_counter()
-            r = run_ga(scenario, generations=generations, seed=1, profile="paper", **kw)
-            whole[name].append(r.generations / (time.perf_counter() - t))
-            walls = [row["wall"] for row in r.logbook][2:]
-            steady[name].append(1.0 / statistics.median(walls))
-    return {k: {"steady": statistics.median(steady[k]), "whole": statistics.median(whole[k])} for k in configs}
+            t, c = time.perf_counter(), time.process_time()
+            r = run_ga(scenario, generations=generations, seed=1, profile=profile, **kw)
+            out[name]["whole"].append(r.generations / (time.perf_counter() - t))
+            out[name]["master_cpu"].append((time.process_time() - c) / r.generations)
+            walls = [row["wall"] for row in r.logbook if row.get("phase", "ga") == "ga"][2:]
+            out[name]["steady"].append(1.0 / statistics.median(walls))
+    return {k: {m: statistics.median(v) for m, v in d.items()} for k, d in out.items()}
 
 
 def bench_mappers(scenario: Scenario, rounds: int) -> dict:
     """One batch of 90 candidates (a generation's children) through each mapper, without
-    the GA: how far the evaluation back-ends themselves scale."""
+    the GA: how far the evaluation back-ends themselves scale.  All three are open at once
+    and measured in turn each round, so that a noisy stretch of the machine hits them alike."""
     from sctm_cosim.parallel import make_mapper
 
     genes = candidates(scenario, 90, seed=3)
     configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}, "Dask, 2 workers": {"dask_local_workers": 2}}
     times: dict[str, list[float]] = {k: [] for k in configs}
-    for name, kw in configs.items():
-        with make_mapper(scenario, **kw) as mapper:
+    with contextlib.ExitStack() as stack:
+        mappers = {name: stack.enter_context(make_mapper(scenario, **kw)) for name, kw in configs.items()}
+        for mapper in mappers.values():
             mapper(genes)   # warm up
-            for _ in range(rounds):
+        for _ in range(rounds):
+            for name, mapper in mappers.items():
                 t = time.perf_counter()
                 mapper(genes)
                 times[name].append(time.perf_counter() - t)
@@ -244,35 +249,48 @@ def write_report(path: Path, info: dict) -> None:
         "unzipping and the XML parsing on every call. What remains there is fmpy's Python loop: one "
         "`fmi2DoStep`, input and output exchange per 0.01 s output interval, 3200 a candidate. "
         f"The native limit itself, no FMI at all, is {e['simulate_fmu_file'] / nat:.0f} times faster than "
-        f"the first: with our path at {nat / e['evaluator']:.2f} of it, 100 times needs the model's equations to "
-        "compute faster, "
-        "not fewer crossings (4 derivative evaluations per RK4 step, a quarter of their time in sin/cos).",
+        "the first. Both use the laws in their inverse-dynamics form (README, \"Equations and choices\"), "
+        "which made the native limit 1.6 times faster than forming M^-1 and Mc as eq. (6) reads.",
         "",
     ]
     if "ga" in info:
-        ga = info["ga"]
-        one, pool = ga["1 worker"]["steady"], ga["2 workers"]["steady"]
         lines += ["## GA throughput", "",
-                  f"`run_ga` (profile `paper`) on the scenario, population 100, {info['ga_generations']} "
-                  "generations. Steady state: the median of the logbook's per-generation wall time after the "
-                  "first two generations; whole call: including the start-up of the workers or the cluster.", "",
-                  "| configuration | generations/s, steady | relative to 1 worker | generations/s, whole call |",
-                  "|---|---|---|---|"]
-        for k, v in ga.items():
-            lines.append(f"| {k} | {v['steady']:.2f} | {v['steady'] / one:.2f} | {v['whole']:.2f} |")
-        lines += ["", f"2 workers: **{pool / one:.2f}x** one worker (target >= 1.8); the Dask cluster: "
-                  f"**{ga['Dask, 2 workers']['steady'] / pool:.2f}** of the process pool (target >= 0.8).",
+                  f"`run_ga` on the scenario, population 100, {info['ga_generations']} generations, for the "
+                  "paper's GA (profile `paper`) and the default (`sctm`, its GA generations). Steady state: the "
+                  "median of the logbook's per-generation wall time after the first two generations; whole call: "
+                  "including the start-up of the workers or the cluster; master CPU: the CPU time of the process "
+                  "that runs the GA, per generation (with 1 worker it evaluates too).", "",
+                  "| profile | configuration | generations/s, steady | relative to 1 worker | "
+                  "generations/s, whole call | master CPU per generation [ms] |",
+                  "|---|---|---|---|---|---|"]
+        for profile, ga in info["ga"].items():
+            one = ga["1 worker"]["steady"]
+            for k, v in ga.items():
+                lines.append(f"| `{profile}` | {k} | {v['steady']:.2f} | {v['steady'] / one:.2f} | "
+                             f"{v['whole']:.2f} | {v['master_cpu'] * 1e3:.1f} |")
+        ga = info["ga"]["paper"]
+        one, pool = ga["1 worker"]["steady"], ga["2 workers"]["steady"]
+        m = info["mappers"]
+        batch1, batch2 = m["1 worker"], m["2 workers"]
+        sctm = info["ga"].get("sctm")
+        lines += ["", f"`paper`, 2 workers: **{pool / one:.2f}x** one worker (target >= 1.8); the Dask cluster: "
+                  f"**{ga['Dask, 2 workers']['steady'] / pool:.2f}** of the process pool (target >= 0.8)."
+                  + (f" `sctm`: {sctm['2 workers']['steady'] / sctm['1 worker']['steady']:.2f}x and "
+                     f"{sctm['Dask, 2 workers']['steady'] / sctm['2 workers']['steady']:.2f}." if sctm else ""),
                   "",
                   "The back-ends alone, one batch of 90 candidates (median of the rounds): "
-                  + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in info["mappers"].items())
-                  + f", so 2 workers are **{info['mappers']['1 worker'] / info['mappers']['2 workers']:.2f}x** one "
-                  "worker before the GA adds its own work (2 processes on the 2 cores each evaluate a few per cent "
-                  "slower than one alone).", "",
-                  "A generation is 90 evaluations of about 0.9 ms; the GA's own work between them (selection, "
-                  "crossover, mutation, statistics, hall of fame) runs in the master process, partly before the "
-                  "first candidate can be sent and after the last result is back, and shares the 2 cores with the "
-                  "2 workers. Dask evaluates through one actor per worker (client to worker directly); with one "
-                  "scheduled task per batch it reached 0.70 of the pool.", ""]
+                  + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in m.items())
+                  + f", so 2 workers are **{batch1 / batch2:.2f}x** one worker before the GA adds its own work.",
+                  "",
+                  f"A `paper` generation is 90 evaluations of {e['evaluator'] * 1e3:.2f} ms, about "
+                  f"{batch1 * 1e3:.0f} ms in one process. The GA's own work (selection, variation, hall of fame, "
+                  "statistics; the master CPU column less the evaluations, with 1 worker) is a few ms a "
+                  "generation. The next generation's random draws are made while a generation is evaluated; the "
+                  "rest runs between two generations while both workers wait, and on 2 cores what the master "
+                  "does during an evaluation is taken from a worker. The faster the evaluation, the larger that "
+                  "share: it is what stands between the back-ends' scaling and the GA's. "
+                  "Dask evaluates through one actor per worker (client to worker directly); with one scheduled "
+                  "task per batch it reached 0.70 of the pool.", ""]
     if "full" in info:
         f = info["full"]
         lines += ["## The full Case 1 run", "",
@@ -317,7 +335,8 @@ def main() -> None:
     info["mappers"] = bench_mappers(s, 3 if a.quick else 9)
     print(info["mappers"], flush=True)
     print("GA throughput ...", flush=True)
-    info["ga"] = bench_ga(s, info["ga_generations"], 1 if a.quick else 5)
+    info["ga"] = {profile: bench_ga(s, info["ga_generations"], 1 if a.quick else 5, profile)
+                  for profile in ("paper", "sctm")}
     print(info["ga"], flush=True)
     if not a.no_full and not a.quick:
         print("full Case 1 run ...", flush=True)
