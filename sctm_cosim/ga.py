@@ -694,8 +694,10 @@ class _StopRefinement(Exception):
 
 
 def _sctm_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> base.Toolbox:
-    """``make_toolbox``'s operators, with parents picked by 3-tournaments over the population."""
+    """``make_toolbox``'s operators, with parents picked by 3-tournaments over the population
+    and ``mate_first``: the first child of ``mate``, all a child needs."""
     tb = make_toolbox(settings, gene_count, rng)
+    tb.register("mate_first", ops.cx_uniform_first, rng=rng, indpb=settings.swap_probability)
     tb.register("select_parents", _bind_rng(tools.selTournament, rng, selRandom=_bind_rng(tools.selRandom, rng)),
                 tournsize=SCTM_ALGORITHM.tournament_size)
     return tb
@@ -708,7 +710,7 @@ def _sctm_child(population: list, tb: base.Toolbox, settings: GASettings, rng: r
     p1, p2 = tb.select_parents(population, 2)
     child = tb.clone(p1)
     if rng.random() < settings.crossover_rate:
-        child, _ = tb.mate(child, tb.clone(p2))
+        child = tb.mate_first(child, p2)
     tb.mutate(child)
     if rng.random() < SCTM_ALGORITHM.run_mutation_probability:
         ops.mut_runs(child, rng)

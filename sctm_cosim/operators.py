@@ -156,6 +156,14 @@ def cx_uniform(ind1: Individual, ind2: Individual, rng: random.Random,
     return ind1, ind2
 
 
+def cx_uniform_first(ind1: Individual, ind2: Individual, rng: random.Random, indpb: float) -> Individual:
+    """The first child of ``cx_uniform(ind1, ind2, rng, indpb)``, made in ``ind1`` with the same
+    draws; ``ind2`` is left as it is (no copy of it needed, half the gene writes)."""
+    for i in np.flatnonzero(uniform_swap_mask(min(len(ind1), len(ind2)), rng, indpb)).tolist():
+        ind1[i] = ind2[i]
+    return ind1
+
+
 # --------------------------------------------------------------------------- initialisation
 
 

@@ -222,6 +222,21 @@ def test_cx_uniform_is_deaps_cxuniform_draw_for_draw(monkeypatch, bulk, indpb, s
         assert ra.getstate() == rb.getstate()
 
 
+@pytest.mark.parametrize("sizes", [(1000, 1000), (7, 10), (10, 7), (0, 5)])
+def test_cx_uniform_first_is_the_first_child_of_cx_uniform(sizes):
+    """The sctm profile keeps only cx_uniform's first child: cx_uniform_first makes it with the
+    same draws and leaves the second parent as it was."""
+    for seed, indpb in enumerate((0.0, 0.3, 0.5, 1.0)):
+        src = random.Random(200 + seed)
+        a = [src.randint(1, 3) for _ in range(sizes[0])]
+        b = [src.randint(1, 3) for _ in range(sizes[1])]
+        ra, rb = random.Random(seed), random.Random(seed)
+        first, _ = ops.cx_uniform(list(a), list(b), ra, indpb)
+        b_copy = list(b)
+        assert ops.cx_uniform_first(list(a), b_copy, rb, indpb) == first
+        assert b_copy == b and ra.getstate() == rb.getstate()
+
+
 def test_bulk_draws_are_verified_on_this_interpreter():
     """CPython's random() and getrandbits() fit the bulk path here (else it would fall back
     to the plain loop, correct but slower)."""
