@@ -18,7 +18,6 @@ It first checks that 1, 2 and 3 give the same fitness for the same candidates.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import gc
 import os
 import platform
@@ -157,19 +156,19 @@ def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) ->
 
 def bench_mappers(scenario: Scenario, rounds: int) -> dict:
     """One batch of 90 candidates (a generation's children) through each mapper, without
-    the GA: how far the evaluation back-ends themselves scale.  All three are open at once
-    and measured in turn each round, so that a noisy stretch of the machine hits them alike."""
+    the GA: how far the evaluation back-ends themselves scale.  Each round opens each mapper
+    in turn (warm-up call, then the timed one), so that a noisy stretch of the machine hits
+    them alike and no idle cluster runs beside another back-end's measurement (a local Dask
+    cluster's processes keep their event loops going: measured beside it, the pool lost 10 %)."""
     from sctm_cosim.parallel import make_mapper
 
     genes = candidates(scenario, 90, seed=3)
     configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}, "Dask, 2 workers": {"dask_local_workers": 2}}
     times: dict[str, list[float]] = {k: [] for k in configs}
-    with contextlib.ExitStack() as stack:
-        mappers = {name: stack.enter_context(make_mapper(scenario, **kw)) for name, kw in configs.items()}
-        for mapper in mappers.values():
-            mapper(genes)   # warm up
-        for _ in range(rounds):
-            for name, mapper in mappers.items():
+    for _ in range(rounds):
+        for name, kw in configs.items():
+            with make_mapper(scenario, **kw) as mapper:
+                mapper(genes)   # warm up
                 t = time.perf_counter()
                 mapper(genes)
                 times[name].append(time.perf_counter() - t)
