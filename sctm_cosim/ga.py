@@ -266,9 +266,11 @@ class SCTMAlgorithm:
 
     Budget: ``population * generations`` evaluations (``generations`` = the run's target,
     ``max(1, ...)``).  The GA runs the largest number of generations G < target whose
-    evaluations cannot exceed ``ga_share`` of the budget even without duplicates; then
+    evaluations cannot exceed ``ga_share`` of the budget even without duplicates and
+    restarts (a restart evaluates ``elite`` more than a generation's children); then
     ``refine.refine`` spends the rest (budget - evaluations used, so duplicates saved by
-    the GA go to the refinement) on the hall of fame's best, minimising
+    the GA go to the refinement and restarts come out of it) on the hall of fame's best,
+    minimising
     ``refine_objective`` = selection score + ``final_weight`` * sum over the 6 final-state
     components of max(0, |x - x_goal| - ``final_tolerance``)^2.
     """

@@ -74,8 +74,11 @@ def random_system(rng, n):
     return A @ A.T + 0.5 * np.eye(n), rng.normal(size=n)
 
 
-CASES = [(n, mu, c) for n in range(2, MAX_N + 1) for mu in range(1, n)
+# every controlled set (mu = n: fully actuated), and for each size one in descending order
+CASES = [(n, mu, c) for n in range(2, MAX_N + 1) for mu in range(1, n + 1)
          for c in itertools.combinations(range(n), mu)]
+CASES += [(n, mu, tuple(reversed(c))) for n in range(2, MAX_N + 1) for mu in range(2, n + 1)
+          for c in list(itertools.combinations(range(n), mu))[:1]]
 
 
 @pytest.mark.parametrize("n,mu,controlled", CASES, ids=[f"n{n}-mu{mu}-{''.join(map(str, c))}"
@@ -85,7 +88,7 @@ def test_generic_law_equals_eq6(psc, n, mu, controlled):
     numpy's eq. (6) to 1e-9 (relative to 1 + |.|), det equals det(Mc), the
     controlled coordinates get s*'' exactly where nothing is clipped, and the
     flags say which case it was."""
-    rng = np.random.default_rng(1000 * n + 10 * mu + sum(controlled))
+    rng = np.random.default_rng([n, mu, *controlled])
     seen = set()
     for trial in range(30):
         M, h = random_system(rng, n)
@@ -105,3 +108,15 @@ def test_generic_law_equals_eq6(psc, n, mu, controlled):
             np.testing.assert_array_equal(qdd[list(controlled)], sdd)
         seen.add((near, sat))
     assert {(False, False), (True, False)} <= seen and any(s for _, s in seen), seen
+
+
+def test_exactly_singular_law_is_damped_even_with_no_guard(psc):
+    """The PPR robot at theta = 0 under law 2 (y, theta): det(Mc) is exactly 0.  With
+    det_min = 0 it must still count as singular and give a q'' that satisfies
+    M q'' + h = [F; 0] (not s*'' with a made-up free acceleration)."""
+    m_x, m_y, m, l_g, inertia = 0.5, 0.8, 0.5, 0.2, 6.7e-3
+    M = np.array([[m_x + m_y + m, 0.0, 0.0], [0.0, m_y + m, m * l_g], [0.0, m * l_g, m * l_g**2 + inertia]])
+    h = np.array([-0.3, 0.01, 0.02])
+    F, qdd, det, near, sat = control(psc, M, h, (1, 2), np.array([1.0, 2.0]), 0.0, 50.0)
+    assert det == 0.0 and near and not sat
+    np.testing.assert_allclose(M @ qdd + h, [F[0], F[1], 0.0], atol=1e-12)

@@ -97,10 +97,13 @@ static inline void psc_dls(int mu, const double *Mc, const double *rhs, double d
  * the free accelerations (K q''_free = -h_u - M[u, c] s*'', K = M[unactuated,
  * free]) and the actuated rows then give F = M[a, :] q'' + h_a.  Jacobi's
  * complementary-minor identity gives det(Mc) = (-1)^(sum c + sum a) det(K) /
- * det(M), so the singularity test and info->det are those of eq. (6).
+ * det(M) for ascending c (times the sign of c's order otherwise), so the
+ * singularity test and info->det are those of eq. (6).
  * Where |det(Mc)| < det_min, eq. (6) is solved by damped least squares
  * (psc_dls) instead.  Each force is clipped to [-f_max, f_max]; after a
- * clip (or damped least squares) q'' is solved from M q'' = [F; 0] - h. */
+ * clip (or damped least squares) q'' is solved from M q'' = [F; 0] - h.
+ * `controlled`: mu distinct indices below n <= PSC_MAX_N, in any order (the
+ * order of Mc's rows, which sets the sign of det). */
 PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *M, double det_m,
                             const double *h, const double *sdd_star, double det_min, double f_max,
                             double *F, double *qdd, PSCInfo *info) {
@@ -110,6 +113,7 @@ PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *
         is_controlled[controlled[i]] = 1;
         qdd[controlled[i]] = sdd_star[i];
         parity += controlled[i] + i;
+        for (int j = i + 1; j < mu; j++) parity += controlled[j] < controlled[i];   /* Mc's row order */
     }
     for (int j = 0; j < n; j++)
         if (!is_controlled[j]) free_idx[nf++] = j;
@@ -123,7 +127,8 @@ PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *
     }
     const double det_k = dense_solve(nf, K, b, x);
     const double det = ((parity & 1) ? -det_k : det_k) / det_m;
-    const int near_singular = !(fabs(det) >= det_min);
+    /* det_k = 0: K is exactly singular (x untouched), whatever det_min is */
+    const int near_singular = det_k == 0.0 || !(fabs(det) >= det_min);
     if (near_singular) {
         /* Rows `controlled` of M^-1, column by column, then eq. (6) by DLS. */
         double N[PSC_MAX_N * PSC_MAX_N], Mc[PSC_MAX_N * PSC_MAX_N], rhs[PSC_MAX_N];
