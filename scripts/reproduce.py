@@ -151,7 +151,7 @@ def held_tail_effect(results: dict, profile: str) -> str:
             f"times (median of {len(factors)}; {min(factors):.1f} to {max(factors):.1f} times).")
 
 
-def findings(results: dict, profiles: list[str], n: int) -> list[str]:
+def findings(results: dict, profiles: list[str]) -> list[str]:
     """What the runs say against the paper's claims, counted from the rows."""
     out = ["## Findings", ""]
     for prof in profiles:
@@ -252,7 +252,7 @@ def main() -> None:
                       "that collides. In `sctm`'s history the last rows are its refinement, whose objective also "
                       "pulls the final state to the goal: eq. (30) may rise there, and the mean is over the "
                       "refinement's candidate batches.", ""]
-    lines += findings(results, a.profiles, len(a.seeds))
+    lines += findings(results, a.profiles)
     (DOCS / "REPRODUCTION.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'REPRODUCTION.md'}")
 

@@ -57,7 +57,6 @@ result an uninterrupted run would have given.
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
 import math
 import random
@@ -569,12 +568,6 @@ def _restore(data: CheckpointData, path: Path,
                   refine_evaluations=sum(int(rec["nevals"]) for rec in refine_rows))
 
 
-def _genes(ind: Any) -> np.ndarray:
-    """An individual's genes (laws 1..3) as int8: through ``bytes``, 3 times faster than
-    ``np.asarray`` on a list, which matters at 100 individuals a generation."""
-    return np.frombuffer(bytes(ind), dtype=np.int8)
-
-
 def _collect(pending: list[tuple[list, Callable[[], list[Evaluation]]]],
              score: Callable[[Evaluation], float]) -> tuple[int, int]:
     """Wait for each (individuals, collect) in order and give the individuals their
@@ -630,7 +623,7 @@ def _draw_plan(settings: GASettings, gene_count: int, rng: random.Random) -> _Pl
 def _apply_plan(plan: _Plan, pool: list) -> np.ndarray:
     """The children's genes, one (children, genes) int8 row each, of ``plan`` applied to
     ``pool`` (the elite in selBest order, or the population)."""
-    genes = np.stack([_genes(ind) for ind in pool])
+    genes = np.stack([ops.as_genes(ind) for ind in pool])
     # a tournament's winner: max by fitness, the first on ties, as selTournament picks it
     parents = [row[0] if len(row) == 1 else max(row, key=lambda j: pool[j].fitness) for row in plan.aspirants]
     children = genes[parents]
@@ -663,7 +656,7 @@ def _elitist_generation(state: _State, toolbox: base.Toolbox, settings: GASettin
     generation's end: what its checkpoint stores)."""
     if state.generation is None:
         gen, elite = 0, []
-        genes = np.stack([_genes(ind) for ind in toolbox.population(n=settings.population)])
+        genes = np.stack([ops.as_genes(ind) for ind in toolbox.population(n=settings.population)])
     else:
         gen = state.generation + 1
         elite = toolbox.select_elite(state.population, settings.elite)
@@ -747,7 +740,7 @@ def _evaluate_unique(mapper: Mapper, evaluated: list, chunks: Iterable[Iterable[
                 fresh.append(ind)
             else:
                 copies.append((ind, source))
-        pending.append((fresh, mapper.submit([_genes(ind) for ind in fresh])))
+        pending.append((fresh, mapper.submit([ops.as_genes(ind) for ind in fresh])))
     nevals, failed = _collect(pending, selection_score)
     for ind, source in copies:
         ind.evaluation = source.evaluation
@@ -760,16 +753,16 @@ def _sctm_epoch_start(logbook: tools.Logbook) -> int:
     return max((int(rec["gen"]) for rec in logbook if rec.get("phase") == "restart"), default=0)
 
 
-def _sctm_stuck(logbook: tools.Logbook, gen: int, ga_target: int) -> bool:
-    """Whether generation ``gen`` restarts the "sctm" population (``SCTMAlgorithm``): its best
-    still has penalised samples, their number has not fallen for ``restart_after`` of the
-    GA's generations, and ``gen`` is in the GA's first half."""
+def _sctm_stuck(logbook: tools.Logbook, gen: int, start: int, ga_target: int) -> bool:
+    """Whether generation ``gen`` restarts the "sctm" population that started at generation
+    ``start`` (``SCTMAlgorithm``): its best still has penalised samples, their number has not
+    fallen for ``restart_after`` of the GA's generations, and ``gen`` is in the GA's first
+    half.  The GA's logbook rows are its generations 0, 1, ... in order."""
     window = max(2, round(SCTM_ALGORITHM.restart_after * ga_target))
-    start = _sctm_epoch_start(logbook)
-    best = {int(rec["gen"]): int(rec["best_collisions"]) for rec in logbook if rec.get("phase") != "refine"}
-    last, before = best.get(gen - 1), best.get(gen - 1 - window)
-    return (2 * gen <= ga_target and gen - 1 - window >= start and last is not None and before is not None
-            and last > 0 and last >= before)
+    if 2 * gen > ga_target or gen - 1 - window < start:
+        return False
+    last, before = (int(logbook[g]["best_collisions"]) for g in (gen - 1, gen - 1 - window))
+    return last > 0 and last >= before
 
 
 def _sctm_generation(state: _State, toolbox: base.Toolbox, settings: GASettings, n_children: int,
@@ -778,12 +771,13 @@ def _sctm_generation(state: _State, toolbox: base.Toolbox, settings: GASettings,
     random population).  Sets the population; returns (generation, evaluations, failed,
     logbook phase: "ga", or "restart")."""
     gen = 0 if state.generation is None else state.generation + 1
-    restart = gen > 0 and _sctm_stuck(state.logbook, gen, ga_target)
+    start = _sctm_epoch_start(state.logbook)
+    restart = gen > 0 and _sctm_stuck(state.logbook, gen, start, ga_target)
     if gen == 0 or restart:
         state.population = toolbox.population(n=settings.population)
         _, nevals, failed = _evaluate_unique(mapper, [], [state.population])
         return gen, nevals, failed, "restart" if restart else "ga"
-    hold = gen - _sctm_epoch_start(state.logbook) > SCTM_ALGORITHM.hold_after * ga_target
+    hold = gen - start > SCTM_ALGORITHM.hold_after * ga_target
     offspring, nevals, failed = _evaluate_unique(mapper, state.population, _sctm_offspring(
         state.population, toolbox, settings, n_children, state.rng, hold, mapper))
     # (mu + lambda); selBest's stable sort keeps parents first on ties

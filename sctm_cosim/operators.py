@@ -29,20 +29,21 @@ Individual = MutableSequence[int]
 # --------------------------------------------------------------------------- run helpers
 
 
-def _as_array(ind: Sequence[int]) -> np.ndarray:
-    """The genes as an array; a list of small ints through ``bytes`` (ten times faster than
-    ``np.asarray`` on a list)."""
+def as_genes(ind: Sequence[int]) -> np.ndarray:
+    """Genes (small ints) as an int8 array: a list through ``bytes``, 3 to 10 times faster
+    than ``np.asarray`` on a list, which matters at 100 individuals a generation; an array
+    as it is; anything else (an int outside 0..255, say) through ``np.asarray``."""
     if isinstance(ind, np.ndarray):
         return ind
     try:
-        return np.frombuffer(bytes(ind), dtype=np.uint8)
-    except (TypeError, ValueError):   # not all ints in 0..255
+        return np.frombuffer(bytes(ind), dtype=np.int8)
+    except (TypeError, ValueError):
         return np.asarray(ind)
 
 
 def switch_positions(ind: Sequence[int]) -> list[int]:
     """Gene indices p (1..n-1) where a new run starts: ind[p] != ind[p - 1]."""
-    a = _as_array(ind)
+    a = as_genes(ind)
     return (np.flatnonzero(a[1:] != a[:-1]) + 1).tolist()
 
 

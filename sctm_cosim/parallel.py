@@ -205,7 +205,7 @@ class PoolMapper:
 
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
         batch = _as_batch(genes_list)
-        slices = _chunks(len(batch), self.workers * CHUNKS_PER_WORKER)
+        slices = _chunks(len(batch), self.workers * self.chunks_per_worker)
         results: list[list[Evaluation] | None] = [None] * len(slices)
         for attempt in range(2):
             todo = [i for i, r in enumerate(results) if r is None]

@@ -288,9 +288,14 @@ def test_restart_rule():
     """A population restarts when its best has had the same number of penalised samples (> 0)
     for restart_after of the GA's generations (here 100 * 0.05 = 5), counted from the last
     restart, in the GA's first half only."""
-    from sctm_cosim.ga import SCTM_ALGORITHM, _sctm_stuck
+    from sctm_cosim.ga import SCTM_ALGORITHM, _sctm_epoch_start
+    from sctm_cosim.ga import _sctm_stuck as stuck_from
+
+    def _sctm_stuck(book, gen: int, ga_target: int) -> bool:   # as _sctm_generation asks it
+        return stuck_from(book, gen, _sctm_epoch_start(book), ga_target)
 
     assert SCTM_ALGORITHM.restart_after == 0.05
+    assert _sctm_epoch_start(_logbook([9, 7, 7])) == 0 and _sctm_epoch_start(_logbook([9] * 9, (3, 7))) == 7
     stuck = _logbook([9, 7, 7, 7, 7, 7, 7])
     assert _sctm_stuck(stuck, 7, 100)            # 7 at generation 6 and at generation 1
     assert not _sctm_stuck(stuck, 6, 100)        # only 4 generations unchanged
