@@ -175,6 +175,24 @@ def bench_mappers(scenario: Scenario, rounds: int) -> dict:
     return {k: statistics.median(v) for k, v in times.items()}
 
 
+def bench_scaling(scenario: Scenario, rounds: int) -> dict:
+    """1 against 2 pool workers on 720 candidates, 180 a chunk: the per-call costs shared
+    out, what two processes evaluating side by side give on this machine (the ceiling of
+    any parallel GA here)."""
+    from sctm_cosim.parallel import make_mapper
+
+    genes = candidates(scenario, 720, seed=4)
+    times: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(rounds):
+        for w in (1, 2):
+            with make_mapper(scenario, workers=w) as mapper:
+                mapper(genes[:20])   # warm up
+                t = time.perf_counter()
+                mapper(genes)
+                times[w].append(time.perf_counter() - t)
+    return {"1 worker": statistics.median(times[1]), "2 workers": statistics.median(times[2])}
+
+
 def bench_full_run(scenario: Scenario) -> dict:
     """The full run (the scenario's 100 x 350) with 2 workers, for both profiles."""
     from sctm_cosim.ga import run_ga
@@ -279,15 +297,20 @@ def write_report(path: Path, info: dict) -> None:
                   "",
                   "The back-ends alone, one batch of 90 candidates (median of the rounds): "
                   + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in m.items())
-                  + f", so 2 workers are **{batch1 / batch2:.2f}x** one worker before the GA adds its own work.",
+                  + f", so 2 workers are **{batch1 / batch2:.2f}x** one worker before the GA adds its own work."
+                  + (f" On 720 candidates (180 a chunk, so the costs per call hardly count) 2 workers are "
+                     f"**{info['scaling']['1 worker'] / info['scaling']['2 workers']:.2f}x** one: what two processes "
+                     "evaluating side by side give on this machine, the ceiling of any parallel GA here."
+                     if "scaling" in info else ""),
                   "",
                   f"A `paper` generation is 90 evaluations of {e['evaluator'] * 1e3:.2f} ms, about "
                   f"{batch1 * 1e3:.0f} ms in one process. The GA's own work (selection, variation, hall of fame, "
                   "statistics; the master CPU column less the evaluations, with 1 worker) is a few ms a "
-                  "generation. The next generation's random draws are made while a generation is evaluated; the "
-                  "rest runs between two generations while both workers wait, and on 2 cores what the master "
-                  "does during an evaluation is taken from a worker. The faster the evaluation, the larger that "
-                  "share: it is what stands between the back-ends' scaling and the GA's. "
+                  "generation. Between two generations, while both workers wait, the master only selects the "
+                  "elite and applies the next generation's draws (made beforehand); the rest (hall of fame, "
+                  "statistics, checkpoint state, the draws of the generation after) runs while the next one is "
+                  "evaluated, and on 2 cores what the master does then is taken from a worker. The faster the "
+                  "evaluation, the larger that share: it is what stands between the back-ends' scaling and the GA's. "
                   "Dask evaluates through one actor per worker (client to worker directly); with one scheduled "
                   "task per batch it reached 0.70 of the pool.", ""]
     if "full" in info:
@@ -333,6 +356,8 @@ def main() -> None:
     print("mappers ...", flush=True)
     info["mappers"] = bench_mappers(s, 3 if a.quick else 9)
     print(info["mappers"], flush=True)
+    info["scaling"] = bench_scaling(s, 2 if a.quick else 3)
+    print(info["scaling"], flush=True)
     print("GA throughput ...", flush=True)
     info["ga"] = {profile: bench_ga(s, info["ga_generations"], 1 if a.quick else 5, profile)
                   for profile in ("paper", "sctm")}

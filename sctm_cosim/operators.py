@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import random
+import threading
 from typing import MutableSequence, Sequence
 
 import numpy as np
@@ -144,6 +145,127 @@ def uniform_swap_mask(n: int, rng: random.Random, indpb: float) -> np.ndarray:
     """The genes ``cx_uniform`` swaps between two individuals of n genes (a bool mask),
     drawn as it draws them: they do not depend on the genes."""
     return uniform_draws(rng, n) < indpb
+
+
+_TWO_53 = 9007199254740992.0
+_MIRRORS = threading.local()   # one numpy MT19937 per thread, reused (seeding a new one costs 0.1 ms)
+
+
+def _mirror_of(internal: tuple) -> np.random.MT19937:
+    bitgen = getattr(_MIRRORS, "bitgen", None)
+    if bitgen is None:
+        bitgen = _MIRRORS.bitgen = np.random.MT19937(0)
+    bitgen.state = {"bit_generator": "MT19937",
+                    "state": {"key": np.fromiter(internal, dtype=np.uint32, count=624), "pos": internal[624]}}
+    return bitgen
+
+
+def _pair_swap_masks_mirrored(pairs: int, n: int, rng: random.Random, rate: float,
+                              indpb: float) -> list[tuple[int, np.ndarray]]:
+    """``pair_swap_masks`` drawn by numpy's MT19937 from ``rng``'s own state, which is then
+    handed back: the same Mersenne Twister words, about three times faster than
+    ``getrandbits`` and its big integer.  random() < p is tested as x < p * 2^53 on the
+    53-bit integer x = (a >> 5) * 2^26 + (b >> 6) it divides by 2^53 (exact both ways)."""
+    version, internal, gauss = rng.getstate()
+    bitgen = _mirror_of(internal)
+    rate_limit, swap_limit = rate * _TWO_53, indpb * _TWO_53
+    out = []
+    for k in range(pairs):
+        a, b = bitgen.random_raw(2).tolist()
+        if ((a >> 5) << 26 | b >> 6) < rate_limit:
+            words = bitgen.random_raw(2 * n)
+            out.append((k, (((words[0::2] >> 5) << 26) | (words[1::2] >> 6)) < swap_limit))
+    state = bitgen.state["state"]
+    rng.setstate((version, (*state["key"].tolist(), int(state["pos"])), gauss))
+    return out
+
+
+def _pair_swap_masks_plain(pairs: int, n: int, rng: random.Random, rate: float,
+                           indpb: float) -> list[tuple[int, np.ndarray]]:
+    return [(k, uniform_swap_mask(n, rng, indpb)) for k in range(pairs) if rng.random() < rate]
+
+
+def _mirror_exact() -> bool:
+    for seed, pairs, n, rate, indpb in ((20261215, 9, 257, 0.6, 0.5), (7, 5, 33, 0.9, 0.123456789)):
+        a, b = random.Random(seed), random.Random(seed)
+        a.gauss(0.0, 1.0)   # a pending gauss value must survive the hand-over
+        b.gauss(0.0, 1.0)
+        try:
+            mirrored = _pair_swap_masks_mirrored(pairs, n, b, rate, indpb)
+        except Exception:   # noqa: BLE001 - any failure: use the plain loop
+            return False
+        plain = _pair_swap_masks_plain(pairs, n, a, rate, indpb)
+        if [k for k, _ in plain] != [k for k, _ in mirrored] or a.getstate() != b.getstate() \
+                or any(not np.array_equal(x, y) for (_, x), (_, y) in zip(plain, mirrored)):
+            return False
+    return True
+
+
+_MIRROR_EXACT = _mirror_exact()
+
+
+def _choices_mirrored(rng: random.Random, seq: Sequence[int], count: int) -> list[int]:
+    """``choices``' draws from a numpy mirror of ``rng``: CPython's choice(seq) takes words w
+    until w >> (32 - k) < len(seq), k = len(seq).bit_length(), and picks that index.  The
+    words are drawn ahead with a margin, so the mirror is set back and advanced by exactly
+    the words used before its state is handed back."""
+    m = len(seq)
+    shift = np.uint64(32 - m.bit_length())
+    version, internal, gauss = rng.getstate()
+    bitgen = _mirror_of(internal)
+    draws = [bitgen.random_raw(count * (1 << m.bit_length()) // m + 64) >> shift]
+    while sum(int(np.count_nonzero(d < m)) for d in draws) < count:
+        draws.append(bitgen.random_raw(count // 4 + 64) >> shift)
+    indices = np.concatenate(draws)
+    accepted = np.flatnonzero(indices < m)[:count]
+    used = int(accepted[-1]) + 1
+    bitgen = _mirror_of(internal)
+    bitgen.random_raw(used)
+    state = bitgen.state["state"]
+    rng.setstate((version, (*state["key"].tolist(), int(state["pos"])), gauss))
+    return np.asarray(seq)[indices[accepted]].tolist()
+
+
+def _choices_exact() -> bool:
+    for seed, seq, count in ((20261215, (1, 2, 3), 5000), (3, (4,), 7), (11, (1, 2, 3, 4, 5), 999)):
+        a, b = random.Random(seed), random.Random(seed)
+        a.gauss(0.0, 1.0)
+        b.gauss(0.0, 1.0)
+        try:
+            mirrored = _choices_mirrored(b, seq, count)
+        except Exception:   # noqa: BLE001 - any failure: use the plain loop
+            return False
+        if mirrored != [a.choice(seq) for _ in range(count)] or a.getstate() != b.getstate():
+            return False
+    return True
+
+
+_CHOICES_EXACT = _choices_exact()
+
+
+def choices(rng: random.Random, seq: Sequence[int], count: int) -> list[int]:
+    """``[rng.choice(seq) for _ in range(count)]``, with ``rng`` left where those calls leave
+    it; some 30 times faster for a random population (100 x 1000 genes: 60 ms a call) where
+    ``_CHOICES_EXACT`` confirmed at import that the numpy mirror gives the same draws."""
+    if count <= 0:
+        return []
+    if not seq:
+        raise IndexError("cannot choose from an empty sequence")
+    if _CHOICES_EXACT and count >= 64:
+        return _choices_mirrored(rng, seq, count)
+    return [rng.choice(seq) for _ in range(count)]
+
+
+def pair_swap_masks(pairs: int, n: int, rng: random.Random, rate: float,
+                    indpb: float) -> list[tuple[int, np.ndarray]]:
+    """DEAP ``varAnd``'s crossover pass with ``cx_uniform`` as its draws: for each of
+    ``pairs`` pairs in turn, rng.random() < ``rate`` decides the crossover and then
+    ``uniform_swap_mask(n, rng, indpb)`` its genes.  Returns (pair index, mask) for the
+    pairs crossed, with ``rng`` left where those calls leave it (mirrored in numpy where
+    ``_MIRROR_EXACT`` confirmed at import that this gives the same draws)."""
+    if _MIRROR_EXACT:
+        return _pair_swap_masks_mirrored(pairs, n, rng, rate, indpb)
+    return _pair_swap_masks_plain(pairs, n, rng, rate, indpb)
 
 
 def cx_uniform(ind1: Individual, ind2: Individual, rng: random.Random,

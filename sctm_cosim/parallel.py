@@ -6,10 +6,10 @@ in the order of ``genes_list`` whatever the scheduling, so a GA's results do not
 depend on how (or on how many workers) candidates were evaluated.
 
 * serial (``workers == 1``): one ``Evaluator`` in this process;
-* process pool (``workers > 1``): a ``ProcessPoolExecutor`` whose initializer builds ONE
-  ``Evaluator`` per worker process, once; candidates go out in chunks (two per
-  worker per call) as one ``(n, genes)`` int8 array each, which pickles as a single
-  buffer.  Workers use the ``START_METHOD`` start method, "forkserver": no fork of a
+* process pool (``workers > 1``): ``workers`` processes that build ONE ``Evaluator``
+  each, once, and take batches from this process through a pipe each, one batch in
+  flight per worker (``PoolMapper``); a call goes out in chunks (two per worker), each one
+  ``(n, genes)`` int8 array.  Workers use the ``START_METHOD`` start method, "forkserver": no fork of a
   parent that holds threads (Dask, the GA's caller) or loaded FMUs, as "fork" would do, and
   cheaper than "spawn": the server (started once per process, preloading numpy and
   fmpy) forks each worker with them imported; the worker then imports sctm_cosim from
@@ -17,9 +17,10 @@ depend on how (or on how many workers) candidates were evaluated.
   Case 1 FMU: first pool 0.15-0.40 s, later pools 0.05 s; spawn 0.53 s every time; fork 0.03 s.
   Workers ignore SIGINT, so Ctrl-C reaches only the GA, which ends the generation and
   writes its checkpoint.  A script using workers > 1 needs the usual
-  ``if __name__ == "__main__":`` guard.  If a worker dies (segfault, OOM killer,
-  SIGKILL) the pool does not hang: the call's lost chunks are evaluated again in a fresh
-  pool, once; if that pool breaks too, ``WorkerCrashed`` is raised;
+  ``if __name__ == "__main__":`` guard (without it the workers die while starting, and
+  ``WorkerCrashed`` says so).  If a worker dies (segfault, OOM killer, SIGKILL) or hangs
+  (a batch takes more than ``CHUNK_TIMEOUT``) the pool does not hang: a fresh worker takes
+  its place and evaluates its batch again, once; a batch lost twice raises ``WorkerCrashed``;
 * Dask (``dask_scheduler`` address or ``dask_local_workers``): a ``distributed.Client``
   connected to the scheduler, or to a ``LocalCluster(n_workers, threads_per_worker=1,
   processes=True)`` started here and closed on exit.  On single-threaded workers each
@@ -36,17 +37,20 @@ depend on how (or on how many workers) candidates were evaluated.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import itertools
 import math
 import multiprocessing
 import os
+import pickle
 import signal
 import threading
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures import TimeoutError as FutureTimeout
-from concurrent.futures.process import BrokenProcessPool
+import time
+from collections import deque
 from contextlib import contextmanager
-from multiprocessing import util as _mp_util
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
 from typing import Any, Callable, Iterator, Protocol, Sequence
 
 import numpy as np
@@ -62,9 +66,11 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 START_METHOD = "forkserver"
 """multiprocessing start method of the pool's workers (see the module docstring)."""
 
-CHUNKS_PER_WORKER = 2   # per call and worker: enough to overlap making and evaluating (measured: 2 beats 3 and 4)
+CHUNKS_PER_WORKER = 2   # per call and worker (measured, paper GA on Case 1: 1 and 2 alike, 3 and 5 slower)
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
 """Seconds a pool chunk may take before its workers are taken for hung and replaced."""
+WORKER_START_TIMEOUT = 60.0
+"""Seconds a pool worker may take to start and build its Evaluator."""
 ACTOR_START_TIMEOUT = 60.0
 """Seconds a Dask worker may take to start its evaluator actor; after that, tasks are used."""
 
@@ -136,37 +142,82 @@ class SerialMapper:
 
 # --------------------------------------------------------------------------- process pool
 
-_WORKER_EVALUATOR: Evaluator | None = None
+
+def _pool_worker(conn: Connection, toml_text: str, source: str) -> None:
+    """A pool worker's life: build one Evaluator, report ("ready", pid, package), then
+    evaluate each batch received and send back ("ok", evaluations) or ("raise", exception),
+    until the pipe closes or an empty message arrives."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the GA's to handle
+    import sctm_cosim
+
+    try:
+        evaluator = Evaluator(_scenario_from_toml(toml_text, source))
+    except BaseException as exc:   # noqa: BLE001 - reported to the master, which raises it
+        conn.send(("raise", _picklable(exc)))
+        return
+    try:
+        conn.send(("ready", os.getpid(), sctm_cosim.__file__))
+        while True:
+            try:
+                batch = conn.recv()
+            except EOFError:   # the master is gone
+                return
+            if batch is None:
+                return
+            try:
+                reply: tuple = ("ok", [evaluator.evaluate(g) for g in batch])
+            except Exception as exc:   # noqa: BLE001 - e.g. invalid genes: the caller's error
+                reply = ("raise", _picklable(exc))
+            conn.send(reply)
+    finally:
+        evaluator.close()   # removes the unpacked FMU
 
 
-def _pool_init(toml_text: str, source: str) -> None:
-    """Pool worker initializer: ignore SIGINT, build this process's one Evaluator."""
-    global _WORKER_EVALUATOR
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _WORKER_EVALUATOR = Evaluator(_scenario_from_toml(toml_text, source))
-    # multiprocessing children leave through os._exit (no atexit): a Finalize with an
-    # exit priority runs on their way out and removes the unpacked FMU.
-    _mp_util.Finalize(_WORKER_EVALUATOR, _WORKER_EVALUATOR.close, exitpriority=10)
+def _picklable(exc: BaseException) -> BaseException:
+    """``exc`` if it survives pickling, else a RuntimeError that names it."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:   # noqa: BLE001
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
 
 
-def _pool_eval(batch: np.ndarray) -> list[Evaluation]:
-    ev = _WORKER_EVALUATOR
-    if ev is None:  # pragma: no cover - initializer failed
-        raise RuntimeError("pool worker has no Evaluator (its initializer failed)")
-    return [ev.evaluate(g) for g in batch]
+@dataclass
+class _Job:
+    ticket: int
+    batch: np.ndarray
+    attempts: int = 0   # times sent to a worker
 
 
-def _pool_ping(_: int = 0) -> int:
-    return os.getpid()
+@dataclass
+class _Slot:
+    """One worker process and the job it is evaluating (None: idle)."""
+
+    process: Any
+    conn: Connection
+    job: _Job | None = None
+    sent: float = 0.0   # time.monotonic() when the job was sent
 
 
 class PoolMapper:
-    """A ProcessPoolExecutor of ``workers`` processes, one Evaluator each."""
+    """``workers`` processes with one Evaluator each, fed by this process through one pipe
+    per worker, one batch in flight per worker; more batches wait here and go out when a
+    worker's result is taken (in a collect or a call).  Two in flight, measured, gained
+    nothing sure, and a batch larger than the pipe's buffer could then deadlock: this
+    process blocked sending it while the worker is blocked sending its last result.
+
+    No helper threads: measured against a ``ProcessPoolExecutor`` (whose manager and feeder
+    threads take the GIL from the GA's master and add two thread hops per batch), a paper
+    GA generation took 1.2-1.5 ms less (25.7 against 27.0 ms, 2 workers, Case 1).  Not for
+    use from several threads at once.
+    """
 
     kind = "pool"
     chunks_per_worker = CHUNKS_PER_WORKER
 
     def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD) -> None:
+        if workers < 1:
+            raise ValueError(f"a process pool needs workers >= 1, got {workers}")
         self.workers = workers
         self._initargs = (scenario.to_toml(), scenario.source)
         self._context = multiprocessing.get_context(start_method)
@@ -180,91 +231,162 @@ class PoolMapper:
             # starts (first forkserver use in this process).
             self._context.set_forkserver_preload(["numpy", "fmpy"])
         self.restarts = 0
-        self._pool = self._new_pool()
+        self.worker_packages: dict[int, str] = {}
+        """pid -> the ``sctm_cosim/__init__.py`` each worker imported (the parent's, see above)."""
+        self._queue: deque[_Job] = deque()
+        self._done: dict[int, tuple] = {}
+        self._tickets = itertools.count()
+        self._slots: list[_Slot] = []
         try:
-            self.warm_up()
-        except BrokenProcessPool:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._slots = self._start([self._launch() for _ in range(workers)])
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ workers
+
+    def _launch(self) -> _Slot:
+        parent, child = self._context.Pipe()
+        process = self._context.Process(target=_pool_worker, args=(child, *self._initargs),
+                                        name="sctm-cosim-worker", daemon=True)
+        process.start()
+        child.close()   # the worker holds the other end: its death reads as EOF here
+        return _Slot(process, parent)
+
+    def _start(self, slots: list[_Slot]) -> list[_Slot]:
+        """Wait for each launched worker's "ready"; WorkerCrashed if one dies or fails first."""
+        deadline = time.monotonic() + WORKER_START_TIMEOUT
+        for slot in slots:
+            ready = wait([slot.conn], timeout=max(0.0, deadline - time.monotonic()))
+            try:
+                msg = slot.conn.recv() if ready else None
+            except (EOFError, OSError):
+                msg = None
+            if msg is not None and msg[0] == "ready":
+                self.worker_packages[msg[1]] = msg[2]
+                continue
+            for s in slots:
+                self._stop(s)
+            if msg is not None and msg[0] == "raise":
+                raise msg[1]   # the worker's Evaluator could not be built: the scenario's error
+            what = f"died while starting (exit code {slot.process.exitcode})" if ready else \
+                f"did not start within WORKER_START_TIMEOUT = {WORKER_START_TIMEOUT:g} s"
             raise WorkerCrashed(
-                f"the evaluation worker processes ({start_method}) failed to start; their error is "
-                "printed above. A script that uses workers > 1 must guard its top-level code with "
-                "`if __name__ == \"__main__\":`, and sctm_cosim (with its FMUs) must be importable "
-                "in a fresh interpreter.") from None
+                f"an evaluation worker process ({self._context.get_start_method()}) {what}; its error, "
+                "if any, is printed above. A script that uses workers > 1 must guard its top-level code "
+                "with `if __name__ == \"__main__\":`, and sctm_cosim (with its FMUs) must be importable "
+                "in a fresh interpreter.")
+        return slots
 
-    def _new_pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=self._context,
-                                   initializer=_pool_init, initargs=self._initargs)
+    def _stop(self, slot: _Slot) -> None:
+        """End a worker without waiting long on one that is dead or hung."""
+        with contextlib.suppress(OSError, ValueError):
+            if slot.process.is_alive() and slot.job is None:
+                slot.conn.send(None)
+        with contextlib.suppress(OSError):
+            slot.conn.close()
+        slot.process.join(timeout=5.0 if slot.job is None else 0.0)
+        if slot.process.is_alive():
+            slot.process.kill()
+            slot.process.join(timeout=5.0)
+        self.worker_packages.pop(slot.process.pid, None)
 
-    def warm_up(self) -> None:
-        """Start every worker and build its Evaluator now, not in the first call."""
-        list(self._pool.map(_pool_ping, range(self.workers)))
+    def _replace(self, slot: _Slot, why: str) -> None:
+        """A worker died or hung: put a fresh one in its place and its job back in the queue,
+        first, unless that job was already lost once (then it fails with WorkerCrashed)."""
+        job, slot.job = slot.job, None
+        slot.process.kill()   # dead already, or hung
+        self._stop(slot)
+        self.restarts += 1
+        if job is not None:
+            if job.attempts >= 2:
+                self._done[job.ticket] = ("lost", len(job.batch), why)
+            else:
+                self._queue.appendleft(job)
+        fresh = self._start([self._launch()])[0]
+        slot.process, slot.conn = fresh.process, fresh.conn
 
     def pids(self) -> list[int]:
         """Process ids of the current workers (for tests and diagnostics)."""
-        return [p.pid for p in list(self._pool._processes.values())]  # noqa: SLF001
+        return [s.process.pid for s in self._slots]
+
+    # ------------------------------------------------------------------ jobs
+
+    def _dispatch(self) -> None:
+        """Send waiting jobs to idle workers."""
+        for slot in self._slots:
+            while slot.job is None and self._queue:
+                job = self._queue.popleft()
+                job.attempts += 1
+                slot.job, slot.sent = job, time.monotonic()
+                try:
+                    slot.conn.send(job.batch)
+                except OSError:   # the worker is dead (broken pipe): not an attempt
+                    job.attempts -= 1
+                    self._replace(slot, "died between two batches")
+
+    def _service(self, timeout: float | None) -> None:
+        """Take the results that arrive within ``timeout`` seconds (None: until one does),
+        replacing dead and hung workers, and keep the workers busy."""
+        self._dispatch()
+        busy = [s for s in self._slots if s.job is not None]
+        if not busy:
+            return
+        now = time.monotonic()
+        oldest = min(s.sent for s in busy)
+        limit = max(0.0, oldest + CHUNK_TIMEOUT - now)
+        ready = set(wait([s.conn for s in busy] + [s.process.sentinel for s in busy],
+                         timeout=limit if timeout is None else min(timeout, limit)))
+        for slot in busy:
+            if slot.conn in ready:
+                try:
+                    msg = slot.conn.recv()
+                except (EOFError, OSError, pickle.UnpicklingError):
+                    self._replace(slot, "died while evaluating")
+                    continue
+                job, slot.job = slot.job, None
+                self._done[job.ticket] = msg   # type: ignore[union-attr]
+            elif slot.process.sentinel in ready:
+                self._replace(slot, "died while evaluating")
+            elif time.monotonic() - slot.sent >= CHUNK_TIMEOUT:
+                self._replace(slot, f"took more than CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s")
+        self._dispatch()
+
+    def _result(self, ticket: int) -> list[Evaluation]:
+        while ticket not in self._done:
+            if not any(s.job is not None and s.job.ticket == ticket for s in self._slots) and \
+                    not any(j.ticket == ticket for j in self._queue):
+                raise RuntimeError("this batch's results were collected already or its PoolMapper was "
+                                   "closed: call each submit's collect once, inside the mapper's `with`")
+            self._service(None)
+        msg = self._done.pop(ticket)
+        if msg[0] == "ok":
+            return msg[1]
+        if msg[0] == "raise":
+            raise msg[1]
+        raise WorkerCrashed(
+            f"evaluation worker processes failed twice on the same {msg[1]} candidate(s): the second "
+            f"one {msg[2]} (a crash or a hang in the FMU, the out-of-memory killer, or a killed "
+            "process). Run with workers=1 to see the error in this process.")
+
+    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        if not self._slots:
+            raise RuntimeError("the PoolMapper is closed: submit inside its `with` block")
+        ticket = next(self._tickets)
+        self._queue.append(_Job(ticket, _as_batch(genes_list)))
+        self._dispatch()   # results are taken when collected: no poll here
+        return lambda: self._result(ticket)
 
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
         batch = _as_batch(genes_list)
-        slices = _chunks(len(batch), self.workers * self.chunks_per_worker)
-        results: list[list[Evaluation] | None] = [None] * len(slices)
-        for attempt in range(2):
-            todo = [i for i, r in enumerate(results) if r is None]
-            if not todo:
-                break
-            if attempt:
-                self._restart()
-            futures = {}
-            try:
-                for i in todo:
-                    futures[i] = self._pool.submit(_pool_eval, batch[slices[i]])
-            except BrokenProcessPool:
-                pass  # broken before everything was submitted: the rest is retried
-            for i, fut in futures.items():
-                try:
-                    results[i] = fut.result(timeout=CHUNK_TIMEOUT)
-                except (BrokenProcessPool, FutureTimeout):
-                    pass   # a dead or hung worker: the chunk is evaluated again in a fresh pool
-        missing = sum(s.stop - s.start for s, r in zip(slices, results) if r is None)
-        if missing:
-            raise WorkerCrashed(
-                f"evaluation worker processes died twice while evaluating {missing} candidate(s) "
-                "(a crash in the FMU, the out-of-memory killer, or a killed process); the pool "
-                "was restarted once. Run with workers=1 to see the error in this process.")
-        return [e for r in results for e in r]  # type: ignore[union-attr]
-
-    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
-        batch = _as_batch(genes_list)
-        try:
-            fut = self._pool.submit(_pool_eval, batch)
-        except BrokenProcessPool:
-            fut = None
-
-        def collect() -> list[Evaluation]:
-            if fut is not None:
-                try:
-                    return fut.result(timeout=CHUNK_TIMEOUT)
-                except (BrokenProcessPool, FutureTimeout):
-                    pass
-            return self(batch)   # the retrying path: a fresh pool, once
-        return collect
-
-    def _stop_pool(self) -> None:
-        """Shut the pool down without waiting on workers that may be dead or hung."""
-        procs = list(self._pool._processes.values())  # noqa: SLF001
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            p.join(timeout=5.0)
-            if p.is_alive():
-                p.kill()
-                p.join(timeout=5.0)
-
-    def _restart(self) -> None:
-        self.restarts += 1
-        self._stop_pool()
-        self._pool = self._new_pool()
+        collects = [self.submit(batch[s]) for s in _chunks(len(batch), self.workers * self.chunks_per_worker)]
+        return [e for collect in collects for e in collect()]
 
     def close(self) -> None:
-        self._stop_pool()
+        for slot in self._slots:
+            self._stop(slot)
+        self._slots = []
+        self._queue.clear()
 
 
 # --------------------------------------------------------------------------- Dask
@@ -321,15 +443,21 @@ class DaskMapper:
                  local_workers: int | None = None) -> None:
         import logging
 
+        import dask
         from distributed import Client, LocalCluster
 
         self._cluster: Any = None
         if scheduler is not None:
             self.client = Client(scheduler)
         else:
-            self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None, silence_logs=logging.ERROR)
-            self.client = Client(self._cluster)
+            # Without the statistical profiler (it samples each worker's stack every 10 ms,
+            # taking the GIL from the evaluation) and with the event-loop watchdog ticking
+            # every second instead of every 20 ms: measured 0.83 of the pool against 0.82.
+            with dask.config.set({"distributed.worker.profile.enabled": False,
+                                  "distributed.admin.tick.interval": "1s"}):
+                self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None, silence_logs=logging.ERROR)
+                self.client = Client(self._cluster)
         self._spec = (scenario.to_toml(), scenario.source)
         # for the tasks: the scenario goes to the workers once, tasks refer to it by its future
         self._scenario = self.client.scatter(self._spec, broadcast=True)

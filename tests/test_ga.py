@@ -17,7 +17,6 @@ import sys
 import textwrap
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -88,6 +87,20 @@ def test_initial_population_uses_all_three_laws(small: Scenario):
     counts = np.bincount(genes.ravel(), minlength=4)
     assert counts[0] == 0 and all(300 < c < 500 for c in counts[1:])  # about 400 each
 
+
+
+def test_population_is_deaps_initrepeat_draw_for_draw(small: Scenario):
+    """The bulk population against the plain DEAP composition it replaces."""
+    from deap import creator, tools
+
+    ours, ref = random.Random(4), random.Random(4)
+    tb = make_toolbox(small.ga, small.gene_count, ours)
+    gene = functools.partial(ref.choice, (1, 2, 3))
+    expected = tools.initRepeat(list, functools.partial(tools.initRepeat, creator.SCTMIndividual, gene,
+                                                        small.gene_count), 12)
+    pop = tb.population(n=12)
+    assert pop == expected and all(type(ind) is creator.SCTMIndividual for ind in pop)
+    assert ours.getstate() == ref.getstate()
 
 def test_same_seed_same_result_and_different_seeds_differ(small: Scenario, reference: GAResult):
     same_result(reference, run_ga(small, seed=7))
@@ -248,18 +261,93 @@ def test_pool_recovers_from_a_killed_worker(small: Scenario):
         assert pool.restarts == 2
 
 
-def test_pool_gives_up_after_one_retry(small: Scenario):
+def test_pool_gives_up_when_a_replacement_worker_cannot_start(small: Scenario):
     with make_mapper(small, workers=2) as pool:
         assert isinstance(pool, PoolMapper)
-        # every replacement pool dies at start-up
-        pool._new_pool = lambda: ProcessPoolExecutor(  # noqa: SLF001
-            max_workers=2, mp_context=pool._context, initializer=os._exit, initargs=(3,))
+        pool._initargs = ("not = [valid toml", "broken.toml")   # noqa: SLF001 - replacements fail to start
         os.kill(pool.pids()[0], signal.SIGKILL)
         time.sleep(0.2)
         started = time.perf_counter()
-        with pytest.raises(WorkerCrashed, match="died twice"):
+        with pytest.raises(ValueError) as err:   # the replacement's own error, from its start-up
             pool(_candidates(10))
+        assert type(err.value).__name__ == "TOMLDecodeError"
         assert time.perf_counter() - started < 30
+
+
+def test_pool_replaces_a_hung_worker(small: Scenario, monkeypatch: pytest.MonkeyPatch):
+    """A worker stopped in the middle of a batch (SIGSTOP: it neither answers nor dies) is
+    killed after CHUNK_TIMEOUT and its batch evaluated again by a fresh worker."""
+    import sctm_cosim.parallel as parallel
+
+    genes = _candidates(300, seed=2)
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 3.0)
+    with make_mapper(small, workers=2) as pool:
+        victim = pool.pids()[0]
+        collect = pool.submit(genes)   # one batch: it goes to the first worker
+        os.kill(victim, signal.SIGSTOP)
+        started = time.perf_counter()
+        assert collect() == expected
+        assert 2.5 < time.perf_counter() - started < 60
+        assert pool.restarts == 1 and victim not in pool.pids()
+        assert pool(genes[:20]) == expected[:20]
+
+
+def test_pool_gives_up_on_a_batch_lost_twice(small: Scenario, monkeypatch: pytest.MonkeyPatch):
+    import sctm_cosim.parallel as parallel
+
+    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 1e-3)   # every batch "hangs"
+    with make_mapper(small, workers=2) as pool:
+        with pytest.raises(WorkerCrashed, match="failed twice on the same 200 candidate"):
+            pool.submit(_candidates(200))()
+        assert pool.restarts == 2
+        monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 600.0)
+        assert len(pool(_candidates(4))) == 4   # the pool still works
+
+
+def test_pool_passes_on_a_workers_error_and_keeps_working(small: Scenario):
+    good = _candidates(6)
+    with make_mapper(small, workers=2) as pool:
+        bad = [list(g) for g in good]
+        bad[3][5] = 7
+        with pytest.raises(ValueError, match="7"):
+            pool(bad)
+        with make_mapper(small) as serial:
+            assert pool(good) == serial(good)
+        assert pool.restarts == 0
+
+
+def test_pool_refuses_a_second_collect_and_use_after_close(small: Scenario):
+    genes = _candidates(4)
+    with make_mapper(small, workers=2) as pool:
+        collect = pool.submit(genes)
+        assert len(collect()) == 4
+        with pytest.raises(RuntimeError, match="collected already"):
+            collect()   # an error, not a wait for results that never come
+        pending = pool.submit(genes)
+    with pytest.raises(RuntimeError, match="closed"):
+        pending()
+    with pytest.raises(RuntimeError, match="closed"):
+        pool.submit(genes)
+
+
+def test_pool_without_the_main_guard_fails_with_a_clear_error(tmp_path: Path):
+    script = tmp_path / "unguarded.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(ROOT / "tests")!r})
+        from ga_helpers import small_scenario
+        from sctm_cosim.parallel import WorkerCrashed, make_mapper
+
+        try:
+            with make_mapper(small_scenario(), workers=2) as pool:
+                pool([[1] * small_scenario().gene_count])
+        except WorkerCrashed as exc:
+            print("CRASHED:", exc)
+    """))
+    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert "CRASHED:" in r.stdout and "__name__" in r.stdout, (r.stdout, r.stderr[-2000:])
 
 
 def test_make_mapper_arguments(small: Scenario):
@@ -366,16 +454,31 @@ def test_pool_workers_use_the_parents_sctm_cosim_not_one_in_the_working_director
         from ga_helpers import small_scenario
         from sctm_cosim.parallel import make_mapper
 
-        def where(_):
-            import sctm_cosim
-            return sctm_cosim.__file__
-
         if __name__ == "__main__":
             with make_mapper(small_scenario(), workers=2) as pool:
-                assert pool._pool.submit(where, 0).result(timeout=60) == sctm_cosim.__file__
+                assert set(pool.worker_packages.values()) == {{sctm_cosim.__file__}}
                 assert len(pool([[1] * small_scenario().gene_count] * 4)) == 4
             print("same package")
     """))
     r = subprocess.run([sys.executable, str(script)], cwd=shadow.parent, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "same package" in r.stdout
+
+
+def test_hall_of_fame_prefilter_changes_nothing():
+    """``_update_hall_of_fame`` against DEAP's own ``HallOfFame.update`` on batches with
+    ties, duplicates of entries and failed (FAILED_FITNESS) candidates."""
+    from deap import creator, tools
+
+    rng = random.Random(5)
+    ours, deaps = tools.HallOfFame(10), tools.HallOfFame(10)
+    for _ in range(40):
+        batch = []
+        for _ in range(rng.randint(0, 30)):
+            ind = creator.SCTMIndividual(rng.randint(1, 3) for _ in range(6))
+            ind.fitness.values = (rng.choice([FAILED_FITNESS, float(rng.randint(0, 50))]),)
+            batch.append(ind)
+        ga_module._update_hall_of_fame(ours, batch)  # noqa: SLF001
+        deaps.update(batch)
+        assert [list(i) for i in ours] == [list(i) for i in deaps]
+        assert [i.fitness.values for i in ours] == [i.fitness.values for i in deaps]

@@ -244,3 +244,52 @@ def test_bulk_draws_are_verified_on_this_interpreter():
     r1, r2 = random.Random(3), random.Random(3)
     assert ops.uniform_draws(r1, 1001).tolist() == [r2.random() for _ in range(1001)]
     assert r1.getstate() == r2.getstate()
+
+
+@pytest.mark.parametrize("mirror", [True, False])
+@pytest.mark.parametrize("rate, indpb", [(0.6, 0.5), (0.95, 0.1), (0.3, 1 / 3), (1.0, 0.0), (0.0, 0.5)])
+def test_pair_swap_masks_are_varands_crossover_draws(monkeypatch, mirror, rate, indpb):
+    """The crossover pass's draws, computed independently: for each pair, DEAP's
+    ``random() < cxpb`` and then ``tools.cxUniform``'s ``random() < indpb`` per gene, all
+    from one generator; the same decisions, masks and generator state afterwards."""
+    monkeypatch.setattr(ops, "_MIRROR_EXACT", mirror and ops._MIRROR_EXACT)  # noqa: SLF001
+    for seed in range(4):
+        ours, ref = random.Random(seed), random.Random(seed)
+        ours.random()   # not at a fresh generator's first word
+        ref.random()
+        got = ops.pair_swap_masks(23, 301, ours, rate, indpb)
+        expected = []
+        for k in range(23):
+            if ref.random() < rate:
+                expected.append((k, [ref.random() < indpb for _ in range(301)]))
+        assert [k for k, _ in got] == [k for k, _ in expected]
+        assert all(mask.dtype == bool and mask.tolist() == want for (_, mask), (_, want) in zip(got, expected))
+        assert ours.getstate() == ref.getstate()
+
+
+def test_the_numpy_mirror_is_verified_on_this_interpreter():
+    """numpy's MT19937 takes over and hands back random.Random's state exactly here (else
+    pair_swap_masks would use the plain loop, correct but slower)."""
+    assert ops._MIRROR_EXACT  # noqa: SLF001
+
+
+@pytest.mark.parametrize("mirror", [True, False])
+@pytest.mark.parametrize("seq, count", [((1, 2, 3), 3000), ((1, 2, 3), 5), ((7,), 200), ((1, 2, 3, 4, 5, 6, 7, 8), 999),
+                                        ((2, 9, 4, 4, 1), 64), ((1, 2), 0)])
+def test_choices_are_rng_choice_draw_for_draw(monkeypatch, mirror, seq, count):
+    monkeypatch.setattr(ops, "_CHOICES_EXACT", mirror and ops._CHOICES_EXACT)  # noqa: SLF001
+    for seed in range(3):
+        ours, ref = random.Random(seed), random.Random(seed)
+        ours.random()
+        ref.random()
+        assert ops.choices(ours, seq, count) == [ref.choice(seq) for _ in range(count)]
+        assert ours.getstate() == ref.getstate()
+
+
+def test_choices_from_an_empty_sequence_fail_as_rng_choice_does():
+    with pytest.raises(IndexError, match="empty"):
+        ops.choices(random.Random(1), (), 100)
+
+
+def test_the_choices_mirror_is_verified_on_this_interpreter():
+    assert ops._CHOICES_EXACT  # noqa: SLF001
