@@ -580,7 +580,7 @@ def _update_hall_of_fame(hof: tools.HallOfFame, individuals: list) -> None:
     update) is never inserted.  The same hall of fame, in a tenth of the time."""
     if len(hof) >= hof.maxsize > 0:
         worst = hof[-1].fitness.wvalues
-        individuals = [ind for ind in individuals if ind.fitness.wvalues > worst]
+        individuals = [ind for ind in individuals if not ind.fitness.wvalues <= worst]   # DEAP's ">"
     if individuals:
         hof.update(individuals)
 
@@ -983,6 +983,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     written = state.generation if resume else None
     guard = _SignalGuard()
     ahead: _Sent | None = None   # the elitist loop's next generation, sent while one is recorded
+    plan: _Plan | None = None    # the draws of the next generation, made ahead
 
     def save(snap: _Snapshot) -> None:
         nonlocal written
@@ -1014,7 +1015,8 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                 guard.abandonable = True
                 try:
                     t_done = time.perf_counter()   # when the last generation was in
-                    while not ga_done() and guard.received is None:
+                    # a generation in flight when a signal comes is finished and kept
+                    while not ga_done() and (guard.received is None or ahead is not None):
                         if sctm:
                             gen, nevals, failed, phase = _sctm_generation(state, toolbox, settings, n_children,
                                                                           mapper, ga_target)
@@ -1026,16 +1028,17 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                             t_done += wall
                         else:
                             # generation g + 1 is sent as soon as g is in, and g's bookkeeping
-                            # is done while g + 1 is evaluated
+                            # is done while g + 1 is evaluated (not serially: there sending is
+                            # evaluating, and g would be recorded a generation late)
                             sent = ahead or _send_elitist(state, toolbox, settings, scenario.gene_count, mapper,
-                                                          None, 0 if state.generation is None
+                                                          plan, 0 if state.generation is None
                                                           else state.generation + 1, ga_target)
-                            ahead = None
+                            ahead, plan = None, sent.plan
                             nevals, failed = _receive_elitist(state, sent)
                             gen, wall = sent.gen, time.perf_counter() - t_done
                             t_done += wall
                             try:
-                                if gen < ga_target and guard.received is None:
+                                if gen < ga_target and guard.received is None and mapper.kind != "serial":
                                     ahead = _send_elitist(state, toolbox, settings, scenario.gene_count, mapper,
                                                           sent.plan, gen + 1, ga_target)
                             finally:   # generation g is kept even if sending g + 1 failed

@@ -69,6 +69,8 @@ START_METHOD = "forkserver"
 CHUNKS_PER_WORKER = 2   # per call and worker (measured, paper GA on Case 1: 1 and 2 alike, 3 and 5 slower)
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
 """Seconds a pool chunk may take before its workers are taken for hung and replaced."""
+CLOSE_TIMEOUT = 5.0
+"""Seconds ``PoolMapper.close`` lets the batches still being evaluated run before it kills their workers."""
 WORKER_START_TIMEOUT = 60.0
 """Seconds a pool worker may take to start and build its Evaluator."""
 ACTOR_START_TIMEOUT = 60.0
@@ -153,7 +155,8 @@ def _pool_worker(conn: Connection, toml_text: str, source: str) -> None:
     try:
         evaluator = Evaluator(_scenario_from_toml(toml_text, source))
     except BaseException as exc:   # noqa: BLE001 - reported to the master, which raises it
-        conn.send(("raise", _picklable(exc)))
+        with contextlib.suppress(OSError):   # unless it is gone
+            conn.send(("raise", _picklable(exc)))
         return
     try:
         conn.send(("ready", os.getpid(), sctm_cosim.__file__))
@@ -169,6 +172,8 @@ def _pool_worker(conn: Connection, toml_text: str, source: str) -> None:
             except Exception as exc:   # noqa: BLE001 - e.g. invalid genes: the caller's error
                 reply = ("raise", _picklable(exc))
             conn.send(reply)
+    except OSError:   # broken pipe: the master is gone or closed this worker's pipe
+        return
     finally:
         evaluator.close()   # removes the unpacked FMU
 
@@ -237,8 +242,10 @@ class PoolMapper:
         self._done: dict[int, tuple] = {}
         self._tickets = itertools.count()
         self._slots: list[_Slot] = []
-        try:
-            self._slots = self._start([self._launch() for _ in range(workers)])
+        try:   # each worker is in _slots from its launch on, so close() stops it whatever happens
+            for _ in range(workers):
+                self._slots.append(self._launch())
+            self._start(self._slots)
         except BaseException:
             self.close()
             raise
@@ -303,8 +310,19 @@ class PoolMapper:
                 self._done[job.ticket] = ("lost", len(job.batch), why)
             else:
                 self._queue.appendleft(job)
-        fresh = self._start([self._launch()])[0]
-        slot.process, slot.conn = fresh.process, fresh.conn
+        fresh = self._launch()
+        slot.process, slot.conn = fresh.process, fresh.conn   # held by the slot before the wait
+        self._start([slot])
+
+    def _abandon(self, slot: _Slot) -> None:
+        """An exception (KeyboardInterrupt) cut a message to or from this worker short, so its
+        pipe is out of step: kill it (the next use replaces it) and put its job back, not
+        counted as an attempt."""
+        slot.process.kill()
+        job, slot.job = slot.job, None
+        if job is not None:
+            job.attempts -= 1
+            self._queue.appendleft(job)
 
     def pids(self) -> list[int]:
         """Process ids of the current workers (for tests and diagnostics)."""
@@ -324,6 +342,9 @@ class PoolMapper:
                 except OSError:   # the worker is dead (broken pipe): not an attempt
                     job.attempts -= 1
                     self._replace(slot, "died between two batches")
+                except BaseException:
+                    self._abandon(slot)
+                    raise
 
     def _service(self, timeout: float | None) -> None:
         """Take the results that arrive within ``timeout`` seconds (None: until one does),
@@ -344,8 +365,11 @@ class PoolMapper:
                 except (EOFError, OSError, pickle.UnpicklingError):
                     self._replace(slot, "died while evaluating")
                     continue
-                job, slot.job = slot.job, None
-                self._done[job.ticket] = msg   # type: ignore[union-attr]
+                except BaseException:
+                    self._abandon(slot)
+                    raise
+                self._done[slot.job.ticket] = msg   # type: ignore[union-attr]
+                slot.job = None
             elif slot.process.sentinel in ready:
                 self._replace(slot, "died while evaluating")
             elif time.monotonic() - slot.sent >= CHUNK_TIMEOUT:
@@ -380,13 +404,38 @@ class PoolMapper:
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
         batch = _as_batch(genes_list)
         collects = [self.submit(batch[s]) for s in _chunks(len(batch), self.workers * self.chunks_per_worker)]
-        return [e for collect in collects for e in collect()]
+        results: list[Evaluation] = []
+        error: Exception | None = None
+        for collect in collects:   # all of them, so no chunk's results are left behind on an error
+            try:
+                results.extend(collect())
+            except Exception as exc:   # noqa: BLE001 - the first is raised once all are in
+                error = error or exc
+        if error is not None:
+            raise error
+        return results
 
     def close(self) -> None:
+        """Stop the workers.  Batches still being evaluated get CLOSE_TIMEOUT seconds to end, so
+        that their workers leave cleanly (removing their unpacked FMU); then they are killed."""
+        self._queue.clear()
+        deadline = time.monotonic() + CLOSE_TIMEOUT
+        with contextlib.suppress(Exception):
+            while any(s.job is not None and s.process.is_alive() for s in self._slots):
+                busy = [s for s in self._slots if s.job is not None and s.process.is_alive()]
+                ready = wait([s.conn for s in busy] + [s.process.sentinel for s in busy],
+                             timeout=max(0.0, deadline - time.monotonic()))
+                if not ready:
+                    break
+                for slot in busy:
+                    if slot.conn in ready or slot.process.sentinel in ready:
+                        with contextlib.suppress(EOFError, OSError, pickle.UnpicklingError):
+                            slot.conn.recv()   # its result, no longer wanted
+                        slot.job = None
         for slot in self._slots:
             self._stop(slot)
         self._slots = []
-        self._queue.clear()
+        self._done.clear()
 
 
 # --------------------------------------------------------------------------- Dask

@@ -262,6 +262,41 @@ def test_first_signal_finishes_the_generation(small: Scenario, tmp_path: Path, u
     same_result(run_ga(small, generations=6, checkpoint=path, resume=True), uninterrupted)
 
 
+def test_first_signal_keeps_a_paper_generation_being_evaluated(small: Scenario, tmp_path: Path, monkeypatch):
+    """Serially, a signal in the middle of generation 3 ends the run after generation 3 (its
+    evaluations are not thrown away); with the pool, where generation 3 is already being
+    evaluated while generation 2 is recorded, a signal during 2's progress call ends it
+    after 3 as well.  Both resume to the uninterrupted run."""
+    s = small_scenario(mutation_rate=0.02)
+    uninterrupted = run_ga(s, seed=5, generations=6, profile="paper")
+    calls = []
+    original = Evaluator.evaluate
+
+    def evaluate(self, genes):
+        calls.append(1)
+        if len(calls) == 12 + 2 * 8 + 4:   # in generation 3 (population 12, elite 4)
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(self, genes)
+
+    path = tmp_path / "serial.pkl"
+    monkeypatch.setattr(Evaluator, "evaluate", evaluate)
+    with pytest.raises(GAInterrupted, match="after generation 3;"):
+        run_ga(s, seed=5, generations=6, checkpoint=path, profile="paper")
+    monkeypatch.undo()
+    assert len(calls) == 12 + 3 * 8 and read_checkpoint(path).generation == 3
+    same_result(run_ga(s, generations=6, checkpoint=path, resume=True), uninterrupted)
+
+    def progress(gen: int, best: float) -> None:
+        if gen == 2:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    path = tmp_path / "pool.pkl"
+    with pytest.raises(GAInterrupted, match="after generation 3;"):
+        run_ga(s, seed=5, generations=6, checkpoint=path, profile="paper", workers=2, progress=progress)
+    assert read_checkpoint(path).generation == 3
+    same_result(run_ga(s, generations=6, checkpoint=path, resume=True), uninterrupted)
+
+
 def test_second_signal_abandons_the_generation(small: Scenario, tmp_path: Path, uninterrupted: GAResult,
                                                monkeypatch):
     path = tmp_path / "c.pkl"

@@ -332,6 +332,44 @@ def test_pool_refuses_a_second_collect_and_use_after_close(small: Scenario):
         pool.submit(genes)
 
 
+def test_pool_close_lets_running_batches_end_so_workers_leave_cleanly(small: Scenario):
+    genes = _candidates(40)
+    with make_mapper(small, workers=2) as pool:
+        pool.submit(genes)
+        pool.submit(genes)   # both workers busy when the pool closes
+        processes = [s.process for s in pool._slots]  # noqa: SLF001
+    # exit code 0: each worker ran its finally (Evaluator.close removes the unpacked FMU), not SIGKILL
+    assert [p.exitcode for p in processes] == [0, 0]
+
+
+class _InterruptedConnection:
+    """A worker's pipe whose next recv is cut short by Ctrl-C."""
+
+    def __init__(self, conn):
+        self._conn = conn
+
+    def recv(self):
+        self.recv = self._conn.recv   # once
+        raise KeyboardInterrupt
+
+    def __getattr__(self, name):
+        return getattr(self._conn, name)
+
+
+def test_pool_recovers_from_an_interrupt_in_the_middle_of_a_message(small: Scenario):
+    genes = _candidates(8, seed=2)
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    with make_mapper(small, workers=2) as pool:
+        slot = pool._slots[0]  # noqa: SLF001
+        slot.conn = _InterruptedConnection(slot.conn)
+        with pytest.raises(KeyboardInterrupt):
+            pool(genes)
+        # the worker whose message was cut is replaced; nothing is lost or mixed up
+        assert pool(genes) == expected
+        assert pool.restarts == 1
+
+
 def test_pool_without_the_main_guard_fails_with_a_clear_error(tmp_path: Path):
     script = tmp_path / "unguarded.py"
     script.write_text(textwrap.dedent(f"""
