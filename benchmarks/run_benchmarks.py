@@ -154,43 +154,39 @@ def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) ->
     return {k: {m: statistics.median(v) for m, v in d.items()} for k, d in out.items()}
 
 
-def bench_mappers(scenario: Scenario, rounds: int) -> dict:
-    """One batch of 90 candidates (a generation's children) through each mapper, without
-    the GA: how far the evaluation back-ends themselves scale.  Each round opens each mapper
-    in turn (warm-up call, then the timed one), so that a noisy stretch of the machine hits
-    them alike and no idle cluster runs beside another back-end's measurement (a local Dask
-    cluster's processes keep their event loops going: measured beside it, the pool lost 10 %)."""
+def _time_mappers(scenario: Scenario, genes: list[np.ndarray], configs: dict[str, dict], rounds: int) -> dict:
+    """Median seconds of one ``mapper(genes)`` call per configuration of ``make_mapper``.  Each
+    round opens each mapper in turn (warm-up call, then the timed one), so that a noisy stretch
+    of the machine hits them alike and no idle cluster runs beside another back-end's
+    measurement (a local Dask cluster's processes keep their event loops going: measured
+    beside it, the pool lost 10 %)."""
     from sctm_cosim.parallel import make_mapper
 
-    genes = candidates(scenario, 90, seed=3)
-    configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}, "Dask, 2 workers": {"dask_local_workers": 2}}
     times: dict[str, list[float]] = {k: [] for k in configs}
     for _ in range(rounds):
         for name, kw in configs.items():
             with make_mapper(scenario, **kw) as mapper:
-                mapper(genes)   # warm up
+                mapper(genes[:20])   # warm up
                 t = time.perf_counter()
                 mapper(genes)
                 times[name].append(time.perf_counter() - t)
     return {k: statistics.median(v) for k, v in times.items()}
 
 
+def bench_mappers(scenario: Scenario, rounds: int) -> dict:
+    """One batch of 90 candidates (a generation's children) through each mapper, without
+    the GA: how far the evaluation back-ends themselves scale."""
+    return _time_mappers(scenario, candidates(scenario, 90, seed=3),
+                         {"1 worker": {"workers": 1}, "2 workers": {"workers": 2},
+                          "Dask, 2 workers": {"dask_local_workers": 2}}, rounds)
+
+
 def bench_scaling(scenario: Scenario, rounds: int) -> dict:
     """1 against 2 pool workers on 720 candidates, 180 a chunk: the per-call costs shared
     out, what two processes evaluating side by side give on this machine (the ceiling of
     any parallel GA here)."""
-    from sctm_cosim.parallel import make_mapper
-
-    genes = candidates(scenario, 720, seed=4)
-    times: dict[int, list[float]] = {1: [], 2: []}
-    for _ in range(rounds):
-        for w in (1, 2):
-            with make_mapper(scenario, workers=w) as mapper:
-                mapper(genes[:20])   # warm up
-                t = time.perf_counter()
-                mapper(genes)
-                times[w].append(time.perf_counter() - t)
-    return {"1 worker": statistics.median(times[1]), "2 workers": statistics.median(times[2])}
+    return _time_mappers(scenario, candidates(scenario, 720, seed=4),
+                         {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}}, rounds)
 
 
 def bench_full_run(scenario: Scenario) -> dict:

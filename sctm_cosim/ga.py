@@ -1040,7 +1040,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                             try:
                                 if gen < ga_target and guard.received is None and mapper.kind != "serial":
                                     ahead = _send_elitist(state, toolbox, settings, scenario.gene_count, mapper,
-                                                          sent.plan, gen + 1, ga_target)
+                                                          plan, gen + 1, ga_target)
                             finally:   # generation g is kept even if sending g + 1 failed
                                 # the elite is in the hall of fame already (or never gets in):
                                 # updating with the offspring alone changes nothing

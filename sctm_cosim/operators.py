@@ -152,12 +152,19 @@ _MIRRORS = threading.local()   # one numpy MT19937 per thread, reused (seeding a
 
 
 def _mirror_of(internal: tuple) -> np.random.MT19937:
+    """This thread's numpy MT19937, set to the state ``internal`` of a random.Random."""
     bitgen = getattr(_MIRRORS, "bitgen", None)
     if bitgen is None:
         bitgen = _MIRRORS.bitgen = np.random.MT19937(0)
     bitgen.state = {"bit_generator": "MT19937",
                     "state": {"key": np.fromiter(internal, dtype=np.uint32, count=624), "pos": internal[624]}}
     return bitgen
+
+
+def _hand_back(rng: random.Random, bitgen: np.random.MT19937, version: int, gauss: float | None) -> None:
+    """Set ``rng`` to where its mirror ``bitgen`` has got to."""
+    state = bitgen.state["state"]
+    rng.setstate((version, (*state["key"].tolist(), int(state["pos"])), gauss))
 
 
 def _pair_swap_masks_mirrored(pairs: int, n: int, rng: random.Random, rate: float,
@@ -175,33 +182,13 @@ def _pair_swap_masks_mirrored(pairs: int, n: int, rng: random.Random, rate: floa
         if ((a >> 5) << 26 | b >> 6) < rate_limit:
             words = bitgen.random_raw(2 * n)
             out.append((k, (((words[0::2] >> 5) << 26) | (words[1::2] >> 6)) < swap_limit))
-    state = bitgen.state["state"]
-    rng.setstate((version, (*state["key"].tolist(), int(state["pos"])), gauss))
+    _hand_back(rng, bitgen, version, gauss)
     return out
 
 
 def _pair_swap_masks_plain(pairs: int, n: int, rng: random.Random, rate: float,
                            indpb: float) -> list[tuple[int, np.ndarray]]:
     return [(k, uniform_swap_mask(n, rng, indpb)) for k in range(pairs) if rng.random() < rate]
-
-
-def _mirror_exact() -> bool:
-    for seed, pairs, n, rate, indpb in ((20261215, 9, 257, 0.6, 0.5), (7, 5, 33, 0.9, 0.123456789)):
-        a, b = random.Random(seed), random.Random(seed)
-        a.gauss(0.0, 1.0)   # a pending gauss value must survive the hand-over
-        b.gauss(0.0, 1.0)
-        try:
-            mirrored = _pair_swap_masks_mirrored(pairs, n, b, rate, indpb)
-        except Exception:   # noqa: BLE001 - any failure: use the plain loop
-            return False
-        plain = _pair_swap_masks_plain(pairs, n, a, rate, indpb)
-        if [k for k, _ in plain] != [k for k, _ in mirrored] or a.getstate() != b.getstate() \
-                or any(not np.array_equal(x, y) for (_, x), (_, y) in zip(plain, mirrored)):
-            return False
-    return True
-
-
-_MIRROR_EXACT = _mirror_exact()
 
 
 def _choices_mirrored(rng: random.Random, seq: Sequence[int], count: int) -> list[int]:
@@ -218,40 +205,51 @@ def _choices_mirrored(rng: random.Random, seq: Sequence[int], count: int) -> lis
         draws.append(bitgen.random_raw(count // 4 + 64) >> shift)
     indices = np.concatenate(draws)
     accepted = np.flatnonzero(indices < m)[:count]
-    used = int(accepted[-1]) + 1
     bitgen = _mirror_of(internal)
-    bitgen.random_raw(used)
-    state = bitgen.state["state"]
-    rng.setstate((version, (*state["key"].tolist(), int(state["pos"])), gauss))
+    bitgen.random_raw(int(accepted[-1]) + 1)   # the words used
+    _hand_back(rng, bitgen, version, gauss)
     return np.asarray(seq)[indices[accepted]].tolist()
 
 
-def _choices_exact() -> bool:
-    for seed, seq, count in ((20261215, (1, 2, 3), 5000), (3, (4,), 7), (11, (1, 2, 3, 4, 5), 999)):
+def _mirror_exact() -> bool:
+    """Whether both mirrored draws equal the plain loops here, values and generator state
+    after them (a pending gauss value included)."""
+    def twins(seed: int) -> tuple[random.Random, random.Random]:
         a, b = random.Random(seed), random.Random(seed)
         a.gauss(0.0, 1.0)
         b.gauss(0.0, 1.0)
-        try:
-            mirrored = _choices_mirrored(b, seq, count)
-        except Exception:   # noqa: BLE001 - any failure: use the plain loop
-            return False
-        if mirrored != [a.choice(seq) for _ in range(count)] or a.getstate() != b.getstate():
-            return False
+        return a, b
+
+    try:
+        for seed, pairs, n, rate, indpb in ((20261215, 9, 257, 0.6, 0.5), (7, 5, 33, 0.9, 0.123456789)):
+            a, b = twins(seed)
+            plain, mirrored = _pair_swap_masks_plain(pairs, n, a, rate, indpb), \
+                _pair_swap_masks_mirrored(pairs, n, b, rate, indpb)
+            if [k for k, _ in plain] != [k for k, _ in mirrored] or a.getstate() != b.getstate() \
+                    or any(not np.array_equal(x, y) for (_, x), (_, y) in zip(plain, mirrored)):
+                return False
+        for seed, seq, count in ((20261215, (1, 2, 3), 5000), (3, (4,), 7), (11, (1, 2, 3, 4, 5), 999)):
+            a, b = twins(seed)
+            if _choices_mirrored(b, seq, count) != [a.choice(seq) for _ in range(count)] \
+                    or a.getstate() != b.getstate():
+                return False
+    except Exception:   # noqa: BLE001 - any failure: use the plain loops
+        return False
     return True
 
 
-_CHOICES_EXACT = _choices_exact()
+_MIRROR_EXACT = _mirror_exact()
 
 
 def choices(rng: random.Random, seq: Sequence[int], count: int) -> list[int]:
     """``[rng.choice(seq) for _ in range(count)]``, with ``rng`` left where those calls leave
-    it; some 30 times faster for a random population (100 x 1000 genes: 60 ms a call) where
-    ``_CHOICES_EXACT`` confirmed at import that the numpy mirror gives the same draws."""
+    it; some 5 times faster for a random population (100 x 1000 genes: 19 against 3.4 ms)
+    where ``_MIRROR_EXACT`` confirmed at import that the numpy mirror gives the same draws."""
     if count <= 0:
         return []
     if not seq:
         raise IndexError("cannot choose from an empty sequence")
-    if _CHOICES_EXACT and count >= 64:
+    if _MIRROR_EXACT and count >= 64:
         return _choices_mirrored(rng, seq, count)
     return [rng.choice(seq) for _ in range(count)]
 

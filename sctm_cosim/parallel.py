@@ -191,7 +191,7 @@ def _picklable(exc: BaseException) -> BaseException:
 class _Job:
     ticket: int
     batch: np.ndarray
-    attempts: int = 0   # times sent to a worker
+    attempts: int = 0   # times lost with a worker that was evaluating it
 
 
 @dataclass
@@ -260,7 +260,7 @@ class PoolMapper:
         child.close()   # the worker holds the other end: its death reads as EOF here
         return _Slot(process, parent)
 
-    def _start(self, slots: list[_Slot]) -> list[_Slot]:
+    def _start(self, slots: list[_Slot]) -> None:
         """Wait for each launched worker's "ready"; WorkerCrashed if one dies or fails first."""
         deadline = time.monotonic() + WORKER_START_TIMEOUT
         for slot in slots:
@@ -283,7 +283,6 @@ class PoolMapper:
                 "if any, is printed above. A script that uses workers > 1 must guard its top-level code "
                 "with `if __name__ == \"__main__\":`, and sctm_cosim (with its FMUs) must be importable "
                 "in a fresh interpreter.")
-        return slots
 
     def _stop(self, slot: _Slot) -> None:
         """End a worker without waiting long on one that is dead or hung."""
@@ -306,6 +305,7 @@ class PoolMapper:
         self._stop(slot)
         self.restarts += 1
         if job is not None:
+            job.attempts += 1
             if job.attempts >= 2:
                 self._done[job.ticket] = ("lost", len(job.batch), why)
             else:
@@ -321,7 +321,6 @@ class PoolMapper:
         slot.process.kill()
         job, slot.job = slot.job, None
         if job is not None:
-            job.attempts -= 1
             self._queue.appendleft(job)
 
     def pids(self) -> list[int]:
@@ -335,12 +334,12 @@ class PoolMapper:
         for slot in self._slots:
             while slot.job is None and self._queue:
                 job = self._queue.popleft()
-                job.attempts += 1
                 slot.job, slot.sent = job, time.monotonic()
                 try:
                     slot.conn.send(job.batch)
-                except OSError:   # the worker is dead (broken pipe): not an attempt
-                    job.attempts -= 1
+                except OSError:   # the worker is dead (broken pipe): not an attempt at this job
+                    slot.job = None
+                    self._queue.appendleft(job)
                     self._replace(slot, "died between two batches")
                 except BaseException:
                     self._abandon(slot)
@@ -421,8 +420,7 @@ class PoolMapper:
         self._queue.clear()
         deadline = time.monotonic() + CLOSE_TIMEOUT
         with contextlib.suppress(Exception):
-            while any(s.job is not None and s.process.is_alive() for s in self._slots):
-                busy = [s for s in self._slots if s.job is not None and s.process.is_alive()]
+            while busy := [s for s in self._slots if s.job is not None and s.process.is_alive()]:
                 ready = wait([s.conn for s in busy] + [s.process.sentinel for s in busy],
                              timeout=max(0.0, deadline - time.monotonic()))
                 if not ready:

@@ -269,7 +269,7 @@ def test_pair_swap_masks_are_varands_crossover_draws(monkeypatch, mirror, rate, 
 
 def test_the_numpy_mirror_is_verified_on_this_interpreter():
     """numpy's MT19937 takes over and hands back random.Random's state exactly here (else
-    pair_swap_masks would use the plain loop, correct but slower)."""
+    pair_swap_masks and choices would use the plain loops, correct but slower)."""
     assert ops._MIRROR_EXACT  # noqa: SLF001
 
 
@@ -277,7 +277,7 @@ def test_the_numpy_mirror_is_verified_on_this_interpreter():
 @pytest.mark.parametrize("seq, count", [((1, 2, 3), 3000), ((1, 2, 3), 5), ((7,), 200), ((1, 2, 3, 4, 5, 6, 7, 8), 999),
                                         ((2, 9, 4, 4, 1), 64), ((1, 2), 0)])
 def test_choices_are_rng_choice_draw_for_draw(monkeypatch, mirror, seq, count):
-    monkeypatch.setattr(ops, "_CHOICES_EXACT", mirror and ops._CHOICES_EXACT)  # noqa: SLF001
+    monkeypatch.setattr(ops, "_MIRROR_EXACT", mirror and ops._MIRROR_EXACT)  # noqa: SLF001
     for seed in range(3):
         ours, ref = random.Random(seed), random.Random(seed)
         ours.random()
@@ -290,6 +290,3 @@ def test_choices_from_an_empty_sequence_fail_as_rng_choice_does():
     with pytest.raises(IndexError, match="empty"):
         ops.choices(random.Random(1), (), 100)
 
-
-def test_the_choices_mirror_is_verified_on_this_interpreter():
-    assert ops._CHOICES_EXACT  # noqa: SLF001
