@@ -182,7 +182,7 @@ def bench_mappers(scenario: Scenario, rounds: int) -> dict:
 
 
 def bench_scaling(scenario: Scenario, rounds: int) -> dict:
-    """1 against 2 pool workers on 720 candidates, 180 a chunk: the per-call costs shared
+    """1 against 2 pool workers on 720 candidates in one call: the per-call costs shared
     out, what two processes evaluating side by side give on this machine (the ceiling of
     any parallel GA here)."""
     return _time_mappers(scenario, candidates(scenario, 720, seed=4),
@@ -294,7 +294,7 @@ def write_report(path: Path, info: dict) -> None:
                   "The back-ends alone, one batch of 90 candidates (median of the rounds): "
                   + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in m.items())
                   + f", so 2 workers are **{batch1 / batch2:.2f}x** one worker before the GA adds its own work."
-                  + (f" On 720 candidates (180 a chunk, so the costs per call hardly count) 2 workers are "
+                  + (f" On 720 candidates (one call, so its fixed costs hardly count) 2 workers are "
                      f"**{info['scaling']['1 worker'] / info['scaling']['2 workers']:.2f}x** one: what two processes "
                      "evaluating side by side give on this machine, the ceiling of any parallel GA here."
                      if "scaling" in info else ""),

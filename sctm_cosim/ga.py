@@ -600,9 +600,9 @@ def _collect(pending: list[tuple[list, Callable[[], list[Evaluation]]]],
     return nevals, failed
 
 
-def _chunk_edges(n: int, mapper: Mapper) -> list[tuple[int, int]]:
-    """(lo, hi) index ranges splitting n candidates into the mapper's submit chunks."""
-    parts = max(1, min(n, mapper.workers * mapper.chunks_per_worker))
+def _chunk_edges(n: int, parts: int) -> list[tuple[int, int]]:
+    """(lo, hi) index ranges splitting n candidates into ``parts`` submit chunks (fewer if n is smaller)."""
+    parts = max(1, min(n, parts))
     edges = [round(k * n / parts) for k in range(parts + 1)]
     return list(zip(edges[:-1], edges[1:]))
 
@@ -613,13 +613,15 @@ class _Plan:
     selection (``selRandom`` over the elite, or ``selTournament`` over the population when
     elite = 0), then ``varAnd``'s crossover pass over the pairs and its mutation pass with
     mutpb = 1.  None of them depends on the individuals, only on the sizes, so the next
-    generation's plan is drawn while this generation is evaluated (``_draw_plan``) and
-    applied once the elite is known (``_apply_plan``): the master's serial work between two
-    generations shrinks to selecting and copying genes."""
+    generation's plan is drawn, as index arrays, while this generation is evaluated
+    (``_draw_plan``) and applied once the elite is known (``_apply_plan``): the master's
+    serial work between two generations shrinks to a few numpy operations."""
 
-    aspirants: list[list[int]]              # per child: pool indices (1, or a tournament's)
-    crossovers: list[tuple[int, np.ndarray]]  # (i, mask): children i-1 and i swap where mask
-    mutations: list[list[tuple[int, int]]]  # per child: (gene, new law) in drawing order
+    aspirants: np.ndarray   # (children, 1 or tournament size): pool indices
+    second: np.ndarray      # crossed pairs: children second - 1 and second swap genes where
+    swap: np.ndarray        # (pairs, genes) int8: -1 (all bits set) where they swap, else 0
+    mutated: tuple[np.ndarray, np.ndarray]   # (children, genes) positions that mutate
+    laws: np.ndarray        # their new laws
 
 
 def _draw_plan(settings: GASettings, gene_count: int, rng: random.Random) -> _Plan:
@@ -629,38 +631,68 @@ def _draw_plan(settings: GASettings, gene_count: int, rng: random.Random) -> _Pl
     pool = range(settings.elite if settings.elite > 0 else settings.population)
     k = 1 if settings.elite > 0 else ELITE_ZERO_TOURNAMENT
     aspirants = [[rng.choice(pool) for _ in range(k)] for _ in range(n)]   # selRandom's draws
-    crossovers = [(2 * k + 1, mask) for k, mask in ops.pair_swap_masks(
-        n // 2, gene_count, rng, settings.crossover_rate, settings.swap_probability)]
-    mutations = []
-    for _ in range(n):
+    crossed = ops.pair_swap_masks(n // 2, gene_count, rng, settings.crossover_rate, settings.swap_probability)
+    rows: list[int] = []
+    cols: list[int] = []
+    laws: list[int] = []
+    for child in range(n):
         rng.random()   # varAnd's "< mutpb" draw; with mutpb = 1 every child is mutated
-        mutations.append(ops.uniform_int_mutations(gene_count, rng, LAWS[0], LAWS[-1], settings.mutation_rate))
-    return _Plan(aspirants, crossovers, mutations)
+        for gene, law in ops.uniform_int_mutations(gene_count, rng, LAWS[0], LAWS[-1], settings.mutation_rate):
+            rows.append(child)   # distinct genes of a child, so the order of assignment does not matter
+            cols.append(gene)
+            laws.append(law)
+    return _Plan(np.array(aspirants, dtype=np.intp).reshape(n, k),
+                 np.array([2 * pair + 1 for pair, _ in crossed], dtype=np.intp),
+                 -np.stack([mask for _, mask in crossed]).view(np.int8) if crossed
+                 else np.zeros((0, gene_count), np.int8),
+                 (np.array(rows, dtype=np.intp), np.array(cols, dtype=np.intp)), np.array(laws, dtype=np.int8))
 
 
-def _apply_plan(plan: _Plan, pool: list) -> np.ndarray:
-    """The children's genes, one (children, genes) int8 row each, of ``plan`` applied to
-    ``pool`` (the elite in selBest order, or the population)."""
-    genes = np.stack([ops.as_genes(ind) for ind in pool])
-    # a tournament's winner: max by fitness, the first on ties, as selTournament picks it
-    parents = [row[0] if len(row) == 1 else max(row, key=lambda j: pool[j].fitness) for row in plan.aspirants]
+def _apply_plan(plan: _Plan, genes: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """The children's genes, one (children, genes) int8 row each, of ``plan`` applied to the
+    parents' pool (the elite in selBest order, or the population): its ``genes`` and fitness
+    ``values``, lower is better."""
+    aspirants = plan.aspirants
+    if aspirants.shape[1] == 1:
+        parents = aspirants[:, 0]
+    else:   # a tournament's winner: the best, the first on ties, as selTournament's max() picks it
+        parents = aspirants[np.arange(len(aspirants)), np.argmin(values[aspirants], axis=1)]
     children = genes[parents]
-    if plan.crossovers:   # all pairs at once: the rows of each pair are disjoint from the others'
-        second = np.array([i for i, _ in plan.crossovers])
-        masks = np.stack([mask for _, mask in plan.crossovers]).view(np.int8)
-        a, b = children[second - 1], children[second]
-        swap = (a ^ b) & -masks   # the XOR swap where masked: 15 times faster than np.where on int8
-        children[second - 1], children[second] = a ^ swap, b ^ swap
-    for i, changes in enumerate(plan.mutations):
-        for gene, law in changes:
-            children[i, gene] = law
+    if len(plan.second):   # all pairs at once: the rows of each pair are disjoint from the others'
+        a, b = children[plan.second - 1], children[plan.second]
+        swap = (a ^ b) & plan.swap   # the XOR swap where masked: 15 times faster than np.where on int8
+        children[plan.second - 1], children[plan.second] = a ^ swap, b ^ swap
+    children[plan.mutated] = plan.laws
     return children
+
+
+@dataclass(frozen=True)
+class _Generation:
+    """A population as the elitist loop selects from it: its individuals, their genes (one
+    int8 row each) and fitness values, in the same order."""
+
+    individuals: list
+    genes: np.ndarray
+    values: np.ndarray
+
+    @classmethod
+    def of(cls, population: list) -> _Generation:
+        """From evaluated individuals (the start of a run or of a resume)."""
+        return cls(list(population), np.stack([ops.as_genes(ind) for ind in population]),
+                   np.array([ind.fitness.values[0] for ind in population], dtype=float))
+
+    def best(self, k: int) -> _Generation:
+        """The ``k`` best, as ``tools.selBest`` orders them: by fitness, ties in population order
+        (a stable sort ascending in the value is its stable sort descending in the weighted one)."""
+        order = np.argsort(self.values, kind="stable")[:k]
+        return _Generation([self.individuals[i] for i in order], self.genes[order], self.values[order])
 
 
 def _submit(mapper: Mapper, genes: np.ndarray) -> tuple[list, list[tuple[list, Callable[[], list[Evaluation]]]]]:
     """Send ``genes`` (a row a candidate) to the mapper in its submit chunks, then make their
-    individuals while they are evaluated; returns (individuals, pending) for ``_collect``."""
-    edges = _chunk_edges(len(genes), mapper)
+    individuals while they are evaluated; returns (individuals, pending): the individuals of each
+    chunk and its collect."""
+    edges = _chunk_edges(len(genes), mapper.batch_parts)
     collects = [mapper.submit(genes[lo:hi]) for lo, hi in edges]
     n = genes.shape[1]
     flat = np.ascontiguousarray(genes, dtype=np.int8).tobytes()   # laws are >= 0: bytes read as the ints
@@ -673,38 +705,54 @@ class _Sent:
     """One elitist generation on its way through the mapper."""
 
     gen: int
-    elite: list
+    elite: _Generation
     offspring: list
+    genes: np.ndarray   # the offspring's
     pending: list
     rng_state: tuple   # the generator's state at this generation's end: what its checkpoint stores
     plan: _Plan | None  # the next generation's draws, made while this one is evaluated
 
 
 def _send_elitist(state: _State, toolbox: base.Toolbox, settings: GASettings, gene_count: int,
-                  mapper: Mapper, plan: _Plan | None, gen: int, last: int) -> _Sent:
+                  mapper: Mapper, plan: _Plan | None, gen: int, last: int,
+                  parents: _Generation | None) -> _Sent:
     """Send generation ``gen`` of the paper's GA (module docstring; 0: the random population)
-    to the mapper; ``state.population`` is generation gen - 1's, ``plan`` the draws of
-    ``gen`` if already made.  Once it is sent the draws of gen + 1 are made (up to ``last``)."""
+    to the mapper; ``parents`` is generation gen - 1 (None: made from ``state.population``),
+    ``plan`` the draws of ``gen`` if already made.  Once it is sent the draws of gen + 1 are
+    made (up to ``last``)."""
     if gen == 0:
-        elite = []
         genes = np.stack([ops.as_genes(ind) for ind in toolbox.population(n=settings.population)])
+        elite = _Generation([], genes[:0], np.zeros(0))
     else:
-        elite = toolbox.select_elite(state.population, settings.elite)
+        population = parents if parents is not None else _Generation.of(state.population)
+        elite = population.best(settings.elite)   # selBest
         if plan is None:   # the first generation of a run or of a resume
             plan = _draw_plan(settings, gene_count, state.rng)
-        genes = _apply_plan(plan, elite if settings.elite > 0 else state.population)
+        pool = elite if settings.elite > 0 else population
+        genes = _apply_plan(plan, pool.genes, pool.values)
     offspring, pending = _submit(mapper, genes)
     rng_state = state.rng.getstate()
-    return _Sent(gen, elite, offspring, pending, rng_state,
+    return _Sent(gen, elite, offspring, genes, pending, rng_state,
                  _draw_plan(settings, gene_count, state.rng) if gen < last else None)
 
 
-def _receive_elitist(state: _State, sent: _Sent) -> tuple[int, int]:
-    """Wait for a sent generation's evaluations and make it the population; returns
-    (evaluations, failed)."""
-    nevals, failed = _collect(sent.pending, fitness_of)
-    state.population = sent.elite + sent.offspring
-    return nevals, failed
+def _receive_elitist(sent: _Sent) -> tuple[list[Evaluation], list[float], _Generation]:
+    """Wait for a sent generation's evaluations; returns them, their fitness and the new
+    population, whose offspring get their fitness later (``_give_fitness``), once the next
+    generation is sent."""
+    evaluations = [ev for _, collect in sent.pending for ev in collect()]
+    values = [fitness_of(ev) for ev in evaluations]
+    population = _Generation(sent.elite.individuals + sent.offspring, np.concatenate([sent.elite.genes, sent.genes]),
+                             np.concatenate([sent.elite.values, values]))
+    return evaluations, values, population
+
+
+def _give_fitness(individuals: list, evaluations: list[Evaluation], values: list[float]) -> int:
+    """Give each individual its evaluation and fitness; returns how many failed."""
+    for ind, ev, value in zip(individuals, evaluations, values, strict=True):
+        ind.evaluation = ev
+        ind.fitness.values = (value,)
+    return sum(not math.isfinite(v) for v in values)
 
 
 def _record(state: _State, stats: tools.Statistics, gen: int, nevals: int, failed: int, wall: float) -> None:
@@ -756,7 +804,7 @@ def _sctm_offspring(population: list, tb: base.Toolbox, settings: GASettings, n_
     """``n_children`` children of ``population`` as the mapper's submit chunks, each made
     lazily when ``_evaluate_unique`` reaches it (making the next overlaps evaluating the last;
     the draws are the same as making them all first)."""
-    for lo, hi in _chunk_edges(n_children, mapper):
+    for lo, hi in _chunk_edges(n_children, mapper.stream_parts):
         yield (_sctm_child(population, tb, settings, rng, hold) for _ in range(lo, hi))
 
 
@@ -984,6 +1032,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     guard = _SignalGuard()
     ahead: _Sent | None = None   # the elitist loop's next generation, sent while one is recorded
     plan: _Plan | None = None    # the draws of the next generation, made ahead
+    parents: _Generation | None = None   # the elitist loop's last generation, as arrays
 
     def save(snap: _Snapshot) -> None:
         nonlocal written
@@ -1032,20 +1081,22 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                             # evaluating, and g would be recorded a generation late)
                             sent = ahead or _send_elitist(state, toolbox, settings, scenario.gene_count, mapper,
                                                           plan, 0 if state.generation is None
-                                                          else state.generation + 1, ga_target)
+                                                          else state.generation + 1, ga_target, parents)
                             ahead, plan = None, sent.plan
-                            nevals, failed = _receive_elitist(state, sent)
+                            evaluations, values, parents = _receive_elitist(sent)
                             gen, wall = sent.gen, time.perf_counter() - t_done
                             t_done += wall
                             try:
                                 if gen < ga_target and guard.received is None and mapper.kind != "serial":
                                     ahead = _send_elitist(state, toolbox, settings, scenario.gene_count, mapper,
-                                                          plan, gen + 1, ga_target)
+                                                          plan, gen + 1, ga_target, parents)
                             finally:   # generation g is kept even if sending g + 1 failed
+                                failed = _give_fitness(sent.offspring, evaluations, values)
+                                state.population = parents.individuals
                                 # the elite is in the hall of fame already (or never gets in):
                                 # updating with the offspring alone changes nothing
                                 _update_hall_of_fame(state.hall_of_fame, sent.offspring)
-                                _record(state, stats, gen, nevals, failed, wall)
+                                _record(state, stats, gen, len(evaluations), failed, wall)
                                 snapshot = _Snapshot.take(state, sent.rng_state)
                         if gen % settings.checkpoint_every == 0 or (with_refinement and gen == ga_target):
                             save(snapshot)

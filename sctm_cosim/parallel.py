@@ -7,9 +7,9 @@ depend on how (or on how many workers) candidates were evaluated.
 
 * serial (``workers == 1``): one ``Evaluator`` in this process;
 * process pool (``workers > 1``): ``workers`` processes that build ONE ``Evaluator``
-  each, once, and take batches from this process through a pipe each, one batch in
-  flight per worker (``PoolMapper``); a call goes out in chunks (two per worker), each one
-  ``(n, genes)`` int8 array.  Workers use the ``START_METHOD`` start method, "forkserver": no fork of a
+  each, once; each call is one job, an ``(n, genes)`` int8 array sent to every worker
+  through its pipe, whose rows the workers claim one at a time from a shared counter, so
+  they finish together (``PoolMapper``).  Workers use the ``START_METHOD`` start method, "forkserver": no fork of a
   parent that holds threads (Dask, the GA's caller) or loaded FMUs, as "fork" would do, and
   cheaper than "spawn": the server (started once per process, preloading numpy and
   fmpy) forks each worker with them imported; the worker then imports sctm_cosim from
@@ -19,8 +19,9 @@ depend on how (or on how many workers) candidates were evaluated.
   writes its checkpoint.  A script using workers > 1 needs the usual
   ``if __name__ == "__main__":`` guard (without it the workers die while starting, and
   ``WorkerCrashed`` says so).  If a worker dies (segfault, OOM killer, SIGKILL) or hangs
-  (a batch takes more than ``CHUNK_TIMEOUT``) the pool does not hang: a fresh worker takes
-  its place and evaluates its batch again, once; a batch lost twice raises ``WorkerCrashed``;
+  (no answer within ``CHUNK_TIMEOUT``) the pool does not hang: a fresh worker takes its
+  place, and the rows the lost one had claimed are evaluated again, once; rows lost twice
+  raise ``WorkerCrashed``;
 * Dask (``dask_scheduler`` address or ``dask_local_workers``): a ``distributed.Client``
   connected to the scheduler, or to a ``LocalCluster(n_workers, threads_per_worker=1,
   processes=True)`` started here and closed on exit.  On single-threaded workers each
@@ -38,19 +39,24 @@ depend on how (or on how many workers) candidates were evaluated.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import itertools
 import math
 import multiprocessing
+import multiprocessing.reduction
 import os
 import pickle
+import queue
 import signal
+import tempfile
 import threading
 import time
 from collections import deque
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
+from multiprocessing.reduction import ForkingPickler as _ForkingPickler
 from typing import Any, Callable, Iterator, Protocol, Sequence
 
 import numpy as np
@@ -66,9 +72,10 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 START_METHOD = "forkserver"
 """multiprocessing start method of the pool's workers (see the module docstring)."""
 
-CHUNKS_PER_WORKER = 2   # per call and worker (measured, paper GA on Case 1: 1 and 2 alike, 3 and 5 slower)
+STREAM_PARTS_PER_WORKER = 4
+"""Pool: parts per worker of a batch made progressively (the "sctm" profile's children)."""
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
-"""Seconds a pool chunk may take before its workers are taken for hung and replaced."""
+"""Seconds a pool worker may go without answering a job it has before it is taken for hung and replaced."""
 CLOSE_TIMEOUT = 5.0
 """Seconds ``PoolMapper.close`` lets the batches still being evaluated run before it kills their workers."""
 WORKER_START_TIMEOUT = 60.0
@@ -86,9 +93,12 @@ class Mapper(Protocol):
 
     kind: str
     workers: int
-    chunks_per_worker: int
-    """How many ``submit`` calls per worker a caller should split a batch into: enough to
-    overlap making candidates with evaluating them, few enough to keep the per-call cost small."""
+    batch_parts: int
+    """How many ``submit`` calls a caller should split a batch of ready candidates into."""
+    stream_parts: int
+    """How many parts a caller that makes candidates one after another should make and submit a
+    batch in: enough to overlap making them with evaluating them, few enough to keep the
+    per-call cost small."""
 
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]: ...
 
@@ -125,7 +135,7 @@ class SerialMapper:
 
     kind = "serial"
     workers = 1
-    chunks_per_worker = 1   # nothing to overlap with
+    batch_parts = stream_parts = 1   # nothing to overlap with
 
     def __init__(self, scenario: Scenario) -> None:
         self.evaluator = Evaluator(scenario)
@@ -145,10 +155,50 @@ class SerialMapper:
 # --------------------------------------------------------------------------- process pool
 
 
-def _pool_worker(conn: Connection, toml_text: str, source: str) -> None:
-    """A pool worker's life: build one Evaluator, report ("ready", pid, package), then
-    evaluate each batch received and send back ("ok", evaluations) or ("raise", exception),
-    until the pipe closes or an empty message arrives."""
+class _SharedLock:
+    """A POSIX record lock on an unlinked temporary file, shared by the pool's processes.  The
+    kernel releases it when its holder dies: a worker killed while claiming (SIGKILL, the
+    out-of-memory killer) cannot leave the others waiting forever, as a
+    ``multiprocessing.Lock`` would.  About 1 us to take and release."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    @classmethod
+    def create(cls) -> _SharedLock:
+        fd, path = tempfile.mkstemp(prefix="sctm-cosim-claims-")
+        os.unlink(path)
+        return cls(fd)
+
+    def __reduce__(self) -> tuple:
+        # each worker gets its own copy of the descriptor (the same file) when it is started
+        return _SharedLock._rebuild, (multiprocessing.reduction.DupFd(self.fd),)
+
+    @staticmethod
+    def _rebuild(dup: Any) -> _SharedLock:
+        return _SharedLock(dup.detach())
+
+    def claim(self, counters: Any, slot: int) -> int:
+        """The next row of the job in ``slot``: its counter's value, then incremented."""
+        fcntl.lockf(self.fd, fcntl.LOCK_EX)
+        try:
+            row = counters[slot]
+            counters[slot] = row + 1
+        finally:
+            fcntl.lockf(self.fd, fcntl.LOCK_UN)
+        return row
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
+
+
+def _pool_worker(conn: Connection, toml_text: str, source: str, counters: Any, lock: _SharedLock) -> None:
+    """A pool worker's life: build one Evaluator, report ("ready", pid, package), then for
+    each job received, ``(job id, slot, batch)``, evaluate the rows it claims from the slot's
+    counter until none are left, and send back ``(job id, rows, evaluations, error)``; until
+    the pipe closes or None arrives.  A thread reads the pipe as messages come, so the master
+    never blocks sending a job while this process is blocked sending its results."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the GA's to handle
     import sctm_cosim
 
@@ -158,20 +208,30 @@ def _pool_worker(conn: Connection, toml_text: str, source: str) -> None:
         with contextlib.suppress(OSError):   # unless it is gone
             conn.send(("raise", _picklable(exc)))
         return
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+
+    def read() -> None:
+        with contextlib.suppress(EOFError, OSError):
+            while (msg := conn.recv()) is not None:
+                inbox.put(msg)
+        inbox.put(None)   # the master is gone, or says stop
+
     try:
         conn.send(("ready", os.getpid(), sctm_cosim.__file__))
-        while True:
-            try:
-                batch = conn.recv()
-            except EOFError:   # the master is gone
-                return
-            if batch is None:
-                return
-            try:
-                reply: tuple = ("ok", [evaluator.evaluate(g) for g in batch])
-            except Exception as exc:   # noqa: BLE001 - e.g. invalid genes: the caller's error
-                reply = ("raise", _picklable(exc))
-            conn.send(reply)
+        threading.Thread(target=read, name="sctm-cosim-inbox", daemon=True).start()
+        while (job := inbox.get()) is not None:
+            job_id, slot, batch = job
+            rows: list[int] = []
+            evaluations: list[Evaluation] = []
+            error = None
+            while (row := lock.claim(counters, slot)) < len(batch):
+                try:
+                    evaluations.append(evaluator.evaluate(batch[row]))
+                except Exception as exc:   # noqa: BLE001 - e.g. invalid genes: the caller's error
+                    error = _picklable(exc)
+                    break
+                rows.append(row)
+            conn.send((job_id, rows, evaluations, error))
     except OSError:   # broken pipe: the master is gone or closed this worker's pipe
         return
     finally:
@@ -187,43 +247,76 @@ def _picklable(exc: BaseException) -> BaseException:
         return RuntimeError(f"{type(exc).__name__}: {exc}")
 
 
-@dataclass
-class _Job:
+def _has_answer(conn: Connection) -> bool:
+    """Whether an answer is waiting in ``conn`` (False if the pipe is broken)."""
+    try:
+        return conn.poll()
+    except (OSError, EOFError):
+        return False
+
+
+@dataclass(eq=False)
+class _Call:
+    """One ``submit``: its results, row by row, and the jobs still evaluating them."""
+
     ticket: int
-    batch: np.ndarray
-    attempts: int = 0   # times lost with a worker that was evaluating it
+    results: list
+    jobs: int = 0   # its jobs not finished yet (the first, and reruns of lost rows)
+    error: BaseException | None = None
+    lost: tuple[int, str] | None = None   # (rows, why): lost twice with their workers
 
 
-@dataclass
-class _Slot:
-    """One worker process and the job it is evaluating (None: idle)."""
+@dataclass(eq=False)
+class _Job:
+    """Rows of a call, sent to every worker, each row claimed by the first to come to it."""
+
+    id: int
+    call: _Call
+    rows: np.ndarray      # the call's rows this job evaluates, in order
+    batch: np.ndarray     # their genes
+    attempts: int = 0     # times rows of this call were lost with a worker that had claimed them
+    slot: int = -1        # its counter while it is sent
+    waiting: set = field(default_factory=set)   # workers that have not answered it
+    lost: str | None = None   # why a worker that had it went (None: none did)
+    counted: bool = False     # whether that counts as an attempt (not an interrupted message)
+
+
+@dataclass(eq=False)
+class _Worker:
+    """One worker process and the jobs sent to it and not answered yet, oldest first."""
 
     process: Any
     conn: Connection
-    job: _Job | None = None
-    sent: float = 0.0   # time.monotonic() when the job was sent
+    jobs: deque = field(default_factory=deque)
+    since: float = 0.0   # time.monotonic() of its last answer, or of the job it is on being sent
+    lost: bool = False   # killed, its pipe out of step: replaced before the next job is sent
 
 
 class PoolMapper:
-    """``workers`` processes with one Evaluator each, fed by this process through one pipe
-    per worker, one batch in flight per worker; more batches wait here and go out when a
-    worker's result is taken (in a collect or a call).  Two in flight, measured, gained
-    nothing sure, and a batch larger than the pipe's buffer could then deadlock: this
-    process blocked sending it while the worker is blocked sending its last result.
+    """``workers`` processes with one Evaluator each.  Each ``submit`` is one job, sent to
+    every worker through its pipe; the workers take its rows one at a time from a counter in
+    shared memory (``SLOTS`` of them: so many jobs out at once, more wait here), so they end a
+    job together however the cores are shared, and each answers once per job with the rows
+    it evaluated.  Measured against one batch per worker (the master's work between two
+    generations delays one worker by 1-3 ms, and the other then waits for it): the paper
+    GA's generations with 2 workers ... .
 
-    No helper threads: measured against a ``ProcessPoolExecutor`` (whose manager and feeder
-    threads take the GIL from the GA's master and add two thread hops per batch), a paper
-    GA generation took 1.2-1.5 ms less (25.7 against 27.0 ms, 2 workers, Case 1).  Not for
-    use from several threads at once.
+    A worker that dies (EOF, or its sentinel fires) or hangs (no answer within
+    ``CHUNK_TIMEOUT`` of its job) is replaced; the rows it had claimed and not reported are
+    evaluated again, as a job of their own, once: rows lost twice raise ``WorkerCrashed``.
+    No helper threads here (a ``ProcessPoolExecutor``'s manager and feeder threads take the
+    GIL from the GA's master).  Not for use from several threads at once.
     """
 
     kind = "pool"
-    chunks_per_worker = CHUNKS_PER_WORKER
+    batch_parts = 1    # the workers share a job out among themselves
+    SLOTS = 16
 
     def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD) -> None:
         if workers < 1:
             raise ValueError(f"a process pool needs workers >= 1, got {workers}")
         self.workers = workers
+        self.stream_parts = STREAM_PARTS_PER_WORKER * workers
         self._initargs = (scenario.to_toml(), scenario.source)
         self._context = multiprocessing.get_context(start_method)
         if start_method == "forkserver":
@@ -238,45 +331,52 @@ class PoolMapper:
         self.restarts = 0
         self.worker_packages: dict[int, str] = {}
         """pid -> the ``sctm_cosim/__init__.py`` each worker imported (the parent's, see above)."""
-        self._queue: deque[_Job] = deque()
-        self._done: dict[int, tuple] = {}
+        self._counters = self._context.RawArray("q", self.SLOTS)
+        self._lock = _SharedLock.create()
+        self._free = list(range(self.SLOTS - 1, -1, -1))
+        self._queue: deque[_Job] = deque()   # jobs not sent yet
+        self._sent: dict[int, _Job] = {}     # by id
+        self._calls: dict[int, _Call] = {}   # by ticket, until collected
+        self._done: dict[int, _Call] = {}
         self._tickets = itertools.count()
-        self._slots: list[_Slot] = []
-        try:   # each worker is in _slots from its launch on, so close() stops it whatever happens
+        self._ids = itertools.count()
+        self._workers: list[_Worker] = []
+        try:   # each worker is in _workers from its launch on, so close() stops it whatever happens
             for _ in range(workers):
-                self._slots.append(self._launch())
-            self._start(self._slots)
+                self._workers.append(self._launch())
+            self._start(self._workers)
         except BaseException:
             self.close()
             raise
 
     # ------------------------------------------------------------------ workers
 
-    def _launch(self) -> _Slot:
+    def _launch(self) -> _Worker:
         parent, child = self._context.Pipe()
-        process = self._context.Process(target=_pool_worker, args=(child, *self._initargs),
+        process = self._context.Process(target=_pool_worker,
+                                        args=(child, *self._initargs, self._counters, self._lock),
                                         name="sctm-cosim-worker", daemon=True)
         process.start()
         child.close()   # the worker holds the other end: its death reads as EOF here
-        return _Slot(process, parent)
+        return _Worker(process, parent)
 
-    def _start(self, slots: list[_Slot]) -> None:
+    def _start(self, workers: list[_Worker]) -> None:
         """Wait for each launched worker's "ready"; WorkerCrashed if one dies or fails first."""
         deadline = time.monotonic() + WORKER_START_TIMEOUT
-        for slot in slots:
-            ready = wait([slot.conn], timeout=max(0.0, deadline - time.monotonic()))
+        for worker in workers:
+            ready = wait([worker.conn], timeout=max(0.0, deadline - time.monotonic()))
             try:
-                msg = slot.conn.recv() if ready else None
+                msg = worker.conn.recv() if ready else None
             except (EOFError, OSError):
                 msg = None
             if msg is not None and msg[0] == "ready":
                 self.worker_packages[msg[1]] = msg[2]
                 continue
-            for s in slots:
-                self._stop(s)
+            for w in workers:
+                self._stop(w)
             if msg is not None and msg[0] == "raise":
                 raise msg[1]   # the worker's Evaluator could not be built: the scenario's error
-            what = f"died while starting (exit code {slot.process.exitcode})" if ready else \
+            what = f"died while starting (exit code {worker.process.exitcode})" if ready else \
                 f"did not start within WORKER_START_TIMEOUT = {WORKER_START_TIMEOUT:g} s"
             raise WorkerCrashed(
                 f"an evaluation worker process ({self._context.get_start_method()}) {what}; its error, "
@@ -284,156 +384,195 @@ class PoolMapper:
                 "with `if __name__ == \"__main__\":`, and sctm_cosim (with its FMUs) must be importable "
                 "in a fresh interpreter.")
 
-    def _stop(self, slot: _Slot) -> None:
+    def _stop(self, worker: _Worker) -> None:
         """End a worker without waiting long on one that is dead or hung."""
         with contextlib.suppress(OSError, ValueError):
-            if slot.process.is_alive() and slot.job is None:
-                slot.conn.send(None)
+            if worker.process.is_alive() and not worker.jobs:
+                worker.conn.send(None)
         with contextlib.suppress(OSError):
-            slot.conn.close()
-        slot.process.join(timeout=5.0 if slot.job is None else 0.0)
-        if slot.process.is_alive():
-            slot.process.kill()
-            slot.process.join(timeout=5.0)
-        self.worker_packages.pop(slot.process.pid, None)
+            worker.conn.close()
+        worker.process.join(timeout=5.0 if not worker.jobs else 0.0)
+        if worker.process.is_alive():
+            worker.process.kill()
+            worker.process.join(timeout=5.0)
+        self.worker_packages.pop(worker.process.pid, None)
 
-    def _replace(self, slot: _Slot, why: str) -> None:
-        """A worker died or hung: put a fresh one in its place and its job back in the queue,
-        first, unless that job was already lost once (then it fails with WorkerCrashed)."""
-        job, slot.job = slot.job, None
-        slot.process.kill()   # dead already, or hung
-        self._stop(slot)
+    def _lose(self, worker: _Worker, why: str, counted: bool = True) -> None:
+        """A worker died, hung or was cut off in the middle of a message: kill it and put
+        each job it had down as answered, with ``why`` (the rows it had claimed are evaluated
+        again).  ``counted``: whether that is an attempt at those rows."""
+        worker.process.kill()   # dead already, or hung
+        worker.lost = True
+        jobs, worker.jobs = worker.jobs, deque()
+        for job in jobs:
+            job.waiting.discard(id(worker))
+            job.lost, job.counted = why, job.counted or counted
+        for job in jobs:
+            if not job.waiting:
+                self._finish(job)
+
+    def _replace(self, worker: _Worker, why: str, counted: bool = True) -> None:
+        """Put a fresh worker in the place of one that died or hung (``_lose``)."""
+        self._lose(worker, why, counted)
+        self._stop(worker)
         self.restarts += 1
-        if job is not None:
-            job.attempts += 1
-            if job.attempts >= 2:
-                self._done[job.ticket] = ("lost", len(job.batch), why)
-            else:
-                self._queue.appendleft(job)
         fresh = self._launch()
-        slot.process, slot.conn = fresh.process, fresh.conn   # held by the slot before the wait
-        self._start([slot])
-
-    def _abandon(self, slot: _Slot) -> None:
-        """An exception (KeyboardInterrupt) cut a message to or from this worker short, so its
-        pipe is out of step: kill it (the next use replaces it) and put its job back, not
-        counted as an attempt."""
-        slot.process.kill()
-        job, slot.job = slot.job, None
-        if job is not None:
-            self._queue.appendleft(job)
+        worker.process, worker.conn, worker.jobs, worker.lost = fresh.process, fresh.conn, deque(), False
+        self._start([worker])
 
     def pids(self) -> list[int]:
         """Process ids of the current workers (for tests and diagnostics)."""
-        return [s.process.pid for s in self._slots]
+        return [w.process.pid for w in self._workers]
 
     # ------------------------------------------------------------------ jobs
 
     def _dispatch(self) -> None:
-        """Send waiting jobs to idle workers."""
-        for slot in self._slots:
-            while slot.job is None and self._queue:
-                job = self._queue.popleft()
-                slot.job, slot.sent = job, time.monotonic()
+        """Send waiting jobs to all workers, while there are free counters."""
+        if self._queue:   # a worker known to be gone is replaced before it is sent anything
+            for worker in self._workers:
+                if worker.lost or not worker.process.is_alive():
+                    self._replace(worker, "died between two jobs", counted=False)
+        while self._queue and self._free:
+            job = self._queue.popleft()
+            job.slot = self._free.pop()
+            self._counters[job.slot] = 0
+            self._sent[job.id] = job
+            data = _ForkingPickler.dumps((job.id, job.slot, job.batch))
+            now = time.monotonic()
+            for worker in self._workers:
+                if not worker.jobs:
+                    worker.since = now
+                worker.jobs.append(job)
+                job.waiting.add(id(worker))
+            for worker in list(self._workers):
                 try:
-                    slot.conn.send(job.batch)
-                except OSError:   # the worker is dead (broken pipe): not an attempt at this job
-                    slot.job = None
-                    self._queue.appendleft(job)
-                    self._replace(slot, "died between two batches")
+                    worker.conn.send_bytes(data)
+                except OSError:   # dead (broken pipe), before it could claim rows of this job
+                    self._replace(worker, "died between two jobs", counted=False)
                 except BaseException:
-                    self._abandon(slot)
+                    self._lose(worker, "was interrupted", counted=False)
                     raise
 
+    def _finish(self, job: _Job) -> None:
+        """All workers sent ``job`` have answered (or are gone): fill in its call, or rerun the
+        rows that were lost with a worker."""
+        self._sent.pop(job.id, None)
+        self._free.append(job.slot)
+        call = job.call
+        call.jobs -= 1
+        missing = [k for k, row in enumerate(job.rows) if call.results[row] is None]
+        if call.error is None and call.lost is None and missing:
+            why = job.lost or "did not answer"
+            attempts = job.attempts + job.counted
+            if attempts >= 2:
+                call.lost = (len(missing), why)
+            else:
+                call.jobs += 1
+                self._queue.appendleft(_Job(next(self._ids), call, job.rows[missing], job.batch[missing], attempts))
+        if call.jobs == 0:
+            self._done[call.ticket] = call
+
+    def _answer(self, worker: _Worker, msg: tuple) -> None:
+        job_id, rows, evaluations, error = msg
+        job = worker.jobs.popleft()
+        assert job.id == job_id, (job.id, job_id)   # a worker answers its jobs in order
+        worker.since = time.monotonic()
+        results, at = job.call.results, job.rows
+        for row, evaluation in zip(rows, evaluations):
+            results[at[row]] = evaluation
+        if error is not None and job.call.error is None:
+            job.call.error = error
+        job.waiting.discard(id(worker))
+        if not job.waiting:
+            self._finish(job)
+
     def _service(self, timeout: float | None) -> None:
-        """Take the results that arrive within ``timeout`` seconds (None: until one does),
-        replacing dead and hung workers, and keep the workers busy."""
+        """Take the answers that arrive within ``timeout`` seconds (None: until one does),
+        replacing dead and hung workers, and send waiting jobs."""
         self._dispatch()
-        busy = [s for s in self._slots if s.job is not None]
+        busy = [w for w in self._workers if w.jobs]
         if not busy:
             return
-        now = time.monotonic()
-        oldest = min(s.sent for s in busy)
-        limit = max(0.0, oldest + CHUNK_TIMEOUT - now)
-        ready = set(wait([s.conn for s in busy] + [s.process.sentinel for s in busy],
+        limit = max(0.0, min(w.since for w in busy) + CHUNK_TIMEOUT - time.monotonic())
+        ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy],
                          timeout=limit if timeout is None else min(timeout, limit)))
-        for slot in busy:
-            if slot.conn in ready:
+        for worker in busy:
+            if worker.conn in ready:
                 try:
-                    msg = slot.conn.recv()
+                    msg = worker.conn.recv()
                 except (EOFError, OSError, pickle.UnpicklingError):
-                    self._replace(slot, "died while evaluating")
+                    self._replace(worker, "died while evaluating")
                     continue
                 except BaseException:
-                    self._abandon(slot)
+                    self._lose(worker, "was interrupted", counted=False)
                     raise
-                self._done[slot.job.ticket] = msg   # type: ignore[union-attr]
-                slot.job = None
-            elif slot.process.sentinel in ready:
-                self._replace(slot, "died while evaluating")
-            elif time.monotonic() - slot.sent >= CHUNK_TIMEOUT:
-                self._replace(slot, f"took more than CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s")
+                self._answer(worker, msg)
+            elif worker.process.sentinel in ready:
+                self._replace(worker, "died while evaluating")
+            elif time.monotonic() - worker.since >= CHUNK_TIMEOUT and not _has_answer(worker.conn):
+                self._replace(worker, f"took more than CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s")
         self._dispatch()
 
     def _result(self, ticket: int) -> list[Evaluation]:
+        if ticket not in self._calls:
+            raise RuntimeError("this batch's results were collected already or its PoolMapper was "
+                               "closed: call each submit's collect once, inside the mapper's `with`")
         while ticket not in self._done:
-            if not any(s.job is not None and s.job.ticket == ticket for s in self._slots) and \
-                    not any(j.ticket == ticket for j in self._queue):
-                raise RuntimeError("this batch's results were collected already or its PoolMapper was "
-                                   "closed: call each submit's collect once, inside the mapper's `with`")
             self._service(None)
-        msg = self._done.pop(ticket)
-        if msg[0] == "ok":
-            return msg[1]
-        if msg[0] == "raise":
-            raise msg[1]
-        raise WorkerCrashed(
-            f"evaluation worker processes failed twice on the same {msg[1]} candidate(s): the second "
-            f"one {msg[2]} (a crash or a hang in the FMU, the out-of-memory killer, or a killed "
-            "process). Run with workers=1 to see the error in this process.")
+        call = self._done.pop(ticket)
+        del self._calls[ticket]
+        if call.error is not None:
+            raise call.error
+        if call.lost is not None:
+            raise WorkerCrashed(
+                f"evaluation worker processes failed twice on the same {call.lost[0]} candidate(s): the "
+                f"second one {call.lost[1]} (a crash or a hang in the FMU, the out-of-memory killer, or a "
+                "killed process). Run with workers=1 to see the error in this process.")
+        return call.results
 
     def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
-        if not self._slots:
+        if not self._workers:
             raise RuntimeError("the PoolMapper is closed: submit inside its `with` block")
-        ticket = next(self._tickets)
-        self._queue.append(_Job(ticket, _as_batch(genes_list)))
-        self._dispatch()   # results are taken when collected: no poll here
-        return lambda: self._result(ticket)
+        batch = _as_batch(genes_list)
+        call = _Call(next(self._tickets), [None] * len(batch))
+        self._calls[call.ticket] = call
+        if len(batch):
+            call.jobs = 1
+            self._queue.append(_Job(next(self._ids), call, np.arange(len(batch)), batch))
+            self._dispatch()   # answers are taken when collected: no poll here
+        else:
+            self._done[call.ticket] = call
+        return lambda: self._result(call.ticket)
 
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
-        batch = _as_batch(genes_list)
-        collects = [self.submit(batch[s]) for s in _chunks(len(batch), self.workers * self.chunks_per_worker)]
-        results: list[Evaluation] = []
-        error: Exception | None = None
-        for collect in collects:   # all of them, so no chunk's results are left behind on an error
-            try:
-                results.extend(collect())
-            except Exception as exc:   # noqa: BLE001 - the first is raised once all are in
-                error = error or exc
-        if error is not None:
-            raise error
-        return results
+        return self.submit(genes_list)()
 
     def close(self) -> None:
-        """Stop the workers.  Batches still being evaluated get CLOSE_TIMEOUT seconds to end, so
+        """Stop the workers.  Jobs still being evaluated get CLOSE_TIMEOUT seconds to end, so
         that their workers leave cleanly (removing their unpacked FMU); then they are killed."""
         self._queue.clear()
+        for job in self._sent.values():   # no rows left to claim: each worker answers after its current one
+            self._counters[job.slot] = 1 << 62
         deadline = time.monotonic() + CLOSE_TIMEOUT
         with contextlib.suppress(Exception):
-            while busy := [s for s in self._slots if s.job is not None and s.process.is_alive()]:
-                ready = wait([s.conn for s in busy] + [s.process.sentinel for s in busy],
+            while busy := [w for w in self._workers if w.jobs and w.process.is_alive()]:
+                ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy],
                              timeout=max(0.0, deadline - time.monotonic()))
                 if not ready:
                     break
-                for slot in busy:
-                    if slot.conn in ready or slot.process.sentinel in ready:
-                        with contextlib.suppress(EOFError, OSError, pickle.UnpicklingError):
-                            slot.conn.recv()   # its result, no longer wanted
-                        slot.job = None
-        for slot in self._slots:
-            self._stop(slot)
-        self._slots = []
+                for worker in busy:
+                    if worker.conn in ready or worker.process.sentinel in ready:
+                        try:
+                            worker.conn.recv()   # an answer no longer wanted
+                            worker.jobs.popleft()
+                        except (EOFError, OSError, pickle.UnpicklingError):
+                            worker.jobs.clear()
+        for worker in self._workers:
+            self._stop(worker)
+        self._workers = []
+        self._calls.clear()
         self._done.clear()
+        self._lock.close()
 
 
 # --------------------------------------------------------------------------- Dask
@@ -453,9 +592,9 @@ def _dask_evaluator(toml_text: str, source: str) -> Evaluator:
     return ev
 
 
-def _dask_eval(scenario: tuple[str, str], batch: np.ndarray) -> list[Evaluation]:
+def _dask_eval(scenario: tuple[str, str], batch: np.ndarray) -> bytes:
     ev = _dask_evaluator(*scenario)
-    return [ev.evaluate(g) for g in batch]
+    return pickle.dumps([ev.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
 
 
 class DaskEvaluatorActor:
@@ -466,16 +605,21 @@ class DaskEvaluatorActor:
     def __init__(self, toml_text: str, source: str) -> None:
         self._evaluator = Evaluator(_scenario_from_toml(toml_text, source))
 
-    def evaluate(self, batch: np.ndarray) -> list[Evaluation]:
-        return [self._evaluator.evaluate(g) for g in batch]
+    def evaluate(self, batch: np.ndarray) -> bytes:
+        """The batch's evaluations, pickled as one list: Dask then sends one bytes object instead
+        of serialising the list's items one by one (measured: the client's event-loop thread
+        spent 0.6-0.8 ms less a generation)."""
+        return pickle.dumps([self._evaluator.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
 
 
 class DaskMapper:
     """Evaluates on a Dask distributed cluster (a remote scheduler or a LocalCluster).
 
     On workers of one thread each (the LocalCluster started here; the usual layout for
-    this CPU-bound work) candidates go to one ``DaskEvaluatorActor`` per worker, one batch
-    per actor and call.  An actor does not survive its worker: a batch whose actor is lost
+    this CPU-bound work) candidates go to one ``DaskEvaluatorActor`` per worker: each
+    ``submit`` in equal shares, one call per actor, straight from the client to the worker
+    on the LocalCluster (relayed by the scheduler on a remote one, whose workers the client
+    may not reach).  An actor does not survive its worker: a batch whose actor is lost
     (worker killed, out of memory, network) is evaluated again as an ordinary task
     (``retries=2``: Dask re-runs it elsewhere if that worker dies too), and the actors are
     rebuilt on the workers there are at the next call; every 10th call also checks for
@@ -504,7 +648,9 @@ class DaskMapper:
                                   "distributed.admin.tick.interval": "1s"}):
                 self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
                                              dashboard_address=None, silence_logs=logging.ERROR)
-                self.client = Client(self._cluster)
+                # actor calls straight to the worker, not relayed by the scheduler (in this
+                # process): measured, 0.8 ms less of this process's CPU a generation
+                self.client = Client(self._cluster, direct_to_workers=True)
         self._spec = (scenario.to_toml(), scenario.source)
         # for the tasks: the scenario goes to the workers once, tasks refer to it by its future
         self._scenario = self.client.scatter(self._spec, broadcast=True)
@@ -513,15 +659,19 @@ class DaskMapper:
         self._stale = False
         self._pending = 0   # actor calls started and not yet collected
         self._layout: dict[str, int] = {}
-        self._turn = 0
         self._calls = 0
         self.rebuilds = 0
         self._build_actors()
 
     @property
-    def chunks_per_worker(self) -> int:
-        """One batch per actor and call; with tasks two, to overlap their round trips."""
-        return 1 if self._actors else 2
+    def batch_parts(self) -> int:
+        """With actors one: ``submit`` shares a batch out among them; with tasks two per worker
+        thread, to overlap their round trips."""
+        return 1 if self._actors else 2 * self.workers
+
+    @property
+    def stream_parts(self) -> int:
+        return 2 if self._actors else 2 * self.workers
 
     def _worker_layout(self) -> dict[str, int]:
         """Threads of each worker, by address."""
@@ -557,15 +707,12 @@ class DaskMapper:
             self.rebuilds += 1
             self._build_actors()
 
-    def _start(self, batch: np.ndarray) -> Callable[[], list[Evaluation]]:
+    def _start(self, k: int, batch: np.ndarray) -> Callable[[], list[Evaluation]]:
         fut = None
-        if self._actors:
-            actor = self._actors[self._turn % len(self._actors)]
-            self._turn += 1
-            try:
-                fut = actor.evaluate(batch)
-            except Exception:   # noqa: BLE001 - the actor is unusable: evaluate as a task
-                self._stale = True
+        try:
+            fut = self._actors[k].evaluate(batch)
+        except Exception:   # noqa: BLE001 - the actor is unusable: evaluate as a task
+            self._stale = True
         if fut is None:
             return self._start_task(batch)
         self._pending += 1
@@ -574,7 +721,7 @@ class DaskMapper:
         def collect() -> list[Evaluation]:
             nonlocal done
             try:
-                return fut.result(timeout=CHUNK_TIMEOUT)
+                payload = fut.result(timeout=CHUNK_TIMEOUT)
             except Exception:   # noqa: BLE001 - lost worker, closed comm, timeout: as a task
                 self._stale = True   # rebuild the actors at the next call
                 return self._start_task(batch)()
@@ -582,6 +729,7 @@ class DaskMapper:
                 if not done:
                     done = True
                     self._pending -= 1
+            return pickle.loads(payload)
         return collect
 
     def _start_task(self, batch: np.ndarray) -> Callable[[], list[Evaluation]]:
@@ -589,7 +737,7 @@ class DaskMapper:
 
         def collect() -> list[Evaluation]:
             try:
-                return self.client.gather(task)
+                return pickle.loads(self.client.gather(task))
             finally:
                 task.release()
         return collect
@@ -597,12 +745,19 @@ class DaskMapper:
     def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
         batch = _as_batch(genes_list)
         self._check_actors()
-        collects = [self._start(batch[s]) for s in _chunks(len(batch), self.workers * self.chunks_per_worker)]
+        if self._actors:
+            return self.submit(batch)()
+        collects = [self._start_task(batch[s]) for s in _chunks(len(batch), self.batch_parts)]
         return [e for collect in collects for e in collect()]
 
     def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        """Start evaluating: with actors, in equal shares, one call each; else as one task."""
         self._check_actors()
-        return self._start(_as_batch(genes_list))
+        batch = _as_batch(genes_list)
+        if not self._actors or not len(batch):
+            return self._start_task(batch)
+        collects = [self._start(k, batch[rows]) for k, rows in enumerate(_chunks(len(batch), len(self._actors)))]
+        return lambda: [e for collect in collects for e in collect()]
 
     def close(self) -> None:
         try:

@@ -261,6 +261,40 @@ def test_pool_recovers_from_a_killed_worker(small: Scenario):
         assert pool.restarts == 2
 
 
+def _hold_claim_lock(lock, ready) -> None:
+    import fcntl
+
+    fcntl.lockf(lock.fd, fcntl.LOCK_EX)
+    ready.send(True)
+    time.sleep(60)
+
+
+def test_claim_lock_is_released_when_its_holder_is_killed():
+    """The pool's workers claim rows under a POSIX record lock: one killed while holding it
+    (SIGKILL, the OOM killer) must not leave the others waiting for ever."""
+    import fcntl
+    import multiprocessing
+
+    from sctm_cosim.parallel import START_METHOD, _SharedLock
+
+    lock = _SharedLock.create()
+    context = multiprocessing.get_context(START_METHOD)
+    ours, theirs = context.Pipe()
+    holder = context.Process(target=_hold_claim_lock, args=(lock, theirs), daemon=True)
+    holder.start()
+    try:
+        assert ours.poll(30) and ours.recv()
+        with pytest.raises(OSError):   # held by the other process (EAGAIN or EACCES)
+            fcntl.lockf(lock.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        holder.kill()
+        holder.join(10)
+        fcntl.lockf(lock.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)   # free again
+        fcntl.lockf(lock.fd, fcntl.LOCK_UN)
+    finally:
+        holder.kill()
+        lock.close()
+
+
 def test_pool_gives_up_when_a_replacement_worker_cannot_start(small: Scenario):
     with make_mapper(small, workers=2) as pool:
         assert isinstance(pool, PoolMapper)
@@ -297,11 +331,13 @@ def test_pool_replaces_a_hung_worker(small: Scenario, monkeypatch: pytest.Monkey
 def test_pool_gives_up_on_a_batch_lost_twice(small: Scenario, monkeypatch: pytest.MonkeyPatch):
     import sctm_cosim.parallel as parallel
 
-    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 1e-3)   # every batch "hangs"
+    # every worker "hangs": 20,000 candidates take each worker about a second, and a worker
+    # answers a job only at its end, so both are replaced each time with what they claimed
+    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 1e-3)
     with make_mapper(small, workers=2) as pool:
-        with pytest.raises(WorkerCrashed, match="failed twice on the same 200 candidate"):
-            pool.submit(_candidates(200))()
-        assert pool.restarts == 2
+        with pytest.raises(WorkerCrashed, match=r"failed twice on the same \d+ candidate"):
+            pool.submit(_candidates(20_000))()
+        assert pool.restarts == 4   # both workers, twice
         monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 600.0)
         assert len(pool(_candidates(4))) == 4   # the pool still works
 
@@ -337,7 +373,7 @@ def test_pool_close_lets_running_batches_end_so_workers_leave_cleanly(small: Sce
     with make_mapper(small, workers=2) as pool:
         pool.submit(genes)
         pool.submit(genes)   # both workers busy when the pool closes
-        processes = [s.process for s in pool._slots]  # noqa: SLF001
+        processes = [w.process for w in pool._workers]  # noqa: SLF001
     # exit code 0: each worker ran its finally (Evaluator.close removes the unpacked FMU), not SIGKILL
     assert [p.exitcode for p in processes] == [0, 0]
 
@@ -361,8 +397,8 @@ def test_pool_recovers_from_an_interrupt_in_the_middle_of_a_message(small: Scena
     with make_mapper(small) as serial:
         expected = serial(genes)
     with make_mapper(small, workers=2) as pool:
-        slot = pool._slots[0]  # noqa: SLF001
-        slot.conn = _InterruptedConnection(slot.conn)
+        worker = pool._workers[0]  # noqa: SLF001
+        worker.conn = _InterruptedConnection(worker.conn)
         with pytest.raises(KeyboardInterrupt):
             pool(genes)
         # the worker whose message was cut is replaced; nothing is lost or mixed up
@@ -416,7 +452,7 @@ def test_dask_survives_a_killed_worker(small: Scenario):
         assert dask(genes[:20]) == expected[:20]
         pids = list(dask.client.run(os.getpid).values())
         assert len(pids) == 2
-        assert len(dask._actors) == 2 and dask.chunks_per_worker == 1  # noqa: SLF001 - one actor a worker
+        assert len(dask._actors) == 2 and dask.batch_parts == 1  # noqa: SLF001 - one actor a worker
         timer = threading.Timer(0.05, os.kill, (pids[0], signal.SIGKILL))
         timer.start()
         assert dask(genes) == expected   # the lost actor's batch is evaluated again as a task
@@ -438,7 +474,7 @@ def test_dask_with_multithreaded_workers_uses_tasks(small: Scenario):
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None,
                       silence_logs=logging.ERROR) as cluster:
         with make_mapper(small, dask_scheduler=cluster.scheduler_address) as dask:
-            assert dask._actors == [] and dask.workers == 2 and dask.chunks_per_worker == 2  # noqa: SLF001
+            assert dask._actors == [] and dask.workers == 2 and dask.batch_parts == 4  # noqa: SLF001
             assert dask(genes) == expected
             assert [e for part in (dask.submit(genes[:10]), dask.submit(genes[10:])) for e in part()] == expected
 
@@ -454,7 +490,7 @@ def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: 
 
     from deap import creator
 
-    from sctm_cosim.ga import _apply_plan, _draw_plan
+    from sctm_cosim.ga import _apply_plan, _draw_plan, _Generation
 
     settings = dataclasses.replace(small.ga, population=12, elite=elite, mutation_rate=0.02)
     rng_a, rng_b = random.Random(5), random.Random(5)
@@ -469,7 +505,8 @@ def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: 
         pool_b = tb_b.select_elite(pop_b, elite) if elite else pop_b
         expected = tb_a.vary(tb_a.select_parents(pool_a, settings.population - elite), tb_a,
                              settings.crossover_rate, 1.0)
-        got = _apply_plan(_draw_plan(settings, small.gene_count, rng_b), pool_b)
+        arrays = _Generation.of(pool_b)
+        got = _apply_plan(_draw_plan(settings, small.gene_count, rng_b), arrays.genes, arrays.values)
         assert got.dtype == np.int8 and got.tolist() == [list(ind) for ind in expected], gen
         assert rng_a.getstate() == rng_b.getstate(), gen
         pop_a = (pool_a if elite else []) + expected
@@ -501,6 +538,27 @@ def test_pool_workers_use_the_parents_sctm_cosim_not_one_in_the_working_director
     r = subprocess.run([sys.executable, str(script)], cwd=shadow.parent, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "same package" in r.stdout
+
+
+def test_elite_is_deaps_selbest_with_ties_and_failures():
+    """``_Generation.best`` (a stable argsort of the fitness values) picks the same individuals
+    in the same order as ``tools.selBest``, with ties, FAILED_FITNESS and k up to the size."""
+    from deap import creator, tools
+
+    from sctm_cosim.ga import _Generation
+
+    rng = random.Random(3)
+    for _ in range(200):
+        population = []
+        for _ in range(rng.randint(1, 40)):
+            ind = creator.SCTMIndividual(rng.randint(1, 3) for _ in range(5))
+            ind.fitness.values = (rng.choice([FAILED_FITNESS, float(rng.randint(0, 6)), rng.random()]),)
+            population.append(ind)
+        k = rng.randint(0, len(population))
+        best = _Generation.of(population).best(k)
+        assert [id(i) for i in best.individuals] == [id(i) for i in tools.selBest(population, k)]
+        assert best.genes.tolist() == [list(i) for i in best.individuals]
+        assert best.values.tolist() == [i.fitness.values[0] for i in best.individuals]
 
 
 def test_hall_of_fame_prefilter_changes_nothing():
