@@ -303,12 +303,15 @@ def write_report(path: Path, info: dict) -> None:
                   f"{batch1 * 1e3:.0f} ms in one process. The GA's own work (selection, variation, hall of fame, "
                   "statistics; the master CPU column less the evaluations, with 1 worker) is a few ms a "
                   "generation. Between two generations, while both workers wait, the master only selects the "
-                  "elite and applies the next generation's draws (made beforehand); the rest (hall of fame, "
-                  "statistics, checkpoint state, the draws of the generation after) runs while the next one is "
-                  "evaluated, and on 2 cores what the master does then is taken from a worker. The faster the "
-                  "evaluation, the larger that share: it is what stands between the back-ends' scaling and the GA's. "
-                  "Dask evaluates through one actor per worker (client to worker directly); with one scheduled "
-                  "task per batch it reached 0.70 of the pool.", ""]
+                  "elite (an argsort) and applies the next generation's draws (made beforehand, as index arrays): "
+                  "about 0.1 ms. The rest (DEAP fitness, hall of fame, statistics, checkpoint state, the draws of "
+                  "the generation after) runs while the next one is evaluated, and on 2 cores what the master does "
+                  "then is taken from a worker. The pool's workers claim a generation's candidates one at a time "
+                  "from a shared counter, so they finish within about a quarter of an evaluation of each other "
+                  "however that work lands on the cores. Dask evaluates through one actor per worker, half a "
+                  "generation each (client to worker directly); each call's round trip through Dask's event loops "
+                  "(about 1.5 ms out and 1.5 ms back, measured) and the client's CPU are what it loses against "
+                  "the pool; with one scheduled task per batch it reached 0.70 of the pool.", ""]
     if "full" in info:
         f = info["full"]
         lines += ["## The full Case 1 run", "",

@@ -48,7 +48,9 @@ import multiprocessing.reduction
 import os
 import pickle
 import queue
+import select
 import signal
+import struct
 import tempfile
 import threading
 import time
@@ -56,7 +58,6 @@ from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
-from multiprocessing.reduction import ForkingPickler as _ForkingPickler
 from typing import Any, Callable, Iterator, Protocol, Sequence
 
 import numpy as np
@@ -75,9 +76,11 @@ START_METHOD = "forkserver"
 STREAM_PARTS_PER_WORKER = 4
 """Pool: parts per worker of a batch made progressively (the "sctm" profile's children)."""
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
-"""Seconds a pool worker may go without answering a job it has before it is taken for hung and replaced."""
+"""Seconds a pool worker may go without answering its oldest job, or with a message to or from it
+stuck in its pipe, before it is taken for hung and replaced."""
 CLOSE_TIMEOUT = 5.0
-"""Seconds ``PoolMapper.close`` lets the batches still being evaluated run before it kills their workers."""
+"""Seconds ``PoolMapper.close`` gives its workers to end the candidate each is on (they claim no
+more) and leave cleanly, before it kills them."""
 WORKER_START_TIMEOUT = 60.0
 """Seconds a pool worker may take to start and build its Evaluator."""
 ACTOR_START_TIMEOUT = 60.0
@@ -188,6 +191,21 @@ class _SharedLock:
             fcntl.lockf(self.fd, fcntl.LOCK_UN)
         return row
 
+    def acquire(self, timeout: float) -> bool:
+        """Take the lock within ``timeout`` seconds (False if a stopped process holds it)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.lockf(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return True
+            except OSError:
+                if time.monotonic() >= deadline:
+                    return False
+                time.sleep(0.001)
+
+    def release(self) -> None:
+        fcntl.lockf(self.fd, fcntl.LOCK_UN)
+
     def close(self) -> None:
         with contextlib.suppress(OSError):
             os.close(self.fd)
@@ -255,6 +273,65 @@ def _has_answer(conn: Connection) -> bool:
         return False
 
 
+class _TimedOut(Exception):
+    """A pipe did not take or give a whole message by its deadline: its worker is stopped."""
+
+
+def _wait_fd(fd: int, events: int, deadline: float) -> None:
+    remaining = deadline - time.monotonic()
+    if remaining <= 0:
+        raise _TimedOut
+    poller = select.poll()
+    poller.register(fd, events)
+    poller.poll(remaining * 1e3)
+
+
+def _send_framed(conn: Connection, data: bytes, deadline: float) -> None:
+    """``conn.send_bytes(data)`` (the same framing, so the worker reads it with ``recv``),
+    but raising _TimedOut at ``deadline`` (``time.monotonic()``) instead of blocking for ever
+    on a worker that has stopped reading (SIGSTOP, a frozen machine) and whose pipe is full."""
+    n = len(data)
+    view = memoryview((struct.pack("!i", n) if n <= 0x7FFFFFFF else struct.pack("!iQ", -1, n)) + data)
+    fd = conn.fileno()
+    os.set_blocking(fd, False)
+    try:
+        while view:
+            try:
+                view = view[os.write(fd, view):]
+            except BlockingIOError:
+                _wait_fd(fd, select.POLLOUT, deadline)
+    finally:
+        os.set_blocking(fd, True)
+
+
+def _read_exact(fd: int, n: int, deadline: float) -> bytearray:
+    buf = bytearray()
+    while len(buf) < n:
+        try:
+            chunk = os.read(fd, n - len(buf))
+        except BlockingIOError:
+            _wait_fd(fd, select.POLLIN, deadline)
+            continue
+        if not chunk:
+            raise EOFError
+        buf += chunk
+    return buf
+
+
+def _recv_framed(conn: Connection, deadline: float) -> Any:
+    """``conn.recv()``, raising _TimedOut at ``deadline`` if the message stops coming (a
+    worker stopped in the middle of writing it) and EOFError if the worker died."""
+    fd = conn.fileno()
+    os.set_blocking(fd, False)
+    try:
+        (size,) = struct.unpack("!i", _read_exact(fd, 4, deadline))
+        if size == -1:
+            (size,) = struct.unpack("!Q", _read_exact(fd, 8, deadline))
+        return pickle.loads(_read_exact(fd, size, deadline))
+    finally:
+        os.set_blocking(fd, True)
+
+
 @dataclass(eq=False)
 class _Call:
     """One ``submit``: its results, row by row, and the jobs still evaluating them."""
@@ -274,7 +351,7 @@ class _Job:
     call: _Call
     rows: np.ndarray      # the call's rows this job evaluates, in order
     batch: np.ndarray     # their genes
-    attempts: int = 0     # times rows of this call were lost with a worker that had claimed them
+    attempts: int = 0     # times these rows were lost with a worker that may have claimed them
     slot: int = -1        # its counter while it is sent
     waiting: set = field(default_factory=set)   # workers that have not answered it
     lost: str | None = None   # why a worker that had it went (None: none did)
@@ -289,28 +366,29 @@ class _Worker:
     conn: Connection
     jobs: deque = field(default_factory=deque)
     since: float = 0.0   # time.monotonic() of its last answer, or of the job it is on being sent
-    lost: bool = False   # killed, its pipe out of step: replaced before the next job is sent
+    lost: bool = False   # killed, or not ready yet: replaced before it is sent a job
 
 
 class PoolMapper:
     """``workers`` processes with one Evaluator each.  Each ``submit`` is one job, sent to
     every worker through its pipe; the workers take its rows one at a time from a counter in
-    shared memory (``SLOTS`` of them: so many jobs out at once, more wait here), so they end a
+    shared memory (one per job out; at least 16 jobs go out at once, more wait here), so they end a
     job together however the cores are shared, and each answers once per job with the rows
-    it evaluated.  Measured against one batch per worker (the master's work between two
-    generations delays one worker by 1-3 ms, and the other then waits for it): the paper
-    GA's generations with 2 workers ... .
+    it evaluated.  Against one batch per worker, where the master's work after a send
+    delayed one worker by 1-3 ms and the other then waited for it, the two answers of a
+    generation now come 0.2-0.25 ms apart (measured, paper GA, Case 1, 2 workers).
 
-    A worker that dies (EOF, or its sentinel fires) or hangs (no answer within
-    ``CHUNK_TIMEOUT`` of its job) is replaced; the rows it had claimed and not reported are
-    evaluated again, as a job of their own, once: rows lost twice raise ``WorkerCrashed``.
+    A worker that dies (EOF, or its sentinel fires) or hangs (no answer, or a pipe that
+    takes or gives nothing, for ``CHUNK_TIMEOUT``) is replaced; the answers it had sent in
+    full are kept, and the rows it had claimed and not reported are evaluated again, as a
+    job of their own: rows lost twice raise ``WorkerCrashed``.  As a worker answers a job
+    only at its end, a lost worker's whole share of that job is evaluated again.
     No helper threads here (a ``ProcessPoolExecutor``'s manager and feeder threads take the
     GIL from the GA's master).  Not for use from several threads at once.
     """
 
     kind = "pool"
     batch_parts = 1    # the workers share a job out among themselves
-    SLOTS = 16
 
     def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD) -> None:
         if workers < 1:
@@ -331,9 +409,10 @@ class PoolMapper:
         self.restarts = 0
         self.worker_packages: dict[int, str] = {}
         """pid -> the ``sctm_cosim/__init__.py`` each worker imported (the parent's, see above)."""
-        self._counters = self._context.RawArray("q", self.SLOTS)
+        slots = max(16, 2 * self.stream_parts)   # jobs out at once; more wait here
+        self._counters = self._context.RawArray("q", slots)
         self._lock = _SharedLock.create()
-        self._free = list(range(self.SLOTS - 1, -1, -1))
+        self._free = list(range(slots - 1, -1, -1))
         self._queue: deque[_Job] = deque()   # jobs not sent yet
         self._sent: dict[int, _Job] = {}     # by id
         self._calls: dict[int, _Call] = {}   # by ticket, until collected
@@ -397,16 +476,24 @@ class PoolMapper:
             worker.process.join(timeout=5.0)
         self.worker_packages.pop(worker.process.pid, None)
 
-    def _lose(self, worker: _Worker, why: str, counted: bool = True) -> None:
-        """A worker died, hung or was cut off in the middle of a message: kill it and put
-        each job it had down as answered, with ``why`` (the rows it had claimed are evaluated
-        again).  ``counted``: whether that is an attempt at those rows."""
+    def _lose(self, worker: _Worker, why: str, counted: bool = True, drain: bool = True) -> None:
+        """A worker died, hung or was cut off in the middle of a message: kill it, take the
+        answers it had sent in full (``drain``; not after a cut message, which leaves the pipe
+        out of step), and put each job it still had down as answered, with ``why``.  Only the
+        first can have rows it claimed and did not report (a worker takes its jobs in order):
+        that one counts as an attempt at them if ``counted``."""
         worker.process.kill()   # dead already, or hung
         worker.lost = True
+        if drain and worker.jobs:
+            worker.process.join(timeout=5.0)   # dead, its end of the pipe closed: a cut answer reads as EOF
+            with contextlib.suppress(EOFError, OSError, ValueError, pickle.UnpicklingError, _TimedOut):
+                while worker.jobs and worker.conn.poll(0):
+                    self._answer(worker, _recv_framed(worker.conn, time.monotonic() + 1.0))
         jobs, worker.jobs = worker.jobs, deque()
-        for job in jobs:
+        for k, job in enumerate(jobs):
             job.waiting.discard(id(worker))
-            job.lost, job.counted = why, job.counted or counted
+            job.lost = job.lost or why
+            job.counted = job.counted or (counted and k == 0)
         for job in jobs:
             if not job.waiting:
                 self._finish(job)
@@ -417,8 +504,18 @@ class PoolMapper:
         self._stop(worker)
         self.restarts += 1
         fresh = self._launch()
-        worker.process, worker.conn, worker.jobs, worker.lost = fresh.process, fresh.conn, deque(), False
-        self._start([worker])
+        worker.process, worker.conn, worker.jobs = fresh.process, fresh.conn, deque()
+        self._start([worker])   # still `lost` if this is cut short: replaced again before use
+        worker.lost = False
+
+    def _deadline(self, worker: _Worker) -> float:
+        """When a worker that has not answered its oldest job counts as hung."""
+        return (worker.since if worker.jobs else time.monotonic()) + CHUNK_TIMEOUT
+
+    def _gone(self, worker: _Worker) -> None:
+        """Replace a worker found dead (or not ready) before it is sent a job."""
+        busy = bool(worker.jobs)
+        self._replace(worker, "died while evaluating" if busy else "died between two jobs", counted=busy)
 
     def pids(self) -> list[int]:
         """Process ids of the current workers (for tests and diagnostics)."""
@@ -427,31 +524,52 @@ class PoolMapper:
     # ------------------------------------------------------------------ jobs
 
     def _dispatch(self) -> None:
-        """Send waiting jobs to all workers, while there are free counters."""
-        if self._queue:   # a worker known to be gone is replaced before it is sent anything
+        """Send waiting jobs to all workers, while there are free counters.  A worker holds a
+        job once it has been sent all of it; a job that no worker holds goes back to the queue."""
+        if self._queue:
             for worker in self._workers:
                 if worker.lost or not worker.process.is_alive():
-                    self._replace(worker, "died between two jobs", counted=False)
+                    self._gone(worker)
         while self._queue and self._free:
-            job = self._queue.popleft()
-            job.slot = self._free.pop()
-            self._counters[job.slot] = 0
+            job, slot = self._queue[0], self._free[-1]
+            data = pickle.dumps((job.id, slot, job.batch), protocol=pickle.HIGHEST_PROTOCOL)
+            self._queue.popleft()
+            self._free.pop()
+            job.slot = slot
+            self._counters[slot] = 0
             self._sent[job.id] = job
-            data = _ForkingPickler.dumps((job.id, job.slot, job.batch))
-            now = time.monotonic()
-            for worker in self._workers:
-                if not worker.jobs:
-                    worker.since = now
-                worker.jobs.append(job)
-                job.waiting.add(id(worker))
-            for worker in list(self._workers):
-                try:
-                    worker.conn.send_bytes(data)
-                except OSError:   # dead (broken pipe), before it could claim rows of this job
-                    self._replace(worker, "died between two jobs", counted=False)
-                except BaseException:
-                    self._lose(worker, "was interrupted", counted=False)
-                    raise
+            sending, stuck = None, None
+            try:
+                for worker in list(self._workers):
+                    sending = worker
+                    try:
+                        _send_framed(worker.conn, data, self._deadline(worker))
+                    except _TimedOut:
+                        sending, stuck = None, f"took no job for CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s"
+                        self._replace(worker, stuck, counted=bool(worker.jobs))
+                        continue
+                    except OSError:   # dead: broken pipe
+                        sending = None
+                        self._gone(worker)
+                        continue
+                    sending = None
+                    if not worker.jobs:
+                        worker.since = time.monotonic()
+                    worker.jobs.append(job)
+                    job.waiting.add(id(worker))
+            except BaseException:
+                if sending is not None:   # cut off in the middle of a message
+                    self._lose(sending, "was interrupted", counted=False, drain=False)
+                raise
+            finally:
+                if not job.waiting:   # back to the queue; a worker too stuck to take it counts as an attempt
+                    self._sent.pop(job.id, None)
+                    self._free.append(job.slot)
+                    if stuck is not None and job.attempts >= 1:
+                        self._give_up(job, stuck)
+                    else:
+                        job.attempts += stuck is not None
+                        self._queue.appendleft(job)
 
     def _finish(self, job: _Job) -> None:
         """All workers sent ``job`` have answered (or are gone): fill in its call, or rerun the
@@ -469,6 +587,15 @@ class PoolMapper:
             else:
                 call.jobs += 1
                 self._queue.appendleft(_Job(next(self._ids), call, job.rows[missing], job.batch[missing], attempts))
+        if call.jobs == 0:
+            self._done[call.ticket] = call
+
+    def _give_up(self, job: _Job, why: str) -> None:
+        """A job that could not be sent twice: its call fails with WorkerCrashed."""
+        call = job.call
+        call.jobs -= 1
+        if call.lost is None:
+            call.lost = (len(job.rows), why)
         if call.jobs == 0:
             self._done[call.ticket] = call
 
@@ -499,12 +626,15 @@ class PoolMapper:
         for worker in busy:
             if worker.conn in ready:
                 try:
-                    msg = worker.conn.recv()
-                except (EOFError, OSError, pickle.UnpicklingError):
+                    msg = _recv_framed(worker.conn, time.monotonic() + CHUNK_TIMEOUT)
+                except (EOFError, OSError, ValueError, pickle.UnpicklingError):
                     self._replace(worker, "died while evaluating")
                     continue
+                except _TimedOut:
+                    self._replace(worker, f"stopped in the middle of an answer for CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s")
+                    continue
                 except BaseException:
-                    self._lose(worker, "was interrupted", counted=False)
+                    self._lose(worker, "was interrupted", counted=False, drain=False)
                     raise
                 self._answer(worker, msg)
             elif worker.process.sentinel in ready:
@@ -551,9 +681,14 @@ class PoolMapper:
         """Stop the workers.  Jobs still being evaluated get CLOSE_TIMEOUT seconds to end, so
         that their workers leave cleanly (removing their unpacked FMU); then they are killed."""
         self._queue.clear()
-        for job in self._sent.values():   # no rows left to claim: each worker answers after its current one
-            self._counters[job.slot] = 1 << 62
         deadline = time.monotonic() + CLOSE_TIMEOUT
+        locked = self._lock.acquire(timeout=1.0)   # not if a stopped worker holds it: it is killed below
+        try:   # no rows left to claim: each worker answers after the one it is on
+            for job in self._sent.values():
+                self._counters[job.slot] = 1 << 62
+        finally:
+            if locked:
+                self._lock.release()
         with contextlib.suppress(Exception):
             while busy := [w for w in self._workers if w.jobs and w.process.is_alive()]:
                 ready = wait([w.conn for w in busy] + [w.process.sentinel for w in busy],
@@ -563,9 +698,9 @@ class PoolMapper:
                 for worker in busy:
                     if worker.conn in ready or worker.process.sentinel in ready:
                         try:
-                            worker.conn.recv()   # an answer no longer wanted
+                            _recv_framed(worker.conn, deadline)   # an answer no longer wanted
                             worker.jobs.popleft()
-                        except (EOFError, OSError, pickle.UnpicklingError):
+                        except (EOFError, OSError, ValueError, pickle.UnpicklingError, _TimedOut):
                             worker.jobs.clear()
         for worker in self._workers:
             self._stop(worker)

@@ -319,7 +319,7 @@ def test_pool_replaces_a_hung_worker(small: Scenario, monkeypatch: pytest.Monkey
     monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 3.0)
     with make_mapper(small, workers=2) as pool:
         victim = pool.pids()[0]
-        collect = pool.submit(genes)   # one batch: it goes to the first worker
+        collect = pool.submit(genes)   # both workers have it; one stops with a row claimed or not
         os.kill(victim, signal.SIGSTOP)
         started = time.perf_counter()
         assert collect() == expected
@@ -331,15 +331,57 @@ def test_pool_replaces_a_hung_worker(small: Scenario, monkeypatch: pytest.Monkey
 def test_pool_gives_up_on_a_batch_lost_twice(small: Scenario, monkeypatch: pytest.MonkeyPatch):
     import sctm_cosim.parallel as parallel
 
-    # every worker "hangs": 20,000 candidates take each worker about a second, and a worker
-    # answers a job only at its end, so both are replaced each time with what they claimed
+    # every worker "hangs": 20,000 candidates (2 MB) take longer than 1 ms to send and each
+    # worker about a second to evaluate, and a worker answers a job only at its end
     monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 1e-3)
     with make_mapper(small, workers=2) as pool:
         with pytest.raises(WorkerCrashed, match=r"failed twice on the same \d+ candidate"):
             pool.submit(_candidates(20_000))()
-        assert pool.restarts == 4   # both workers, twice
+        assert pool.restarts >= 2
         monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 600.0)
         assert len(pool(_candidates(4))) == 4   # the pool still works
+
+
+def test_pool_counts_rows_lost_with_workers_whose_death_a_submit_notices(small: Scenario):
+    """Both workers die in the middle of a long job, twice, and each time the next submit
+    (not a collect) finds them dead: the rows they had claimed are lost twice, and the call
+    fails with WorkerCrashed instead of being evaluated again and again."""
+    genes = _candidates(20_000, seed=1)   # about a second a worker
+    with make_mapper(small, workers=2) as pool:
+        collect = pool.submit(genes)
+        for _ in range(2):
+            time.sleep(0.3)
+            for pid in pool.pids():
+                os.kill(pid, signal.SIGKILL)
+            time.sleep(0.2)
+            pool.submit(genes[:1])   # its dispatch replaces the dead workers
+        with pytest.raises(WorkerCrashed, match="failed twice"):
+            collect()
+        assert pool.restarts == 4
+
+
+def test_pool_does_not_block_sending_to_a_stopped_worker(small: Scenario, monkeypatch: pytest.MonkeyPatch):
+    """A job larger than the pipe's buffer, for a worker stopped (SIGSTOP) before it could read
+    it: the send gives up after CHUNK_TIMEOUT and a fresh worker takes its place."""
+    import sctm_cosim.parallel as parallel
+
+    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 2.0)
+    genes = _candidates(6000, seed=1)   # 600 kB
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    with make_mapper(small, workers=2) as pool:
+        victim = pool.pids()[0]
+        os.kill(victim, signal.SIGSTOP)
+        rescue = threading.Timer(60, os.kill, (victim, signal.SIGKILL))   # should the pool block after all
+        rescue.start()
+        try:
+            started = time.perf_counter()
+            collect = pool.submit(genes)
+            assert time.perf_counter() - started < 30
+            assert collect() == expected
+            assert pool.restarts == 1 and victim not in pool.pids()
+        finally:
+            rescue.cancel()
 
 
 def test_pool_passes_on_a_workers_error_and_keeps_working(small: Scenario):
@@ -378,31 +420,54 @@ def test_pool_close_lets_running_batches_end_so_workers_leave_cleanly(small: Sce
     assert [p.exitcode for p in processes] == [0, 0]
 
 
-class _InterruptedConnection:
-    """A worker's pipe whose next recv is cut short by Ctrl-C."""
+def test_pool_recovers_from_an_interrupt_in_the_middle_of_a_message(small: Scenario,
+                                                                   monkeypatch: pytest.MonkeyPatch):
+    import sctm_cosim.parallel as parallel
 
-    def __init__(self, conn):
-        self._conn = conn
-
-    def recv(self):
-        self.recv = self._conn.recv   # once
-        raise KeyboardInterrupt
-
-    def __getattr__(self, name):
-        return getattr(self._conn, name)
-
-
-def test_pool_recovers_from_an_interrupt_in_the_middle_of_a_message(small: Scenario):
     genes = _candidates(8, seed=2)
     with make_mapper(small) as serial:
         expected = serial(genes)
+    receive = parallel._recv_framed  # noqa: SLF001
+
+    def interrupted(conn, deadline):   # Ctrl-C cuts the first answer short
+        monkeypatch.setattr(parallel, "_recv_framed", receive)
+        raise KeyboardInterrupt
+
     with make_mapper(small, workers=2) as pool:
-        worker = pool._workers[0]  # noqa: SLF001
-        worker.conn = _InterruptedConnection(worker.conn)
+        monkeypatch.setattr(parallel, "_recv_framed", interrupted)
         with pytest.raises(KeyboardInterrupt):
             pool(genes)
         # the worker whose message was cut is replaced; nothing is lost or mixed up
         assert pool(genes) == expected
+        assert pool(genes * 3) == expected * 3
+        assert pool.restarts == 1
+
+
+def test_pool_recovers_from_an_interrupt_while_sending(small: Scenario, monkeypatch: pytest.MonkeyPatch):
+    """Ctrl-C while a job goes out to the second worker: the first holds it, the second is
+    replaced, and later calls match their own answers."""
+    import sctm_cosim.parallel as parallel
+
+    genes = _candidates(30, seed=5)
+    with make_mapper(small) as serial:
+        expected = serial(genes)
+    send = parallel._send_framed  # noqa: SLF001
+    calls = []
+
+    def interrupted(conn, data, deadline):
+        calls.append(1)
+        if len(calls) == 4:   # the second job, to the second worker
+            raise KeyboardInterrupt
+        send(conn, data, deadline)
+
+    with make_mapper(small, workers=2) as pool:
+        monkeypatch.setattr(parallel, "_send_framed", interrupted)
+        collect = pool.submit(genes)
+        with pytest.raises(KeyboardInterrupt):
+            pool.submit(genes[:5])
+        monkeypatch.setattr(parallel, "_send_framed", send)
+        assert collect() == expected   # evaluated by the worker that has it
+        assert pool(genes[5:]) == expected[5:]
         assert pool.restarts == 1
 
 
