@@ -134,10 +134,12 @@ def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -
     return {k: statistics.median(v) for k, v in res.items()} | {"rounds": rounds}
 
 
-def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) -> dict:
+def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) -> tuple[dict, dict]:
     """Generations per second in steady state (median of the logbook's per-generation wall
     times, after the first two), over the whole call including the workers' start-up, and
-    the master process's CPU time per generation (over the whole call)."""
+    the master process's CPU time per generation (over the whole call); and the ratios of
+    the steady rates within each round (its configurations run back to back, so a slow
+    stretch of the machine hits them alike), as (median, lowest, highest) over the rounds."""
     from sctm_cosim.ga import run_ga
 
     configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2},
@@ -151,7 +153,15 @@ def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) ->
             out[name]["master_cpu"].append((time.process_time() - c) / r.generations)
             walls = [row["wall"] for row in r.logbook if row.get("phase", "ga") == "ga"][2:]
             out[name]["steady"].append(1.0 / statistics.median(walls))
-    return {k: {m: statistics.median(v) for m, v in d.items()} for k, d in out.items()}
+    steady = {k: d["steady"] for k, d in out.items()}
+    pairs = {"2 workers / 1 worker": ("2 workers", "1 worker"),
+             "Dask / 1 worker": ("Dask, 2 workers", "1 worker"),
+             "Dask / 2 workers": ("Dask, 2 workers", "2 workers")}
+    ratios = {}
+    for name, (a, b) in pairs.items():
+        r = [x / y for x, y in zip(steady[a], steady[b])]
+        ratios[name] = (statistics.median(r), min(r), max(r))
+    return {k: {m: statistics.median(v) for m, v in d.items()} for k, d in out.items()}, ratios
 
 
 def _time_mappers(scenario: Scenario, genes: list[np.ndarray], configs: dict[str, dict], rounds: int) -> dict:
@@ -272,24 +282,30 @@ def write_report(path: Path, info: dict) -> None:
                   "paper's GA (profile `paper`) and the default (`sctm`, its GA generations). Steady state: the "
                   "median of the logbook's per-generation wall time after the first two generations; whole call: "
                   "including the start-up of the workers or the cluster; master CPU: the CPU time of the process "
-                  "that runs the GA, per generation (with 1 worker it evaluates too).", "",
+                  "that runs the GA, per generation (with 1 worker it evaluates too). Each round runs the three "
+                  "configurations back to back; the table gives the median over the rounds, and the relative "
+                  "column the median of each round's own ratio.", "",
                   "| profile | configuration | generations/s, steady | relative to 1 worker | "
                   "generations/s, whole call | master CPU per generation [ms] |",
                   "|---|---|---|---|---|---|"]
         for profile, ga in info["ga"].items():
-            one = ga["1 worker"]["steady"]
+            rel = info["ga_ratios"][profile]
+            relative = {"1 worker": 1.0, "2 workers": rel["2 workers / 1 worker"][0],
+                        "Dask, 2 workers": rel["Dask / 1 worker"][0]}
             for k, v in ga.items():
-                lines.append(f"| `{profile}` | {k} | {v['steady']:.2f} | {v['steady'] / one:.2f} | "
+                lines.append(f"| `{profile}` | {k} | {v['steady']:.2f} | {relative[k]:.2f} | "
                              f"{v['whole']:.2f} | {v['master_cpu'] * 1e3:.1f} |")
-        ga = info["ga"]["paper"]
-        one, pool = ga["1 worker"]["steady"], ga["2 workers"]["steady"]
         m = info["mappers"]
         batch1, batch2 = m["1 worker"], m["2 workers"]
-        sctm = info["ga"].get("sctm")
-        lines += ["", f"`paper`, 2 workers: **{pool / one:.2f}x** one worker (target >= 1.8); the Dask cluster: "
-                  f"**{ga['Dask, 2 workers']['steady'] / pool:.2f}** of the process pool (target >= 0.8)."
-                  + (f" `sctm`: {sctm['2 workers']['steady'] / sctm['1 worker']['steady']:.2f}x and "
-                     f"{sctm['Dask, 2 workers']['steady'] / sctm['2 workers']['steady']:.2f}." if sctm else ""),
+
+        def spread(profile: str, name: str) -> str:
+            mid, lo, hi = info["ga_ratios"][profile][name]
+            return f"{mid:.2f} (rounds: {lo:.2f} to {hi:.2f})"
+        lines += ["", f"`paper`, 2 workers: **{spread('paper', '2 workers / 1 worker')}** times one worker (target "
+                  f">= 1.8); the Dask cluster: **{spread('paper', 'Dask / 2 workers')}** of the process pool "
+                  "(target >= 0.8)."
+                  + (f" `sctm`: {spread('sctm', '2 workers / 1 worker')} and {spread('sctm', 'Dask / 2 workers')}."
+                     if "sctm" in info["ga_ratios"] else ""),
                   "",
                   "The back-ends alone, one batch of 90 candidates (median of the rounds): "
                   + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in m.items())
@@ -351,16 +367,18 @@ def main() -> None:
     print("evaluation ...", flush=True)
     info["evaluation"] = bench_evaluation(s, genes, rounds)
     print(info["evaluation"], flush=True)
-    info["ga_generations"] = 6 if a.quick else 20
+    info["ga_generations"] = 6 if a.quick else 30
     print("mappers ...", flush=True)
     info["mappers"] = bench_mappers(s, 3 if a.quick else 9)
     print(info["mappers"], flush=True)
     info["scaling"] = bench_scaling(s, 2 if a.quick else 3)
     print(info["scaling"], flush=True)
     print("GA throughput ...", flush=True)
-    info["ga"] = {profile: bench_ga(s, info["ga_generations"], 1 if a.quick else 5, profile)
-                  for profile in ("paper", "sctm")}
-    print(info["ga"], flush=True)
+    info["ga"], info["ga_ratios"] = {}, {}
+    for profile in ("paper", "sctm"):
+        info["ga"][profile], info["ga_ratios"][profile] = bench_ga(s, info["ga_generations"],
+                                                                   1 if a.quick else 7, profile)
+    print(info["ga"], info["ga_ratios"], flush=True)
     if not a.no_full and not a.quick:
         print("full Case 1 run ...", flush=True)
         info["full"] = bench_full_run(s)

@@ -25,9 +25,11 @@ depend on how (or on how many workers) candidates were evaluated.
 * Dask (``dask_scheduler`` address or ``dask_local_workers``): a ``distributed.Client``
   connected to the scheduler, or to a ``LocalCluster(n_workers, threads_per_worker=1,
   processes=True)`` started here and closed on exit.  On single-threaded workers each
-  worker holds one ``DaskEvaluatorActor`` (an Evaluator) and gets one batch per call,
-  client to worker directly; measured on 2 workers, 0.8-0.96 of the process pool's
-  generations per second, against 0.70 with one scheduled task per batch.  A batch whose
+  worker holds one ``DaskEvaluatorActor`` (an Evaluator) and gets an equal share of each
+  call, client to worker directly on the LocalCluster; measured on 2 workers, paper GA,
+  0.80-0.87 of the process pool's generations per second (the pool's workers share a job
+  row by row, actors get fixed shares, and each Dask round trip costs about 3 ms), against
+  0.70 with one scheduled task per batch.  A batch whose
   actor is lost with its worker is re-run as an ordinary task, which Dask re-runs itself
   if needed, and the actors are rebuilt.  On multi-threaded workers (where Dask would run
   a worker's actors in one thread) batches are tasks; each worker thread then keeps one
@@ -747,6 +749,12 @@ class DaskEvaluatorActor:
         return pickle.dumps([self._evaluator.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
 
 
+async def _one_loop_turn() -> None:
+    import asyncio
+
+    await asyncio.sleep(0)
+
+
 class DaskMapper:
     """Evaluates on a Dask distributed cluster (a remote scheduler or a LocalCluster).
 
@@ -892,6 +900,11 @@ class DaskMapper:
         if not self._actors or not len(batch):
             return self._start_task(batch)
         collects = [self._start(k, batch[rows]) for k, rows in enumerate(_chunks(len(batch), len(self._actors)))]
+        # Wait for one turn of the client's event loop, which sends the calls: the caller's
+        # next Python work (the GA's bookkeeping) would otherwise hold the core and delay them
+        # (measured, paper GA: 0.85 -> 0.87 of the pool, two runs of 8 rounds)
+        with contextlib.suppress(Exception):
+            self.client.sync(_one_loop_turn)
         return lambda: [e for collect in collects for e in collect()]
 
     def close(self) -> None:
