@@ -194,7 +194,9 @@ class _SharedLock:
         return row
 
     def acquire(self, timeout: float) -> bool:
-        """Take the lock within ``timeout`` seconds (False if a stopped process holds it)."""
+        """Take the lock within ``timeout`` seconds (False if a stopped process holds it, or closed)."""
+        if self.fd < 0:
+            return False
         deadline = time.monotonic() + timeout
         while True:
             try:
@@ -209,8 +211,10 @@ class _SharedLock:
         fcntl.lockf(self.fd, fcntl.LOCK_UN)
 
     def close(self) -> None:
-        with contextlib.suppress(OSError):
-            os.close(self.fd)
+        if self.fd >= 0:
+            with contextlib.suppress(OSError):
+                os.close(self.fd)
+            self.fd = -1
 
 
 def _pool_worker(conn: Connection, toml_text: str, source: str, counters: Any, lock: _SharedLock) -> None:
@@ -293,15 +297,16 @@ def _send_framed(conn: Connection, data: bytes, deadline: float) -> None:
     but raising _TimedOut at ``deadline`` (``time.monotonic()``) instead of blocking for ever
     on a worker that has stopped reading (SIGSTOP, a frozen machine) and whose pipe is full."""
     n = len(data)
-    view = memoryview((struct.pack("!i", n) if n <= 0x7FFFFFFF else struct.pack("!iQ", -1, n)) + data)
     fd = conn.fileno()
     os.set_blocking(fd, False)
     try:
-        while view:
-            try:
-                view = view[os.write(fd, view):]
-            except BlockingIOError:
-                _wait_fd(fd, select.POLLOUT, deadline)
+        for part in (struct.pack("!i", n) if n <= 0x7FFFFFFF else struct.pack("!iQ", -1, n), data):
+            view = memoryview(part)
+            while view:
+                try:
+                    view = view[os.write(fd, view):]
+                except BlockingIOError:
+                    _wait_fd(fd, select.POLLOUT, deadline)
     finally:
         os.set_blocking(fd, True)
 
@@ -500,19 +505,15 @@ class PoolMapper:
             if not job.waiting:
                 self._finish(job)
 
-    def _replace(self, worker: _Worker, why: str, counted: bool = True) -> None:
+    def _replace(self, worker: _Worker, why: str, counted: bool = True, drain: bool = True) -> None:
         """Put a fresh worker in the place of one that died or hung (``_lose``)."""
-        self._lose(worker, why, counted)
+        self._lose(worker, why, counted, drain)
         self._stop(worker)
         self.restarts += 1
         fresh = self._launch()
         worker.process, worker.conn, worker.jobs = fresh.process, fresh.conn, deque()
         self._start([worker])   # still `lost` if this is cut short: replaced again before use
         worker.lost = False
-
-    def _deadline(self, worker: _Worker) -> float:
-        """When a worker that has not answered its oldest job counts as hung."""
-        return (worker.since if worker.jobs else time.monotonic()) + CHUNK_TIMEOUT
 
     def _gone(self, worker: _Worker) -> None:
         """Replace a worker found dead (or not ready) before it is sent a job."""
@@ -535,42 +536,46 @@ class PoolMapper:
         while self._queue and self._free:
             job, slot = self._queue[0], self._free[-1]
             data = pickle.dumps((job.id, slot, job.batch), protocol=pickle.HIGHEST_PROTOCOL)
-            self._queue.popleft()
-            self._free.pop()
-            job.slot = slot
-            self._counters[slot] = 0
-            self._sent[job.id] = job
-            sending, stuck = None, None
+            sending, trouble = None, None
             try:
+                self._sent[job.id] = job
+                self._queue.popleft()
+                self._free.pop()
+                job.slot = slot
+                self._counters[slot] = 0
                 for worker in list(self._workers):
                     sending = worker
                     try:
-                        _send_framed(worker.conn, data, self._deadline(worker))
+                        _send_framed(worker.conn, data, time.monotonic() + CHUNK_TIMEOUT)
                     except _TimedOut:
-                        sending, stuck = None, f"took no job for CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s"
-                        self._replace(worker, stuck, counted=bool(worker.jobs))
+                        sending, trouble = None, f"took no job for CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s"
+                        self._replace(worker, trouble, counted=bool(worker.jobs), drain=False)
                         continue
                     except OSError:   # dead: broken pipe
-                        sending = None
+                        sending, trouble = None, "died as it was sent a job"
                         self._gone(worker)
                         continue
-                    sending = None
                     if not worker.jobs:
                         worker.since = time.monotonic()
                     worker.jobs.append(job)
                     job.waiting.add(id(worker))
+                    sending = None
             except BaseException:
-                if sending is not None:   # cut off in the middle of a message
+                if sending is not None:   # cut off in the middle of a message, or of holding the job
+                    if sending.jobs and sending.jobs[-1] is job:
+                        sending.jobs.pop()
+                    job.waiting.discard(id(sending))
                     self._lose(sending, "was interrupted", counted=False, drain=False)
                 raise
             finally:
-                if not job.waiting:   # back to the queue; a worker too stuck to take it counts as an attempt
-                    self._sent.pop(job.id, None)
-                    self._free.append(job.slot)
-                    if stuck is not None and job.attempts >= 1:
-                        self._give_up(job, stuck)
+                if not job.waiting and self._sent.pop(job.id, None) is not None:
+                    # no worker took it: back to the queue, first; a worker that died or was
+                    # stuck as it was sent this job counts as an attempt at it
+                    self._free.append(slot)
+                    if trouble is not None and job.attempts >= 1:
+                        self._give_up(job, trouble)
                     else:
-                        job.attempts += stuck is not None
+                        job.attempts += trouble is not None
                         self._queue.appendleft(job)
 
     def _finish(self, job: _Job) -> None:
@@ -629,11 +634,12 @@ class PoolMapper:
             if worker.conn in ready:
                 try:
                     msg = _recv_framed(worker.conn, time.monotonic() + CHUNK_TIMEOUT)
-                except (EOFError, OSError, ValueError, pickle.UnpicklingError):
-                    self._replace(worker, "died while evaluating")
+                except (EOFError, OSError, ValueError, pickle.UnpicklingError):   # the rest of the pipe is out of step
+                    self._replace(worker, "died while evaluating", drain=False)
                     continue
                 except _TimedOut:
-                    self._replace(worker, f"stopped in the middle of an answer for CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s")
+                    self._replace(worker, f"stopped in the middle of an answer for CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s",
+                                  drain=False)
                     continue
                 except BaseException:
                     self._lose(worker, "was interrupted", counted=False, drain=False)
@@ -650,6 +656,9 @@ class PoolMapper:
             raise RuntimeError("this batch's results were collected already or its PoolMapper was "
                                "closed: call each submit's collect once, inside the mapper's `with`")
         while ticket not in self._done:
+            if not self._queue and not any(w.jobs for w in self._workers):
+                del self._calls[ticket]   # its job was dropped by an interrupt, between two steps of a send
+                raise RuntimeError("this batch was lost to an interrupt while it was being sent: submit it again")
             self._service(None)
         call = self._done.pop(ticket)
         del self._calls[ticket]
@@ -899,12 +908,19 @@ class DaskMapper:
         batch = _as_batch(genes_list)
         if not self._actors or not len(batch):
             return self._start_task(batch)
+        pending = self._pending
         collects = [self._start(k, batch[rows]) for k, rows in enumerate(_chunks(len(batch), len(self._actors)))]
         # Wait for one turn of the client's event loop, which sends the calls: the caller's
         # next Python work (the GA's bookkeeping) would otherwise hold the core and delay them
-        # (measured, paper GA: 0.85 -> 0.87 of the pool, two runs of 8 rounds)
-        with contextlib.suppress(Exception):
-            self.client.sync(_one_loop_turn)
+        # (measured, paper GA: 0.85 -> 0.87 of the pool in two runs of 8 rounds, within their spread)
+        try:
+            if not self.client.asynchronous:
+                self.client.sync(_one_loop_turn, callback_timeout=1.0)
+        except Exception:   # noqa: BLE001 - a closed loop, a timeout: the calls go out anyway
+            pass
+        except BaseException:
+            self._pending = pending   # these calls are never collected
+            raise
         return lambda: [e for collect in collects for e in collect()]
 
     def close(self) -> None:

@@ -384,6 +384,28 @@ def test_pool_does_not_block_sending_to_a_stopped_worker(small: Scenario, monkey
             rescue.cancel()
 
 
+def _ready_then_die(conn, *args) -> None:
+    conn.send(("ready", os.getpid(), "none"))
+    conn.close()
+    os._exit(3)
+
+
+def test_pool_gives_up_on_workers_that_die_before_taking_a_job(small: Scenario, monkeypatch: pytest.MonkeyPatch):
+    """Workers that start and die at once (before any job reaches them): the pool replaces
+    them and gives up with WorkerCrashed, instead of replacing them for ever."""
+    import sctm_cosim.parallel as parallel
+
+    monkeypatch.setattr(parallel, "_pool_worker", _ready_then_die)   # taken by "fork" children as it is
+    pool = parallel.PoolMapper(small, 2, start_method="fork")
+    try:
+        started = time.perf_counter()
+        with pytest.raises(WorkerCrashed, match="failed twice"):
+            pool.submit(_candidates(4))()
+        assert time.perf_counter() - started < 30 and pool.restarts < 20
+    finally:
+        pool.close()
+
+
 def test_pool_passes_on_a_workers_error_and_keeps_working(small: Scenario):
     good = _candidates(6)
     with make_mapper(small, workers=2) as pool:
