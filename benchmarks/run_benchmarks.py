@@ -139,13 +139,20 @@ def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) ->
     times, after the first two), over the whole call including the workers' start-up, and
     the master process's CPU time per generation (over the whole call); and the ratios of
     the steady rates within each round (its configurations run back to back, so a slow
-    stretch of the machine hits them alike), as (median, lowest, highest) over the rounds."""
+    stretch of the machine hits them alike), as (median, lowest, highest) over the rounds.
+    Each round also times 720 candidates on 1 and 2 pool workers (``bench_scaling``): what
+    two processes give on this machine at that time, to read the GA's scaling against."""
     from sctm_cosim.ga import run_ga
+
+    ceiling_genes = candidates(scenario, 720, seed=4)
+    ceiling: list[float] = []
 
     configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2},
                "Dask, 2 workers": {"workers": 1, "dask_local_workers": 2}}
     out: dict[str, dict[str, list[float]]] = {k: {"steady": [], "whole": [], "master_cpu": []} for k in configs}
     for _ in range(rounds):
+        pair = _time_mappers(scenario, ceiling_genes, {"1": {"workers": 1}, "2": {"workers": 2}}, 1)
+        ceiling.append(pair["1"] / pair["2"])
         for name, kw in configs.items():
             t, c = time.perf_counter(), time.process_time()
             r = run_ga(scenario, generations=generations, seed=1, profile=profile, **kw)
@@ -161,6 +168,9 @@ def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) ->
     for name, (a, b) in pairs.items():
         r = [x / y for x, y in zip(steady[a], steady[b])]
         ratios[name] = (statistics.median(r), min(r), max(r))
+    r = [g / c for g, c in zip((x / y for x, y in zip(steady["2 workers"], steady["1 worker"])), ceiling)]
+    ratios["2 workers / 1 worker, of the ceiling"] = (statistics.median(r), min(r), max(r))
+    ratios["ceiling"] = (statistics.median(ceiling), min(ceiling), max(ceiling))
     return {k: {m: statistics.median(v) for m, v in d.items()} for k, d in out.items()}, ratios
 
 
@@ -303,7 +313,9 @@ def write_report(path: Path, info: dict) -> None:
             return f"{mid:.2f} (rounds: {lo:.2f} to {hi:.2f})"
         lines += ["", f"`paper`, 2 workers: **{spread('paper', '2 workers / 1 worker')}** times one worker (target "
                   f">= 1.8); the Dask cluster: **{spread('paper', 'Dask / 2 workers')}** of the process pool "
-                  "(target >= 0.8)."
+                  f"(target >= 0.8). In the same rounds, 2 pool workers evaluating 720 candidates were "
+                  f"{spread('paper', 'ceiling')} times one (what this machine's two cores gave then), so the "
+                  f"GA's 2 workers reached {spread('paper', '2 workers / 1 worker, of the ceiling')} of that."
                   + (f" `sctm`: {spread('sctm', '2 workers / 1 worker')} and {spread('sctm', 'Dask / 2 workers')}."
                      if "sctm" in info["ga_ratios"] else ""),
                   "",
@@ -367,7 +379,7 @@ def main() -> None:
     print("evaluation ...", flush=True)
     info["evaluation"] = bench_evaluation(s, genes, rounds)
     print(info["evaluation"], flush=True)
-    info["ga_generations"] = 6 if a.quick else 30
+    info["ga_generations"] = 6 if a.quick else 40
     print("mappers ...", flush=True)
     info["mappers"] = bench_mappers(s, 3 if a.quick else 9)
     print(info["mappers"], flush=True)
@@ -377,7 +389,7 @@ def main() -> None:
     info["ga"], info["ga_ratios"] = {}, {}
     for profile in ("paper", "sctm"):
         info["ga"][profile], info["ga_ratios"][profile] = bench_ga(s, info["ga_generations"],
-                                                                   1 if a.quick else 7, profile)
+                                                                   1 if a.quick else 9, profile)
     print(info["ga"], info["ga_ratios"], flush=True)
     if not a.no_full and not a.quick:
         print("full Case 1 run ...", flush=True)
