@@ -85,6 +85,9 @@ CLOSE_TIMEOUT = 5.0
 more) and leave cleanly, before it kills them."""
 WORKER_START_TIMEOUT = 60.0
 """Seconds a pool worker may take to start and build its Evaluator."""
+ACTOR_INLINE_ROWS = 400
+"""Dask: batches up to this many candidates (a fraction of a second) are evaluated in the
+worker's event loop, larger ones in a thread."""
 ACTOR_START_TIMEOUT = 60.0
 """Seconds a Dask worker may take to start its evaluator actor; after that, tasks are used."""
 
@@ -751,10 +754,21 @@ class DaskEvaluatorActor:
     def __init__(self, toml_text: str, source: str) -> None:
         self._evaluator = Evaluator(_scenario_from_toml(toml_text, source))
 
-    def evaluate(self, batch: np.ndarray) -> bytes:
+    async def evaluate(self, batch: np.ndarray) -> bytes:
         """The batch's evaluations, pickled as one list: Dask then sends one bytes object instead
         of serialising the list's items one by one (measured: the client's event-loop thread
-        spent 0.6-0.8 ms less a generation)."""
+        spent 0.6-0.8 ms less a generation).  A coroutine, so that a small batch (a generation's
+        share) runs in the worker's event loop, without the two hops to and from the actor's
+        thread (measured: 0.7 ms less a round trip; in the paper GA within the noise, 0.84-0.89
+        of the pool either way); a large one still goes to a thread, so that the worker's event
+        loop is not held for long."""
+        if len(batch) <= ACTOR_INLINE_ROWS:
+            return self._pickled(batch)
+        import asyncio
+
+        return await asyncio.get_running_loop().run_in_executor(None, self._pickled, batch)
+
+    def _pickled(self, batch: np.ndarray) -> bytes:
         return pickle.dumps([self._evaluator.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
 
 
