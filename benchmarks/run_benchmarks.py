@@ -144,15 +144,14 @@ def bench_ga(scenario: Scenario, generations: int, rounds: int, profile: str) ->
     two processes give on this machine at that time, to read the GA's scaling against."""
     from sctm_cosim.ga import run_ga
 
-    ceiling_genes = candidates(scenario, 720, seed=4)
     ceiling: list[float] = []
 
     configs = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2},
                "Dask, 2 workers": {"workers": 1, "dask_local_workers": 2}}
     out: dict[str, dict[str, list[float]]] = {k: {"steady": [], "whole": [], "master_cpu": []} for k in configs}
     for _ in range(rounds):
-        pair = _time_mappers(scenario, ceiling_genes, {"1": {"workers": 1}, "2": {"workers": 2}}, 1)
-        ceiling.append(pair["1"] / pair["2"])
+        pair = bench_scaling(scenario, 1)
+        ceiling.append(pair["1 worker"] / pair["2 workers"])
         for name, kw in configs.items():
             t, c = time.perf_counter(), time.process_time()
             r = run_ga(scenario, generations=generations, seed=1, profile=profile, **kw)
@@ -321,11 +320,7 @@ def write_report(path: Path, info: dict) -> None:
                   "",
                   "The back-ends alone, one batch of 90 candidates (median of the rounds): "
                   + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in m.items())
-                  + f", so 2 workers are **{batch1 / batch2:.2f}x** one worker before the GA adds its own work."
-                  + (f" On 720 candidates (one call, so its fixed costs hardly count) 2 workers are "
-                     f"**{info['scaling']['1 worker'] / info['scaling']['2 workers']:.2f}x** one: what two processes "
-                     "evaluating side by side give on this machine, the ceiling of any parallel GA here."
-                     if "scaling" in info else ""),
+                  + f", so 2 workers are **{batch1 / batch2:.2f}x** one worker before the GA adds its own work.",
                   "",
                   f"A `paper` generation is 90 evaluations of {e['evaluator'] * 1e3:.2f} ms, about "
                   f"{batch1 * 1e3:.0f} ms in one process. The GA's own work (selection, variation, hall of fame, "
@@ -383,8 +378,6 @@ def main() -> None:
     print("mappers ...", flush=True)
     info["mappers"] = bench_mappers(s, 3 if a.quick else 9)
     print(info["mappers"], flush=True)
-    info["scaling"] = bench_scaling(s, 2 if a.quick else 3)
-    print(info["scaling"], flush=True)
     print("GA throughput ...", flush=True)
     info["ga"], info["ga_ratios"] = {}, {}
     for profile in ("paper", "sctm"):

@@ -591,11 +591,8 @@ def _collect(pending: list[tuple[list, Callable[[], list[Evaluation]]]],
     evaluations and ``score`` fitness; returns (evaluations, failed)."""
     failed = nevals = 0
     for inds, collect in pending:
-        for ind, ev in zip(inds, collect(), strict=True):
-            ind.evaluation = ev
-            value = score(ev)
-            ind.fitness.values = (value,)
-            failed += not math.isfinite(value)
+        evaluations = collect()
+        failed += _give_fitness(inds, evaluations, [score(ev) for ev in evaluations])
         nevals += len(inds)
     return nevals, failed
 

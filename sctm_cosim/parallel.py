@@ -363,7 +363,7 @@ class _Job:
     batch: np.ndarray     # their genes
     attempts: int = 0     # times these rows were lost with a worker that may have claimed them
     slot: int = -1        # its counter while it is sent
-    waiting: set = field(default_factory=set)   # workers that have not answered it
+    waiting: set = field(default_factory=set)   # the _Workers that have not answered it
     lost: str | None = None   # why a worker that had it went (None: none did)
     counted: bool = False     # whether that counts as an attempt (not an interrupted message)
 
@@ -501,7 +501,7 @@ class PoolMapper:
                     self._answer(worker, _recv_framed(worker.conn, time.monotonic() + 1.0))
         jobs, worker.jobs = worker.jobs, deque()
         for k, job in enumerate(jobs):
-            job.waiting.discard(id(worker))
+            job.waiting.discard(worker)
             job.lost = job.lost or why
             job.counted = job.counted or (counted and k == 0)
         for job in jobs:
@@ -541,10 +541,10 @@ class PoolMapper:
             data = pickle.dumps((job.id, slot, job.batch), protocol=pickle.HIGHEST_PROTOCOL)
             sending, trouble = None, None
             try:
-                self._sent[job.id] = job
-                self._queue.popleft()
-                self._free.pop()
                 job.slot = slot
+                self._free.pop()
+                self._queue.popleft()
+                self._sent[job.id] = job   # last: a job in _sent always has its counter
                 self._counters[slot] = 0
                 for worker in list(self._workers):
                     sending = worker
@@ -561,29 +561,25 @@ class PoolMapper:
                     if not worker.jobs:
                         worker.since = time.monotonic()
                     worker.jobs.append(job)
-                    job.waiting.add(id(worker))
+                    job.waiting.add(worker)
                     sending = None
             except BaseException:
                 if sending is not None:   # cut off in the middle of a message, or of holding the job
                     if sending.jobs and sending.jobs[-1] is job:
                         sending.jobs.pop()
-                    job.waiting.discard(id(sending))
+                    job.waiting.discard(sending)
                     self._lose(sending, "was interrupted", counted=False, drain=False)
                 raise
             finally:
-                if not job.waiting and self._sent.pop(job.id, None) is not None:
-                    # no worker took it: back to the queue, first; a worker that died or was
-                    # stuck as it was sent this job counts as an attempt at it
-                    self._free.append(slot)
-                    if trouble is not None and job.attempts >= 1:
-                        self._give_up(job, trouble)
-                    else:
-                        job.attempts += trouble is not None
-                        self._queue.appendleft(job)
+                if not job.waiting and job.id in self._sent:
+                    # no worker took it: its rows are evaluated again, first; a worker that died
+                    # or was stuck as it was sent this job counts as an attempt at them
+                    job.lost, job.counted = trouble, trouble is not None
+                    self._finish(job)
 
     def _finish(self, job: _Job) -> None:
-        """All workers sent ``job`` have answered (or are gone): fill in its call, or rerun the
-        rows that were lost with a worker."""
+        """All workers sent ``job`` have answered (or are gone, or none took it): fill in its
+        call, or rerun the rows that were lost with a worker."""
         self._sent.pop(job.id, None)
         self._free.append(job.slot)
         call = job.call
@@ -600,15 +596,6 @@ class PoolMapper:
         if call.jobs == 0:
             self._done[call.ticket] = call
 
-    def _give_up(self, job: _Job, why: str) -> None:
-        """A job that could not be sent twice: its call fails with WorkerCrashed."""
-        call = job.call
-        call.jobs -= 1
-        if call.lost is None:
-            call.lost = (len(job.rows), why)
-        if call.jobs == 0:
-            self._done[call.ticket] = call
-
     def _answer(self, worker: _Worker, msg: tuple) -> None:
         job_id, rows, evaluations, error = msg
         job = worker.jobs.popleft()
@@ -619,7 +606,7 @@ class PoolMapper:
             results[at[row]] = evaluation
         if error is not None and job.call.error is None:
             job.call.error = error
-        job.waiting.discard(id(worker))
+        job.waiting.discard(worker)
         if not job.waiting:
             self._finish(job)
 
@@ -741,9 +728,15 @@ def _dask_evaluator(toml_text: str, source: str) -> Evaluator:
     return ev
 
 
+def _evaluate_pickled(evaluator: Evaluator, batch: np.ndarray) -> bytes:
+    """The batch's evaluations as one pickled list: Dask then sends one bytes object instead
+    of serialising the list's items one by one (measured: the client's event-loop thread
+    spent 0.6-0.8 ms less a generation)."""
+    return pickle.dumps([evaluator.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
+
+
 def _dask_eval(scenario: tuple[str, str], batch: np.ndarray) -> bytes:
-    ev = _dask_evaluator(*scenario)
-    return pickle.dumps([ev.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
+    return _evaluate_pickled(_dask_evaluator(*scenario), batch)
 
 
 class DaskEvaluatorActor:
@@ -755,21 +748,16 @@ class DaskEvaluatorActor:
         self._evaluator = Evaluator(_scenario_from_toml(toml_text, source))
 
     async def evaluate(self, batch: np.ndarray) -> bytes:
-        """The batch's evaluations, pickled as one list: Dask then sends one bytes object instead
-        of serialising the list's items one by one (measured: the client's event-loop thread
-        spent 0.6-0.8 ms less a generation).  A coroutine, so that a small batch (a generation's
-        share) runs in the worker's event loop, without the two hops to and from the actor's
+        """The batch's evaluations, pickled (``_evaluate_pickled``).  A coroutine, so that a
+        small batch (a generation's share) runs in the worker's event loop, without the two hops to and from the actor's
         thread (measured: 0.7 ms less a round trip; in the paper GA within the noise, 0.84-0.89
         of the pool either way); a large one still goes to a thread, so that the worker's event
         loop is not held for long."""
         if len(batch) <= ACTOR_INLINE_ROWS:
-            return self._pickled(batch)
+            return _evaluate_pickled(self._evaluator, batch)
         import asyncio
 
-        return await asyncio.get_running_loop().run_in_executor(None, self._pickled, batch)
-
-    def _pickled(self, batch: np.ndarray) -> bytes:
-        return pickle.dumps([self._evaluator.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
+        return await asyncio.get_running_loop().run_in_executor(None, _evaluate_pickled, self._evaluator, batch)
 
 
 async def _one_loop_turn() -> None:
@@ -912,7 +900,7 @@ class DaskMapper:
         batch = _as_batch(genes_list)
         self._check_actors()
         if self._actors:
-            return self.submit(batch)()
+            return self._share(batch)()
         collects = [self._start_task(batch[s]) for s in _chunks(len(batch), self.batch_parts)]
         return [e for collect in collects for e in collect()]
 
@@ -920,8 +908,10 @@ class DaskMapper:
         """Start evaluating: with actors, in equal shares, one call each; else as one task."""
         self._check_actors()
         batch = _as_batch(genes_list)
-        if not self._actors or not len(batch):
-            return self._start_task(batch)
+        return self._share(batch) if self._actors else self._start_task(batch)
+
+    def _share(self, batch: np.ndarray) -> Callable[[], list[Evaluation]]:
+        """Send the batch to the actors in equal shares, one call each."""
         pending = self._pending
         collects = [self._start(k, batch[rows]) for k, rows in enumerate(_chunks(len(batch), len(self._actors)))]
         # Wait for one turn of the client's event loop, which sends the calls: the caller's
