@@ -30,11 +30,12 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tests"))   # the numpy reference fitness
 
 from native import NativeEvaluator  # noqa: E402
+from numpy_fitness import reference_fitness  # noqa: E402
 
 from sctm_cosim.evaluation import Evaluator, fmu_start_values, switch_points  # noqa: E402
-from sctm_cosim.fitness import reference_fitness  # noqa: E402
 from sctm_cosim.fmus import fmu_path  # noqa: E402
 from sctm_cosim.scenario import Scenario, load_scenario  # noqa: E402
 

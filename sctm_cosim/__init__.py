@@ -21,6 +21,7 @@ __all__ = [
     "Evaluation",
     "Evaluator",
     "GAResult",
+    "PROFILES",
     "Scenario",
     "ScenarioError",
     "Trajectory",
@@ -30,8 +31,8 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    # The GA pulls in DEAP and the parallel back ends; import it on first use.
-    if name in ("run_ga", "GAResult"):
+    # The GA pulls in DEAP and the back-ends; import it on first use.
+    if name in ("run_ga", "GAResult", "PROFILES"):
         from . import ga
 
         return getattr(ga, name)

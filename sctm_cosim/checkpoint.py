@@ -41,13 +41,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import tomllib
+
 from .atomic import atomic_write_bytes
 from .scenario import Scenario
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
 
 MAGIC = b"SCTM-GA-CHECKPOINT\n"
 CHECKPOINT_VERSION = 3
@@ -106,9 +103,20 @@ def _normalised(scenario: Scenario) -> Scenario:
     return scenario.with_overrides(ga=ga)
 
 
+def normalised_toml(scenario: Scenario) -> str:
+    """The scenario's TOML with ga.generations, ga.seed and ga.checkpoint_every set to fixed
+    values: what a checkpoint stores and fingerprints."""
+    return _normalised(scenario).to_toml()
+
+
+def fingerprint_of(toml: str) -> str:
+    """sha256 (hex) of a normalised scenario's TOML."""
+    return hashlib.sha256(toml.encode()).hexdigest()
+
+
 def scenario_fingerprint(scenario: Scenario) -> str:
     """sha256 (hex) of the scenario's TOML, ignoring ga.generations, ga.seed, ga.checkpoint_every."""
-    return hashlib.sha256(_normalised(scenario).to_toml().encode()).hexdigest()
+    return fingerprint_of(normalised_toml(scenario))
 
 
 def _flatten(value: Any, prefix: str = "") -> dict[str, Any]:
@@ -226,12 +234,13 @@ def load_checkpoint(path: str | Path, scenario: Scenario, *, profile: str | None
 def check_checkpoint(data: CheckpointData, path: str | Path, scenario: Scenario, *, profile: str | None = None,
                      seed: int | None = None) -> CheckpointData:
     """``load_checkpoint``'s checks on checkpoint ``data`` already read from ``path``; returns it."""
-    if data.fingerprint != scenario_fingerprint(scenario):
+    fingerprint = scenario_fingerprint(scenario)
+    if data.fingerprint != fingerprint:
         diff = _differences(data.scenario_toml, scenario)
         shown = ", ".join(diff[:6]) + (f" and {len(diff) - 6} more" if len(diff) > 6 else "")
         raise CheckpointError(
             path, f"belongs to another scenario ('{data.scenario_name}', fingerprint "
-                  f"{data.fingerprint[:12]}, not {scenario_fingerprint(scenario)[:12]} of "
+                  f"{data.fingerprint[:12]}, not {fingerprint[:12]} of "
                   f"'{scenario.name}' from {scenario.source})" + (f"; differing fields: {shown}" if shown else ""),
             "resume with the scenario file that started the run, or start a fresh run without resume")
     if profile is not None and data.profile != profile:

@@ -114,8 +114,9 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, 
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .ga import GAInterrupted, run_ga
-    from .parallel import WorkerCrashed
+    from .backends import WorkerCrashed
+    from .checkpoint import read_checkpoint
+    from .ga import GAInterrupted, resolve_run, run_ga
 
     scenario = load_scenario(args.scenario)
     if args.resume:
@@ -127,7 +128,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         run_dir = _run_dir(args.out, Path("runs"), scenario.name, args.force)
     checkpoint = run_dir / "checkpoint.pkl"
-    generations = args.generations if args.generations is not None else scenario.ga.generations
+    stored = read_checkpoint(checkpoint) if args.resume else None
+    generations = resolve_run(scenario, args.profile, args.generations, stored, checkpoint).target
     bar = None
     last_line = [0.0]
     if not args.quiet and sys.stderr.isatty():
@@ -151,8 +153,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         result = run_ga(scenario, generations=args.generations, seed=args.seed,
                         workers=workers if workers is not None else 0,
                         dask_scheduler=args.dask_scheduler, dask_local_workers=args.dask_local,
-                        checkpoint=checkpoint, resume=args.resume, progress=progress,
-                        **({"profile": args.profile} if args.profile else {}))
+                        checkpoint=checkpoint, resume=args.resume, progress=progress, profile=args.profile)
     except (KeyboardInterrupt, GAInterrupted, WorkerCrashed) as exc:
         if bar is not None:
             bar.close()
@@ -271,8 +272,8 @@ COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "plot": cmd_plot, "export-
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 1 failed, 2 bad input, 130 interrupted)."""
+    from .backends import WorkerCrashed
     from .checkpoint import CheckpointError
-    from .parallel import WorkerCrashed
 
     args = _parser().parse_args(argv)
     try:

@@ -20,14 +20,13 @@ import numpy as np
 
 from .fmus import FMUError, FMUInstance, fmu_path, package_file
 from .scenario import Scenario
+from .scores import FAILED_FITNESS, weighted_sums
 
 STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
 SQ_ERR_NAMES = tuple(f"sq_err_sum[{i}]" for i in range(1, 7))
 LAWS = (1, 2, 3)
 """Gene values: law numbers exactly as the FMU's `controller` input takes them."""
 MAX_OBSTACLES = 8
-FAILED_FITNESS = math.inf
-"""Fitness of a candidate whose simulation failed (the worst possible)."""
 
 
 @dataclass(frozen=True)
@@ -159,10 +158,9 @@ class Evaluator:
             raise ValueError(f"master = {master!r}: choose 'c' (the C loop) or 'python'")
         self._master = load_master() if master == "c" else None
         if self._master is not None:
-            dll = f._fmu.dll
-            self._fn_do_step = ctypes.cast(dll.fmi2DoStep, ctypes.c_void_p)
-            self._fn_set_integer = ctypes.cast(dll.fmi2SetInteger, ctypes.c_void_p)
-            self._fn_get_real = ctypes.cast(dll.fmi2GetReal, ctypes.c_void_p)
+            self._fn_do_step = f.function_pointer("fmi2DoStep")
+            self._fn_set_integer = f.function_pointer("fmi2SetInteger")
+            self._fn_get_real = f.function_pointer("fmi2GetReal")
         self._state_vr = f.vrs(STATE_NAMES)
         self._state = (ctypes.c_double * 6)()
         self._counts_vr = f.vrs(["penalised_samples", "sample_count"])
@@ -222,15 +220,8 @@ class Evaluator:
         if self._counts[1] != self.n_samples:
             raise RuntimeError(f"the FMU took {self._counts[1]} samples, expected {self.n_samples}")
         reads = self._reads
-        s2 = reads[-1]
-        s1 = reads[0] if len(reads) == 2 else [0.0] * 7
-        penalty = self._zeta * s2[6]
-        tracking = 0.0
-        total = penalty
-        for i in range(6):
-            part = self._w[i] * s1[i] + self._w_star[i] * (s2[i] - s1[i])
-            tracking += part
-            total += part
+        before = reads[0] if len(reads) == 2 else [0.0] * 7
+        total, tracking, penalty = weighted_sums(before, reads[-1], self._w, self._w_star, self._zeta)
         return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state),
                           len(times) - 1)
 

@@ -13,7 +13,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
@@ -211,19 +211,9 @@ class FMUInstance:
         for fn, refs, n, vals, what in calls:
             self.check(fn(self.component, refs, n, vals), what)
 
-    def get_reals(self, names: Sequence[str]) -> list[float]:
-        """Read Real variables by name."""
-        refs = self.vrs(names)
-        out = (ctypes.c_double * len(names))()
-        self.check(self.get_real_raw(self.component, refs, len(names), out), "fmi2GetReal")
-        return list(out)
-
-    def get_integers(self, names: Sequence[str]) -> list[int]:
-        """Read Integer variables by name."""
-        refs = self.vrs(names)
-        out = (ctypes.c_int * len(names))()
-        self.check(self.get_integer_raw(self.component, refs, len(names), out), "fmi2GetInteger")
-        return list(out)
+    def function_pointer(self, name: str) -> ctypes.c_void_p:
+        """The address of one of the FMU's exported functions, for a C caller (the C master)."""
+        return ctypes.cast(getattr(self._fmu.dll, name), ctypes.c_void_p)
 
     def start(self, values: dict[str, float | int | bool] | list[tuple], stop_time: float | None = None) -> None:
         """Reset, set parameters and start values, and initialise at t = 0."""

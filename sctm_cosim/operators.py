@@ -22,7 +22,7 @@ from typing import MutableSequence, Sequence
 
 import numpy as np
 
-LAWS = (1, 2, 3)
+from .evaluation import LAWS
 
 Individual = MutableSequence[int]
 
@@ -62,7 +62,7 @@ def from_runs(spec: Sequence[tuple[int, int]]) -> list[int]:
     return genes
 
 
-def _other_law(law: int, rng: random.Random, laws: Sequence[int] = LAWS) -> int:
+def other_law(law: int, rng: random.Random, laws: Sequence[int] = LAWS) -> int:
     """A law of ``laws`` different from ``law`` (uniformly)."""
     return rng.choice([k for k in laws if k != law])
 
@@ -114,7 +114,7 @@ def _uniform_draws_bulk(rng: random.Random, n: int) -> np.ndarray:
     """n doubles equal to n successive ``rng.random()`` calls, from one ``getrandbits``: CPython's
     random() is (a * 2^26 + b) / 2^53 with a, b the next two 32-bit Mersenne Twister words
     shifted right by 5 and 6, and getrandbits(32 k) returns the next k words, first word least
-    significant.  Used only when ``_BULK_DRAWS_EXACT`` confirmed that on this interpreter."""
+    significant.  Used only when ``BULK_DRAWS_EXACT`` confirmed that on this interpreter."""
     words = np.frombuffer(rng.getrandbits(64 * n).to_bytes(8 * n, "little"), dtype="<u4")
     return ((words[0::2] >> 5) * 67108864.0 + (words[1::2] >> 6)) * (1.0 / 9007199254740992.0)
 
@@ -128,7 +128,7 @@ def _bulk_draws_exact() -> bool:
     return bulk == [a.random() for _ in range(257)] and a.getstate() == b.getstate()
 
 
-_BULK_DRAWS_EXACT = _bulk_draws_exact()
+BULK_DRAWS_EXACT = _bulk_draws_exact()
 
 
 def uniform_draws(rng: random.Random, n: int) -> np.ndarray:
@@ -136,7 +136,7 @@ def uniform_draws(rng: random.Random, n: int) -> np.ndarray:
     leave it (in bulk, several times faster, where that is verified to give the same numbers)."""
     if n <= 0:
         return np.zeros(0)
-    if _BULK_DRAWS_EXACT:
+    if BULK_DRAWS_EXACT:
         return _uniform_draws_bulk(rng, n)
     return np.array([rng.random() for _ in range(n)])
 
@@ -238,18 +238,18 @@ def _mirror_exact() -> bool:
     return True
 
 
-_MIRROR_EXACT = _mirror_exact()
+MIRROR_EXACT = _mirror_exact()
 
 
 def choices(rng: random.Random, seq: Sequence[int], count: int) -> list[int]:
     """``[rng.choice(seq) for _ in range(count)]``, with ``rng`` left where those calls leave
     it; some 5 times faster for a random population (100 x 1000 genes: 19 against 3.4 ms)
-    where ``_MIRROR_EXACT`` confirmed at import that the numpy mirror gives the same draws."""
+    where ``MIRROR_EXACT`` confirmed at import that the numpy mirror gives the same draws."""
     if count <= 0:
         return []
     if not seq:
         raise IndexError("cannot choose from an empty sequence")
-    if _MIRROR_EXACT and count >= 64:
+    if MIRROR_EXACT and count >= 64:
         return _choices_mirrored(rng, seq, count)
     return [rng.choice(seq) for _ in range(count)]
 
@@ -260,8 +260,8 @@ def pair_swap_masks(pairs: int, n: int, rng: random.Random, rate: float,
     ``pairs`` pairs in turn, rng.random() < ``rate`` decides the crossover and then
     ``uniform_swap_mask(n, rng, indpb)`` its genes.  Returns (pair index, mask) for the
     pairs crossed, with ``rng`` left where those calls leave it (mirrored in numpy where
-    ``_MIRROR_EXACT`` confirmed at import that this gives the same draws)."""
-    if _MIRROR_EXACT:
+    ``MIRROR_EXACT`` confirmed at import that this gives the same draws)."""
+    if MIRROR_EXACT:
         return _pair_swap_masks_mirrored(pairs, n, rng, rate, indpb)
     return _pair_swap_masks_plain(pairs, n, rng, rate, indpb)
 
@@ -302,7 +302,7 @@ def init_segments(n: int, rng: random.Random, min_runs: int = 2, max_runs: int =
     law = rng.choice(list(laws))
     for a, b in zip(bounds[:-1], bounds[1:]):
         genes.extend([law] * (b - a))
-        law = _other_law(law, rng, laws)
+        law = other_law(law, rng, laws)
     return genes
 
 
@@ -346,7 +346,7 @@ def mut_shift_boundary(ind: Individual, rng: random.Random, max_shift: int = 30,
 def mut_flip_run(ind: Individual, rng: random.Random, laws: Sequence[int] = LAWS) -> tuple[Individual]:
     """Give one run (chosen uniformly) another law; it may merge with a neighbour."""
     law, a, b = rng.choice(runs(ind))
-    ind[a:b] = [_other_law(law, rng, laws)] * (b - a)
+    ind[a:b] = [other_law(law, rng, laws)] * (b - a)
     return (ind,)
 
 
@@ -357,7 +357,7 @@ def mut_insert_run(ind: Individual, rng: random.Random, max_len: int = 40,
     n = len(ind)
     length = _log_uniform_int(rng, min(max_len, n))
     a = rng.randrange(0, n - length + 1)
-    ind[a:a + length] = [_other_law(ind[a], rng, laws)] * length
+    ind[a:a + length] = [other_law(ind[a], rng, laws)] * length
     return (ind,)
 
 

@@ -84,12 +84,12 @@ def _random_move(genes: list[int], rng: random.Random) -> list[int]:
         ops.mut_shift_boundary(c, rng, max_shift=4, late_bias=2.0)
     elif u < 0.55:  # one gene anywhere
         i = rng.randrange(len(c))
-        c[i] = ops._other_law(c[i], rng)
+        c[i] = ops.other_law(c[i], rng)
     elif u < 0.85:
         n = len(c)
         length = rng.randint(1, 6)
         a = min(n - length, int(n * (1 - rng.random() ** 2)))  # density rising towards the end
-        c[a:a + length] = [ops._other_law(c[a], rng)] * length
+        c[a:a + length] = [ops.other_law(c[a], rng)] * length
     else:
         ops.mut_delete_run(c, rng)
     return c

@@ -38,10 +38,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+import tomllib
 
 from .atomic import atomic_write_text, fsync_dir
 from .evaluation import STATE_NAMES, Evaluation, Trajectory
@@ -134,9 +131,6 @@ def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str |
             continue
         return folder
     raise RunDirError(f"could not find a free run folder name for {base / stem}")
-
-
-# --------------------------------------------------------------------------- atomic writes
 
 
 # --------------------------------------------------------------------------- helpers

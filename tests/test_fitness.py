@@ -1,4 +1,4 @@
-"""Tests for sctm_cosim.fitness against hand-computed values (eq. 30-32)."""
+"""Tests for the numpy reference fitness (tests/numpy_fitness.py) against hand-computed values (eq. 30-32)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sctm_cosim.fitness import penalty_counts, reference_fitness, weight_matrix
+from numpy_fitness import penalty_counts, reference_fitness, weight_matrix
 from sctm_cosim.scenario import Obstacle, Scenario, Weights, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sctm_cosim import ga as ga_module
+from deap import tools
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluation, Evaluator
-from sctm_cosim.ga import LOGBOOK_HEADER, PROFILES, GAResult, make_toolbox
+from sctm_cosim.ga import LOGBOOK_HEADER, PROFILES, GAResult, bind_rng, make_toolbox
 from sctm_cosim.ga import run_ga as _run_ga
 
 # These tests are about the paper's elitist generation (and its checkpoints and back-ends);
@@ -211,17 +211,17 @@ def test_run_ga_in_a_thread(small: Scenario, reference: GAResult):
 
 
 def test_operators_are_deap_functions_bound_to_the_run_generator():
-    bound = ga_module._bind_rng(ga_module.tools.cxUniform, random.Random(1))  # noqa: SLF001
-    assert bound.__code__ is ga_module.tools.cxUniform.__code__
+    bound = bind_rng(tools.cxUniform, random.Random(1))
+    assert bound.__code__ is tools.cxUniform.__code__
     assert bound.__globals__["random"] is not random
     with pytest.raises(RuntimeError, match="does not use the random module"):
-        ga_module._bind_rng(lambda x: x, random.Random(1))  # noqa: SLF001
+        bind_rng(lambda x: x, random.Random(1))
 
 
 @pytest.mark.parametrize("elite", [3, 0])
 def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: int):
-    """The elitist loop draws a generation's randomness ahead (``_draw_plan``) and applies it
-    once the parents' pool is known (``_apply_plan``).  That must draw from the run's
+    """The elitist loop draws a generation's randomness ahead (``draw_plan``) and applies it
+    once the parents' pool is known (``apply_plan``).  That must draw from the run's
     generator exactly as ``select_parents`` (selRandom over the elite, or 2-tournaments when
     elite = 0) followed by DEAP's varAnd does, and give the same children; several
     generations in a row, with fitness ties in the tournaments."""
@@ -229,7 +229,7 @@ def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: 
 
     from deap import creator
 
-    from sctm_cosim.ga import _apply_plan, _draw_plan, _Generation
+    from sctm_cosim.ga.elitist import Generation, apply_plan, draw_plan
 
     settings = dataclasses.replace(small.ga, population=12, elite=elite, mutation_rate=0.02)
     rng_a, rng_b = random.Random(5), random.Random(5)
@@ -244,8 +244,8 @@ def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: 
         pool_b = tb_b.select_elite(pop_b, elite) if elite else pop_b
         expected = tb_a.vary(tb_a.select_parents(pool_a, settings.population - elite), tb_a,
                              settings.crossover_rate, 1.0)
-        arrays = _Generation.of(pool_b)
-        got = _apply_plan(_draw_plan(settings, small.gene_count, rng_b), arrays.genes, arrays.values)
+        arrays = Generation.of(pool_b)
+        got = apply_plan(draw_plan(settings, small.gene_count, rng_b), arrays.genes, arrays.values)
         assert got.dtype == np.int8 and got.tolist() == [list(ind) for ind in expected], gen
         assert rng_a.getstate() == rng_b.getstate(), gen
         pop_a = (pool_a if elite else []) + expected
@@ -253,11 +253,11 @@ def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: 
 
 
 def test_elite_is_deaps_selbest_with_ties_and_failures():
-    """``_Generation.best`` (a stable argsort of the fitness values) picks the same individuals
+    """``Generation.best`` (a stable argsort of the fitness values) picks the same individuals
     in the same order as ``tools.selBest``, with ties, FAILED_FITNESS and k up to the size."""
     from deap import creator, tools
 
-    from sctm_cosim.ga import _Generation
+    from sctm_cosim.ga.elitist import Generation
 
     rng = random.Random(3)
     for _ in range(200):
@@ -267,16 +267,18 @@ def test_elite_is_deaps_selbest_with_ties_and_failures():
             ind.fitness.values = (rng.choice([FAILED_FITNESS, float(rng.randint(0, 6)), rng.random()]),)
             population.append(ind)
         k = rng.randint(0, len(population))
-        best = _Generation.of(population).best(k)
+        best = Generation.of(population).best(k)
         assert [id(i) for i in best.individuals] == [id(i) for i in tools.selBest(population, k)]
         assert best.genes.tolist() == [list(i) for i in best.individuals]
         assert best.values.tolist() == [i.fitness.values[0] for i in best.individuals]
 
 
 def test_hall_of_fame_prefilter_changes_nothing():
-    """``_update_hall_of_fame`` against DEAP's own ``HallOfFame.update`` on batches with
+    """``records.update_hall_of_fame`` against DEAP's own ``HallOfFame.update`` on batches with
     ties, duplicates of entries and failed (FAILED_FITNESS) candidates."""
     from deap import creator, tools
+
+    from sctm_cosim.ga.records import update_hall_of_fame
 
     rng = random.Random(5)
     ours, deaps = tools.HallOfFame(10), tools.HallOfFame(10)
@@ -286,7 +288,7 @@ def test_hall_of_fame_prefilter_changes_nothing():
             ind = creator.SCTMIndividual(rng.randint(1, 3) for _ in range(6))
             ind.fitness.values = (rng.choice([FAILED_FITNESS, float(rng.randint(0, 50))]),)
             batch.append(ind)
-        ga_module._update_hall_of_fame(ours, batch)  # noqa: SLF001
+        update_hall_of_fame(ours, batch)
         deaps.update(batch)
         assert [list(i) for i in ours] == [list(i) for i in deaps]
         assert [i.fitness.values for i in ours] == [i.fitness.values for i in deaps]

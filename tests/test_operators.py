@@ -10,7 +10,7 @@ import pytest
 from deap import tools
 
 from sctm_cosim import operators as ops
-from sctm_cosim.ga import _bind_rng
+from sctm_cosim.ga import bind_rng
 from sctm_cosim.refine import refine
 
 N = 200
@@ -210,13 +210,13 @@ def test_mut_uniform_int_has_deaps_distribution():
 def test_cx_uniform_is_deaps_cxuniform_draw_for_draw(monkeypatch, bulk, indpb, sizes):
     """The same children and the same generator state afterwards as DEAP's cxUniform, in
     bulk and in the plain loop used where bulk drawing is not verified."""
-    monkeypatch.setattr(ops, "_BULK_DRAWS_EXACT", bulk and ops._BULK_DRAWS_EXACT)  # noqa: SLF001
+    monkeypatch.setattr(ops, "BULK_DRAWS_EXACT", bulk and ops.BULK_DRAWS_EXACT)
     for seed in range(5):
         src = random.Random(100 + seed)
         a = [src.randint(1, 3) for _ in range(sizes[0])]
         b = [src.randint(1, 3) for _ in range(sizes[1])]
         ra, rb = random.Random(seed), random.Random(seed)
-        expected = _bind_rng(tools.cxUniform, ra)(list(a), list(b), indpb)
+        expected = bind_rng(tools.cxUniform, ra)(list(a), list(b), indpb)
         got = ops.cx_uniform(list(a), list(b), rb, indpb)
         assert [list(x) for x in got] == [list(x) for x in expected]
         assert ra.getstate() == rb.getstate()
@@ -240,7 +240,7 @@ def test_cx_uniform_first_is_the_first_child_of_cx_uniform(sizes):
 def test_bulk_draws_are_verified_on_this_interpreter():
     """CPython's random() and getrandbits() fit the bulk path here (else it would fall back
     to the plain loop, correct but slower)."""
-    assert ops._BULK_DRAWS_EXACT  # noqa: SLF001
+    assert ops.BULK_DRAWS_EXACT
     r1, r2 = random.Random(3), random.Random(3)
     assert ops.uniform_draws(r1, 1001).tolist() == [r2.random() for _ in range(1001)]
     assert r1.getstate() == r2.getstate()
@@ -252,7 +252,7 @@ def test_pair_swap_masks_are_varands_crossover_draws(monkeypatch, mirror, rate, 
     """The crossover pass's draws, computed independently: for each pair, DEAP's
     ``random() < cxpb`` and then ``tools.cxUniform``'s ``random() < indpb`` per gene, all
     from one generator; the same decisions, masks and generator state afterwards."""
-    monkeypatch.setattr(ops, "_MIRROR_EXACT", mirror and ops._MIRROR_EXACT)  # noqa: SLF001
+    monkeypatch.setattr(ops, "MIRROR_EXACT", mirror and ops.MIRROR_EXACT)
     for seed in range(4):
         ours, ref = random.Random(seed), random.Random(seed)
         ours.random()   # not at a fresh generator's first word
@@ -270,14 +270,14 @@ def test_pair_swap_masks_are_varands_crossover_draws(monkeypatch, mirror, rate, 
 def test_the_numpy_mirror_is_verified_on_this_interpreter():
     """numpy's MT19937 takes over and hands back random.Random's state exactly here (else
     pair_swap_masks and choices would use the plain loops, correct but slower)."""
-    assert ops._MIRROR_EXACT  # noqa: SLF001
+    assert ops.MIRROR_EXACT
 
 
 @pytest.mark.parametrize("mirror", [True, False])
 @pytest.mark.parametrize("seq, count", [((1, 2, 3), 3000), ((1, 2, 3), 5), ((7,), 200), ((1, 2, 3, 4, 5, 6, 7, 8), 999),
                                         ((2, 9, 4, 4, 1), 64), ((1, 2), 0)])
 def test_choices_are_rng_choice_draw_for_draw(monkeypatch, mirror, seq, count):
-    monkeypatch.setattr(ops, "_MIRROR_EXACT", mirror and ops._MIRROR_EXACT)  # noqa: SLF001
+    monkeypatch.setattr(ops, "MIRROR_EXACT", mirror and ops.MIRROR_EXACT)
     for seed in range(3):
         ours, ref = random.Random(seed), random.Random(seed)
         ours.random()

@@ -127,10 +127,10 @@ def test_budget_and_logbook(elite: int, generations: int):
 
 def test_full_size_plan():
     """Case 1 as shipped: GA generations 0..332 (<= 29,980 evaluations), budget 35,000."""
-    from sctm_cosim.ga import _sctm_plan  # noqa: PLC0415
+    from sctm_cosim.ga.sctm import budget_plan
 
     s = load_scenario(ROOT / "scenarios" / "case1.toml")
-    assert _sctm_plan(s.ga, s.ga.generations) == (35_000, 332)
+    assert budget_plan(s.ga, s.ga.generations) == (35_000, 332)
     assert 100 + 332 * 90 <= 30_000
 
 
@@ -228,23 +228,23 @@ def test_pipelined_sctm_generation_is_the_sequential_one(small: Scenario, worker
 
     import numpy as np
 
-    from sctm_cosim import ga
-    from sctm_cosim.parallel import make_mapper
+    from sctm_cosim.backends import make_mapper
+    from sctm_cosim.ga.sctm import evaluate_unique, make_child, make_sctm_toolbox, offspring_chunks
 
     settings = small.ga
     rng_a, rng_b = _random.Random(3), _random.Random(3)
-    tb_a = ga._sctm_toolbox(settings, small.gene_count, rng_a)  # noqa: SLF001
-    tb_b = ga._sctm_toolbox(settings, small.gene_count, rng_b)  # noqa: SLF001
+    tb_a = make_sctm_toolbox(settings, small.gene_count, rng_a)
+    tb_b = make_sctm_toolbox(settings, small.gene_count, rng_b)
     with make_mapper(small, workers=workers) as mapper:
         pop_a, pop_b = tb_a.population(n=8), tb_b.population(n=8)
-        ga._evaluate_unique(mapper, [], [pop_a])  # noqa: SLF001
-        ga._evaluate_unique(mapper, [], [pop_b])  # noqa: SLF001
+        evaluate_unique(mapper, [], [pop_a])
+        evaluate_unique(mapper, [], [pop_b])
         # a population of near-copies: many children repeat a parent or each other
         pop_a, pop_b = pop_a[:2] * 4, pop_b[:2] * 4
-        expected = [ga._sctm_child(pop_a, tb_a, settings, rng_a, True) for _ in range(30)]  # noqa: SLF001
-        _, n_a, f_a = ga._evaluate_unique(mapper, pop_a, [expected])  # noqa: SLF001
-        chunks = ga._sctm_offspring(pop_b, tb_b, settings, 30, rng_b, True, mapper)  # noqa: SLF001
-        got, n_b, f_b = ga._evaluate_unique(mapper, pop_b, chunks)  # noqa: SLF001
+        expected = [make_child(pop_a, tb_a, settings, rng_a, True) for _ in range(30)]
+        _, n_a, f_a = evaluate_unique(mapper, pop_a, [expected])
+        chunks = offspring_chunks(pop_b, tb_b, settings, 30, rng_b, True, mapper)
+        got, n_b, f_b = evaluate_unique(mapper, pop_b, chunks)
     assert [list(i) for i in got] == [list(i) for i in expected]
     assert rng_a.getstate() == rng_b.getstate()
     assert (n_b, f_b) == (n_a, f_a) and n_a < 30
@@ -288,14 +288,14 @@ def test_restart_rule():
     """A population restarts when its best has had the same number of penalised samples (> 0)
     for restart_after of the GA's generations (here 100 * 0.05 = 5), counted from the last
     restart, in the GA's first half only."""
-    from sctm_cosim.ga import SCTM_ALGORITHM, _sctm_epoch_start
-    from sctm_cosim.ga import _sctm_stuck as stuck_from
+    from sctm_cosim.ga.sctm import SCTM_SETTINGS, epoch_start
+    from sctm_cosim.ga.sctm import stuck as stuck_from
 
-    def _sctm_stuck(book, gen: int, ga_target: int) -> bool:   # as _sctm_generation asks it
-        return stuck_from(book, gen, _sctm_epoch_start(book), ga_target)
+    def _sctm_stuck(book, gen: int, ga_target: int) -> bool:   # as SCTMGA asks it
+        return stuck_from(book, gen, epoch_start(book), ga_target)
 
-    assert SCTM_ALGORITHM.restart_after == 0.05
-    assert _sctm_epoch_start(_logbook([9, 7, 7])) == 0 and _sctm_epoch_start(_logbook([9] * 9, (3, 7))) == 7
+    assert SCTM_SETTINGS.restart_after == 0.05
+    assert epoch_start(_logbook([9, 7, 7])) == 0 and epoch_start(_logbook([9] * 9, (3, 7))) == 7
     stuck = _logbook([9, 7, 7, 7, 7, 7, 7])
     assert _sctm_stuck(stuck, 7, 100)            # 7 at generation 6 and at generation 1
     assert not _sctm_stuck(stuck, 6, 100)        # only 4 generations unchanged

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import ellipse_coefficients, ellipse_value, link_ellipses
-from .scenario import Scenario
+from sctm_cosim.geometry import ellipse_coefficients, ellipse_value, link_ellipses
+from sctm_cosim.scenario import Scenario
 
 
 def weight_matrix(scenario: Scenario) -> np.ndarray:

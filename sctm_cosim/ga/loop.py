@@ -1,0 +1,143 @@
+"""``run_ga``: the one loop that drives every algorithm, with its back-end, signals and checkpoints.
+
+Checkpoints: with ``checkpoint=path`` the state after every ``checkpoint_every``-th generation
+(generation 0 included), after any step the algorithm marks, after the last one, and when an
+error stops the run, is written atomically (``checkpoint.py``).  Signals: see ``signals.py``.
+``resume=True`` continues from the checkpoint to exactly the result an uninterrupted run gives.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from ..backends import make_mapper
+from ..checkpoint import CheckpointData, check_checkpoint, read_checkpoint, save_checkpoint
+from ..scenario import Scenario
+from ..scores import fitness_of
+from .algorithm import Algorithm, Hooks, RunConfig
+from .profiles import resolve_run
+from .result import GAResult
+from .signals import Abandon, GAInterrupted, SignalGuard
+from .state import RunState, Snapshot, identity, restore
+
+
+def _lap_timer() -> Callable[[], float]:
+    """``lap()``: seconds since the last call (or since this timer was made)."""
+    last = [time.perf_counter()]
+
+    def lap() -> float:
+        now = time.perf_counter()
+        wall, last[0] = now - last[0], now
+        return wall
+    return lap
+
+
+def _initial_state(config: RunConfig, scenario: Scenario, stored: CheckpointData | None, path: Path | None,
+                   seed: int | None) -> RunState:
+    """A fresh run's state, or the checkpoint's after checking that this run may continue it."""
+    if stored is None:
+        return RunState.fresh(config.settings.seed if seed is None else int(seed))
+    assert path is not None
+    data = check_checkpoint(stored, path, scenario, profile=config.profile, seed=seed)
+    state = restore(data, path, config.algorithm.score)
+    config.algorithm.check_resume(state, config, path)
+    return state
+
+
+class _Run:
+    """One call of ``run_ga``: the algorithm, the last complete snapshot and what is written."""
+
+    def __init__(self, algorithm: Algorithm, guard: SignalGuard, path: Path | None, identity: dict[str, Any],
+                 resumed: bool) -> None:
+        self.algorithm, self.state, self.guard = algorithm, algorithm.state, guard
+        self.path, self.identity = path, identity
+        self.snapshot = Snapshot.take(self.state) if self.state.generation is not None else None
+        self.written = self.state.generation if resumed else None
+
+    def save(self, snapshot: Snapshot) -> None:
+        if self.path is None:
+            return
+        self.guard.critical = True
+        try:
+            save_checkpoint(self.path, snapshot.data(self.state, self.identity))
+        finally:
+            self.guard.critical = False
+        self.written = snapshot.generation
+
+    def save_last(self) -> None:
+        if self.snapshot is not None and self.written != self.snapshot.generation:
+            self.save(self.snapshot)
+
+    def loop(self, mapper: Any, every: int, progress: Callable[[int, float], None] | None) -> None:
+        """Step the algorithm until it is finished or a signal came (a generation in flight is
+        finished and kept); checkpoint and report each step."""
+        algorithm, guard, state = self.algorithm, self.guard, self.state
+        algorithm.hooks.lap()   # the first row's wall starts here
+        while not algorithm.finished() and (not guard.stop_requested() or algorithm.in_flight):
+            step = algorithm.step(mapper)
+            if step is None:
+                return
+            self.snapshot = step.snapshot
+            if step.save or step.generation % every == 0:
+                self.save(step.snapshot)
+            if progress is not None:
+                best = state.best if state.refined else state.hall_of_fame[0]
+                progress(step.generation, fitness_of(best.evaluation))
+
+
+def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | None = None,
+           workers: int = 1, dask_scheduler: str | None = None, dask_local_workers: int | None = None,
+           checkpoint: Path | None = None, resume: bool = False,
+           progress: Callable[[int, float], None] | None = None,
+           profile: str | None = None) -> GAResult:
+    """Evolve switching sequences for ``scenario``; returns the best one and the run's records.
+
+    ``profile`` (``PROFILES``; default: the checkpoint's when resuming, else DEFAULT_PROFILE)
+    names the algorithm and its settings; ``generations`` (default: the profile's or
+    scenario's; a fixed-budget profile's checkpoint keeps its own) is the last logbook row to
+    reach, generation 0 being the random initial population.  ``seed`` defaults to the
+    scenario's; the same seed gives the same logbook (except ``wall``) and best sequence on every
+    back-end: ``workers`` processes (1 = in this process, 0 = one per CPU), or Dask with
+    ``dask_scheduler`` or ``dask_local_workers`` (``backends.make_mapper``).  ``checkpoint``: the
+    file written as the module docstring says (a fresh run overwrites it); ``resume=True``
+    continues from it (``CheckpointError`` if it is missing, damaged, of another scenario,
+    profile or seed, or beyond ``generations``).  ``progress(gen, best_fitness)`` is called after
+    every logbook row.  Raises ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after
+    writing the checkpoint of the last complete generation."""
+    path = Path(checkpoint) if checkpoint is not None else None
+    if resume and path is None:
+        raise ValueError("resume=True needs the checkpoint path to resume from")
+    stored = read_checkpoint(path) if resume else None  # type: ignore[arg-type]
+    config = resolve_run(scenario, profile, generations, stored, path)
+    state = _initial_state(config, scenario, stored, path, seed)
+    guard = SignalGuard()
+    algorithm = config.algorithm(config, scenario, state, Hooks(progress, guard.stop_requested, _lap_timer()))
+    run = _Run(algorithm, guard, path, identity(scenario, config.profile, config.settings, config.stored_target)
+               if path is not None else {}, resumed=resume)
+    abandoned = False
+    with guard:
+        try:
+            backend = (contextlib.nullcontext() if algorithm.finished()   # nothing left to evaluate
+                       else make_mapper(scenario, workers, dask_scheduler, dask_local_workers))
+            with backend as mapper:
+                guard.abandonable = True
+                try:
+                    run.loop(mapper, config.settings.checkpoint_every, progress)
+                finally:
+                    guard.abandonable = False
+        except Abandon:
+            abandoned = True  # the current generation is dropped; run.snapshot is the last complete one
+        except BaseException:
+            # an error (a crashed worker pool, a failing progress callback, ...): keep what is
+            # complete, so the run can be resumed after fixing the cause
+            with contextlib.suppress(Exception):
+                run.save_last()
+            raise
+        run.save_last()
+        if (abandoned or not algorithm.finished()) and guard.received is not None:
+            raise GAInterrupted(guard.received, None if run.snapshot is None else run.snapshot.generation,
+                                path if run.snapshot is not None else None)
+    return GAResult.of(state, config.profile)

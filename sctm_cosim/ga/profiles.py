@@ -1,0 +1,86 @@
+"""The named GA profiles, and the one place a run's configuration is resolved (``resolve_run``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..checkpoint import CheckpointData, CheckpointError
+from ..scenario import GASettings, Scenario
+from .algorithm import Algorithm, RunConfig
+from .elitist import ElitistGA
+from .sctm import SCTMGA
+
+
+@dataclass(frozen=True)
+class GAProfile:
+    """A named algorithm with settings applied over the scenario's ``[ga]`` table (None = keep)."""
+
+    name: str
+    description: str
+    algorithm: type[Algorithm] = ElitistGA
+    population: int | None = None
+    elite: int | None = None
+    generations: int | None = None
+
+    def __str__(self) -> str:
+        return self.description
+
+    def apply(self, ga: GASettings) -> GASettings:
+        """The scenario's settings with this profile's values put in."""
+        changes = {k: v for k in ("population", "elite", "generations") if (v := getattr(self, k)) is not None}
+        return dataclasses.replace(ga, **changes)
+
+
+PROFILES: dict[str, GAProfile] = {
+    "paper": GAProfile("paper", "the scenario's [ga] table as it is: Table 2 of the paper in the "
+                                "shipped scenarios (population 100, uniform crossover 0.6, mutation "
+                                "1/1000, best 10)"),
+    "quick": GAProfile("quick", "population 20, elite 4, 20 generations, other settings from the "
+                                "scenario: for trying a scenario out", population=20, elite=4, generations=20),
+    "sctm": GAProfile("sctm", "(mu + lambda) GA ranked by eq. 30 + 1e7 per penalised sample: 3-tournaments, uniform "
+                              "crossover, gene-wise + run-level mutation (switch shift/flip/insert/delete; after 20 % "
+                              "of the generations also: hold one law to the end), duplicates not re-evaluated, a fresh "
+                              "population when the best's collisions stall;\n"
+                              "      for 6/7 of the population x generations budget, then a compass search on the "
+                              "best one's switch times that also steers the final state to within 5e-4",
+                      algorithm=SCTMGA),
+}
+
+DEFAULT_PROFILE = "sctm"
+"""The profile of ``run_ga`` and ``sctm-cosim run`` when none is named (docs/REPRODUCTION.md
+says why); "paper" is the reference reproduction of the publication."""
+
+
+def profile_named(name: str) -> GAProfile:
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise ValueError(f"unknown GA profile {name!r}: choose one of {', '.join(PROFILES)}") from None
+
+
+def resolve_run(scenario: Scenario, profile: str | None = None, generations: int | None = None,
+                stored: CheckpointData | None = None, path: Path | None = None) -> RunConfig:
+    """A run's configuration: the profile (default: the checkpoint's when resuming from
+    ``stored``, else DEFAULT_PROFILE), its settings over the scenario's, and the generations
+    (default: a fixed-budget checkpoint's, else the profile's or scenario's).  Raises ValueError
+    for impossible settings and CheckpointError for generations the checkpoint's budget forbids."""
+    name = profile if profile is not None else stored.profile if stored is not None else DEFAULT_PROFILE
+    prof = profile_named(name)
+    settings = prof.apply(scenario.ga)
+    algorithm = prof.algorithm
+    stored_target = stored.settings.get("target_generations") if stored is not None and algorithm.fixed_budget \
+        else None
+    target = int(generations) if generations is not None else \
+        stored_target if stored_target is not None else settings.generations
+    if target < 0:
+        raise ValueError(f"generations must be >= 0, got {generations}")
+    if settings.elite >= settings.population:
+        raise ValueError(f"elite = {settings.elite} must be < population = {settings.population}")
+    if stored_target is not None and stored_target != target:
+        raise CheckpointError(path or "<checkpoint>", f"holds an '{name}' run of {stored_target} generations, "
+                                                      f"not {target}",
+                              f"resume with generations={stored_target} (or without generations): an "
+                              f"'{name}' run's budget, hold schedule and refinement are fixed when it starts")
+    return RunConfig(name, algorithm, settings, target, algorithm.last_ga_generation(settings, target))
