@@ -7,7 +7,7 @@ import csv
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -113,6 +113,26 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, 
     return summary
 
 
+def _progress(name: str, total: int, quiet: bool) -> tuple[Callable[[int, float], None], Callable[[], None]]:
+    """(progress, close): a progress bar on a terminal, else a plain line every 10 s and at the end."""
+    bar = None
+    last_line = [0.0]
+    if not quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=name, unit="gen", file=sys.stderr)
+
+    def progress(gen: int, best: float) -> None:
+        if bar is not None:
+            bar.set_postfix_str(f"best {best:.6g}", refresh=False)
+            bar.update(gen - bar.n)
+        elif not quiet and (time.monotonic() - last_line[0] > 10.0 or gen == total):
+            last_line[0] = time.monotonic()
+            print(f"{name}: generation {gen}/{total}, best fitness {best:.6g}", file=sys.stderr, flush=True)
+
+    return progress, (bar.close if bar is not None else lambda: None)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from .backends import WorkerCrashed
     from .checkpoint import read_checkpoint
@@ -125,28 +145,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         run_dir = args.out
         if not (run_dir / "checkpoint.pkl").is_file():
             raise CLIError(f"{run_dir} has no checkpoint.pkl to resume from")
-    else:
+        generations = resolve_run(scenario, args.profile, args.generations, read_checkpoint(run_dir / "checkpoint.pkl"),
+                                  run_dir / "checkpoint.pkl").target
+    else:   # settings checked before the folder is made
+        generations = resolve_run(scenario, args.profile, args.generations).target
         run_dir = _run_dir(args.out, Path("runs"), scenario.name, args.force)
     checkpoint = run_dir / "checkpoint.pkl"
-    stored = read_checkpoint(checkpoint) if args.resume else None
-    generations = resolve_run(scenario, args.profile, args.generations, stored, checkpoint).target
-    bar = None
-    last_line = [0.0]
-    if not args.quiet and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=generations, desc=scenario.name, unit="gen", file=sys.stderr)
-
-    def progress(gen: int, best: float) -> None:
-        if bar is not None:
-            bar.set_postfix_str(f"best {best:.6g}", refresh=False)
-            bar.update(gen - bar.n)
-        elif not args.quiet and (time.monotonic() - last_line[0] > 10.0 or gen == generations):
-            # not a terminal (a log file, CI): a plain line now and then
-            last_line[0] = time.monotonic()
-            print(f"{scenario.name}: generation {gen}/{generations}, best fitness {best:.6g}",
-                  file=sys.stderr, flush=True)
-
+    progress, close_progress = _progress(scenario.name, generations, args.quiet)
     workers = args.workers
     start = time.perf_counter()
     try:
@@ -155,15 +160,13 @@ def cmd_run(args: argparse.Namespace) -> int:
                         dask_scheduler=args.dask_scheduler, dask_local_workers=args.dask_local,
                         checkpoint=checkpoint, resume=args.resume, progress=progress, profile=args.profile)
     except (KeyboardInterrupt, GAInterrupted, WorkerCrashed) as exc:
-        if bar is not None:
-            bar.close()
+        close_progress()
         what = "interrupted" if not isinstance(exc, WorkerCrashed) else f"stopped: {exc}"
         print(f"\n{what}; the last complete generation is saved in {checkpoint} (no results were written).\n"
               f"resume with: sctm-cosim run {args.scenario} --out {run_dir} --resume", file=sys.stderr)
         return EXIT_INTERRUPTED if not isinstance(exc, WorkerCrashed) else EXIT_FAILED
     finally:
-        if bar is not None:
-            bar.close()
+        close_progress()
     wall = time.perf_counter() - start
     rows = [dict(r) for r in result.logbook]
     extra = {

@@ -57,10 +57,6 @@ class Trajectory:
     sample: np.ndarray    # (T,) bool: the row is a sample instant k >= 1
     saturated: np.ndarray  # (T,) bool: a force hit f_max during the step
 
-    def at_samples(self) -> np.ndarray:
-        """States at the sample instants k = 1..N, for the fitness."""
-        return self.states[self.sample]
-
 
 def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
     """The PPRSCTM parameters and start values that a scenario sets."""

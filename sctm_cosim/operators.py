@@ -54,14 +54,6 @@ def runs(ind: Sequence[int]) -> list[tuple[int, int, int]]:
     return [(ind[a], a, b) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
-def from_runs(spec: Sequence[tuple[int, int]]) -> list[int]:
-    """A gene list from (law, length) pairs."""
-    genes: list[int] = []
-    for law, length in spec:
-        genes.extend([law] * length)
-    return genes
-
-
 def other_law(law: int, rng: random.Random, laws: Sequence[int] = LAWS) -> int:
     """A law of ``laws`` different from ``law`` (uniformly)."""
     return rng.choice([k for k in laws if k != law])

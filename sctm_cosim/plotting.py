@@ -151,26 +151,8 @@ def _closest_points(rect, obstacle) -> tuple[np.ndarray, np.ndarray]:
     return on_rect, on_circle
 
 
-def plot_xy(traj: Trajectory, scenario: Scenario, path: str | Path, clearance: Any = None,
-            every: float = 1.0) -> Path:
-    """Fig. 7/9: the X-Y plane.
-
-    Obstacles are grey discs of radius r with a "+" at the centre (the point the penalty
-    tests against the ellipses).  For every checked link its inflated ellipse (eq. 28 + margin
-    d) is drawn every ``every`` seconds, coloured by time (light = early, dark = late).  The
-    arm bar is drawn at the start, the end and (dotted) at the goal; the tip path
-    (pivot + L (cos theta, sin theta)) and the pivot path (x, y) are drawn as lines.  With a
-    ``geometry.Clearance`` the closest approach is marked and annotated.
-    """
-    fig, (ax,) = _figure(8, 7.5)
-    states = traj.states
-    arm_length = scenario.link("arm").length
-    x, y, th = states[:, 0], states[:, 1], states[:, 2]
-    tip = np.c_[x + arm_length * np.cos(th), y + arm_length * np.sin(th)]
-    t_end = float(traj.time[-1]) if len(traj.time) else 1.0
-    cmap = _colormap_cut(_colormap("Greens"), 0.3, 1.0)
-
-    # obstacles and the penalty's test point
+def _draw_obstacles(ax, scenario: Scenario) -> None:
+    """Grey discs with a "+" at the centre (the point the penalty tests against the ellipses)."""
     for j, o in enumerate(scenario.obstacles):
         ax.add_patch(Circle((o.x, o.y), o.r, facecolor="0.55", edgecolor="k", lw=1.0, alpha=0.85,
                             zorder=3, label="obstacle (radius r)" if j == 0 else None))
@@ -178,68 +160,89 @@ def plot_xy(traj: Trajectory, scenario: Scenario, path: str | Path, clearance: A
                 label="obstacle centre (tested by the penalty)" if j == 0 else None)
         ax.annotate(f"O{j}", (o.x, o.y), xytext=(6, 6), textcoords="offset points", fontsize=8, zorder=4)
 
-    # evolving ellipses of the checked links
+
+def _draw_ellipses(ax, traj: Trajectory, scenario: Scenario, every: float, cmap: Any) -> bool:
+    """The checked links' inflated ellipses every ``every`` seconds, coloured by time; whether any."""
     checked = [link.name for link in scenario.links if link.checked]
-    frames = _frame_indices(traj.time, states, every, arm_length)
-    if checked and len(frames):
-        ell = link_ellipses(states[frames], scenario)
-        for n, name in enumerate(checked):
-            e = ell[name]
-            for i, k in enumerate(frames):
-                frac = float(traj.time[k]) / t_end if t_end > 0 else 1.0
-                ax.add_patch(Ellipse((float(e.xc[i]), float(e.yc[i])), 2 * e.a, 2 * e.b,
-                                     angle=math.degrees(float(e.angle[i])), fill=False,
-                                     edgecolor=cmap(frac), alpha=0.45 + 0.55 * frac,
-                                     lw=1.0, zorder=2,
-                                     label=(f"{name} ellipse (eq. 28 + d) every {every:g} s while moving"
-                                            if i == len(frames) - 1 else None)))
+    frames = _frame_indices(traj.time, traj.states, every, scenario.link("arm").length)
+    if not checked or not len(frames):
+        return False
+    t_end = float(traj.time[-1])
+    ell = link_ellipses(traj.states[frames], scenario)
+    for name in checked:
+        e = ell[name]
+        for i, k in enumerate(frames):
+            frac = float(traj.time[k]) / t_end if t_end > 0 else 1.0
+            ax.add_patch(Ellipse((float(e.xc[i]), float(e.yc[i])), 2 * e.a, 2 * e.b,
+                                 angle=math.degrees(float(e.angle[i])), fill=False,
+                                 edgecolor=cmap(frac), alpha=0.45 + 0.55 * frac, lw=1.0, zorder=2,
+                                 label=(f"{name} ellipse (eq. 28 + d) every {every:g} s while moving"
+                                        if i == len(frames) - 1 else None)))
+    return True
 
-    # paths
+
+def _draw_arm(ax, traj: Trajectory, scenario: Scenario) -> None:
+    """The pivot and tip paths, and the arm bar at the start, the end and (dotted) the goal."""
+    states, arm_length = traj.states, scenario.link("arm").length
+    x, y, th = states[:, 0], states[:, 1], states[:, 2]
     ax.plot(x, y, color="tab:blue", lw=1.4, zorder=5, label="pivot path (x, y)")
-    ax.plot(tip[:, 0], tip[:, 1], color="tab:red", lw=1.4, zorder=5, label="tip path")
+    ax.plot(x + arm_length * np.cos(th), y + arm_length * np.sin(th), color="tab:red", lw=1.4, zorder=5,
+            label="tip path")
 
-    # arm bar at start, end and goal
     def bar(q, **kw):
         xe, ye = q[0] + arm_length * math.cos(q[2]), q[1] + arm_length * math.sin(q[2])
         ax.plot([q[0], xe], [q[1], ye], solid_capstyle="round", zorder=6, **kw)
 
     if len(states):
         bar(states[0], color="0.15", lw=4, label=f"arm at start (t = {traj.time[0]:g} s)")
-        bar(states[-1], color="tab:purple", lw=4, label=f"arm at end (t = {t_end:g} s)")
+        bar(states[-1], color="tab:purple", lw=4, label=f"arm at end (t = {float(traj.time[-1]):g} s)")
     bar(scenario.goal_q, color="k", lw=2, ls=":", label="arm at goal")
     ax.plot(*scenario.q0[:2], "o", color="0.15", ms=8, zorder=7, label="start pivot")
     ax.plot(*scenario.goal_q[:2], "*", color="tab:green", mec="k", ms=14, zorder=7, label="goal pivot")
 
-    # closest approach
+
+def _draw_closest_approach(ax, traj: Trajectory, scenario: Scenario, clearance: Any) -> str:
+    """The link at the closest approach, the gap and its annotation; returns the title's extra line."""
+    k = int(np.argmin(np.abs(traj.time - clearance.time)))
+    rect = link_rectangles(traj.states[k], scenario)[clearance.link]
+    obstacle = scenario.obstacles[clearance.obstacle]
+    ax.add_patch(Polygon(_rect_corners(float(rect.xc), float(rect.yc), float(rect.angle), rect.half_l, rect.half_w),
+                         closed=True, facecolor="gold", edgecolor="darkorange", lw=1.2, zorder=6,
+                         label=f"{clearance.link} at closest approach"))
+    on_rect, on_circle = _closest_points(rect, obstacle)
+    if clearance.min_clearance > 0:  # the gap itself; an overlap has no gap to draw
+        ax.plot([on_rect[0], on_circle[0]], [on_rect[1], on_circle[1]], color="crimson", lw=1.5, zorder=8)
+    ax.plot(*on_rect, "x", color="crimson", ms=9, mew=2, zorder=8, label="closest approach")
+    word = "clearance" if clearance.min_clearance > 0 else "OVERLAP"
+    ax.annotate(f"{word} {clearance.min_clearance:.4f} m\n{clearance.link} – O{clearance.obstacle}"
+                f" at t = {clearance.time:.2f} s",
+                on_rect, xytext=(30, -40), textcoords="offset points", fontsize=8, zorder=9,
+                color="crimson", arrowprops={"arrowstyle": "->", "color": "crimson"},
+                bbox={"boxstyle": "round", "fc": "white", "ec": "crimson", "alpha": 0.9})
+    return (f"\nmin exact clearance {clearance.min_clearance:.4f} m "
+            f"({'collision free' if clearance.collision_free else 'COLLISION'})")
+
+
+def plot_xy(traj: Trajectory, scenario: Scenario, path: str | Path, clearance: Any = None,
+            every: float = 1.0) -> Path:
+    """Fig. 7/9: the X-Y plane: obstacles, the checked links' inflated ellipses (eq. 28 + margin d)
+    every ``every`` seconds coloured by time (light = early), the pivot and tip paths, the arm at
+    the start, the end and the goal, and with a ``geometry.Clearance`` the closest approach."""
+    fig, (ax,) = _figure(8, 7.5)
+    t_end = float(traj.time[-1]) if len(traj.time) else 1.0
+    cmap = _colormap_cut(_colormap("Greens"), 0.3, 1.0)
+    _draw_obstacles(ax, scenario)
+    with_ellipses = _draw_ellipses(ax, traj, scenario, every, cmap)
+    _draw_arm(ax, traj, scenario)
     title_extra = ""
     if clearance is not None and clearance.obstacle is not None and clearance.time is not None:
-        k = int(np.argmin(np.abs(traj.time - clearance.time)))
-        rect = link_rectangles(states[k], scenario)[clearance.link]
-        obstacle = scenario.obstacles[clearance.obstacle]
-        ax.add_patch(Polygon(_rect_corners(float(rect.xc), float(rect.yc), float(rect.angle),
-                                           rect.half_l, rect.half_w),
-                             closed=True, facecolor="gold", edgecolor="darkorange", lw=1.2, zorder=6,
-                             label=f"{clearance.link} at closest approach"))
-        on_rect, on_circle = _closest_points(rect, obstacle)
-        if clearance.min_clearance > 0:  # the gap itself; an overlap has no gap to draw
-            ax.plot([on_rect[0], on_circle[0]], [on_rect[1], on_circle[1]], color="crimson", lw=1.5, zorder=8)
-        ax.plot(*on_rect, "x", color="crimson", ms=9, mew=2, zorder=8, label="closest approach")
-        word = "clearance" if clearance.min_clearance > 0 else "OVERLAP"
-        ax.annotate(f"{word} {clearance.min_clearance:.4f} m\n{clearance.link} – O{clearance.obstacle}"
-                    f" at t = {clearance.time:.2f} s",
-                    on_rect, xytext=(30, -40), textcoords="offset points", fontsize=8, zorder=9,
-                    color="crimson", arrowprops={"arrowstyle": "->", "color": "crimson"},
-                    bbox={"boxstyle": "round", "fc": "white", "ec": "crimson", "alpha": 0.9})
-        title_extra = (f"\nmin exact clearance {clearance.min_clearance:.4f} m "
-                       f"({'collision free' if clearance.collision_free else 'COLLISION'})")
-
-    if checked and len(frames):
+        title_extra = _draw_closest_approach(ax, traj, scenario, clearance)
+    if with_ellipses:
         from matplotlib.cm import ScalarMappable
         from matplotlib.colors import Normalize
 
-        mappable = ScalarMappable(norm=Normalize(0.0, t_end), cmap=cmap)
-        fig.colorbar(mappable, ax=ax, shrink=0.6, label="ellipse time [s]")
-
+        fig.colorbar(ScalarMappable(norm=Normalize(0.0, t_end), cmap=cmap), ax=ax, shrink=0.6,
+                     label="ellipse time [s]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")

@@ -247,36 +247,45 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
     g = np.asarray(genes).astype(np.int64).reshape(-1)
     if g.shape[0] != scenario.gene_count:
         raise ValueError(f"{g.shape[0]} genes given but scenario {scenario.name} has {scenario.gene_count}")
-    duration = scenario.gene_duration
-
     atomic_write_text(run_dir / SCENARIO_FILE, scenario.to_toml())
-
+    duration = scenario.gene_duration
     atomic_write_text(run_dir / SEQUENCE_FILE, _csv_text(
         SEQUENCE_COLUMNS,
         ((i, _num(i * duration), _num((i + 1) * duration), int(law)) for i, law in enumerate(g)),
     ))
+    atomic_write_text(run_dir / TRAJECTORY_FILE, _trajectory_csv(trajectory))
+    atomic_write_text(run_dir / LOGBOOK_FILE, _logbook_csv(list(logbook_rows or [])))
+    safe = json_safe(_summary(scenario, int(g.shape[0]), evaluation, trajectory, clearance, summary_extra))
+    atomic_write_text(run_dir / SUMMARY_FILE,
+                      json.dumps(safe, indent=2, allow_nan=False, ensure_ascii=False) + "\n")
+    return safe
 
-    tr = trajectory
-    traj_rows = (
+
+def _trajectory_csv(tr: Trajectory) -> str:
+    rows = (
         (_num(t), *(_num(v) for v in state), _num(force[0]), _num(force[1]),
          int(law), int(bool(sat)), int(bool(smp)))
         for t, state, force, law, sat, smp in zip(tr.time, tr.states, tr.forces, tr.law,
                                                    tr.saturated, tr.sample)
     )
-    atomic_write_text(run_dir / TRAJECTORY_FILE, _csv_text(TRAJECTORY_COLUMNS, traj_rows))
+    return _csv_text(TRAJECTORY_COLUMNS, rows)
 
-    rows = list(logbook_rows or [])
-    if rows:
-        header: list[str] = []
-        for row in rows:
-            for key in row:
-                if key not in header:
-                    header.append(str(key))
-        values = ([_cell(row.get(key, "")) for key in header] for row in rows)
-        atomic_write_text(run_dir / LOGBOOK_FILE, _csv_text(header, values))
-    else:
-        atomic_write_text(run_dir / LOGBOOK_FILE, "")
 
+def _logbook_csv(rows: list[dict]) -> str:
+    """The logbook's rows under the union of their keys, in order of appearance ("" if none)."""
+    if not rows:
+        return ""
+    header: list[str] = []
+    for row in rows:
+        for key in row:
+            if key not in header:
+                header.append(str(key))
+    return _csv_text(header, ([_cell(row.get(key, "")) for key in header] for row in rows))
+
+
+def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Trajectory, clearance: Any,
+             summary_extra: dict) -> dict[str, Any]:
+    """summary.json's content (``write_run`` lists the keys); ``summary_extra``'s keys win."""
     final = tuple(float(v) for v in evaluation.final_state)
     if len(final) != 6 or not all(math.isfinite(v) for v in final):
         final = tuple(float(v) for v in tr.states[-1]) if len(tr.time) else (math.nan,) * 6
@@ -290,7 +299,7 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
         "collisions": evaluation.collisions,
         "error": evaluation.error,
         "switches": evaluation.switches,
-        "genes": int(g.shape[0]),
+        "genes": gene_count,
         "final_state": dict(zip(STATE_NAMES, final)),
         "goal": dict(zip(STATE_NAMES, goal)),
         "final_position_error": {n: abs(final[i] - goal[i]) for i, n in enumerate(STATE_NAMES[:3])},
@@ -312,10 +321,7 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
         wall, evals = summary.get("wall_time_s"), summary.get("evaluations")
         if isinstance(wall, (int, float)) and isinstance(evals, (int, float)) and wall > 0:
             summary["evaluations_per_second"] = evals / wall
-    safe = json_safe(summary)
-    atomic_write_text(run_dir / SUMMARY_FILE,
-                      json.dumps(safe, indent=2, allow_nan=False, ensure_ascii=False) + "\n")
-    return safe
+    return summary
 
 
 def _cell(value: Any) -> Any:

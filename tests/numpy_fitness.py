@@ -8,10 +8,46 @@ Angles are not wrapped: the paper's error is the plain difference theta_d - thet
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from sctm_cosim.geometry import ellipse_coefficients, ellipse_value, link_ellipses
+from sctm_cosim.geometry import link_ellipses
 from sctm_cosim.scenario import Scenario
+
+
+class EllipseCoefficients(NamedTuple):
+    """A, B, C, D, E, F of eq. (29)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+
+
+
+def ellipse_coefficients(xc, yc, theta, a, b) -> EllipseCoefficients:
+    """Eq. (29) exactly as printed: the conic A x^2 + B xy + C y^2 + D x + E y + F of a rotated ellipse."""
+    xc, yc, theta, a, b = (np.asarray(v, dtype=float) for v in (xc, yc, theta, a, b))
+    c, s = np.cos(theta), np.sin(theta)
+    a2, b2 = a * a, b * b
+    A = c**2 / a2 + s**2 / b2
+    B = 2 * c * s / a2 - 2 * c * s / b2
+    C = c**2 / b2 + s**2 / a2
+    D = -2 * (xc * c**2 + yc * s * c) / a2 - 2 * (xc * s**2 - yc * s * c) / b2
+    E = -2 * (yc * s**2 + xc * s * c) / a2 - 2 * (yc * c**2 - xc * s * c) / b2
+    F = ((xc**2 * c**2 + yc**2 * s**2 + 2 * xc * yc * s * c) / a2
+         + (yc**2 * c**2 + xc**2 * s**2 - 2 * xc * yc * s * c) / b2 - 1)
+    return EllipseCoefficients(A, B, C, D, E, F)
+
+
+def ellipse_value(coeffs, x, y) -> np.ndarray:
+    """f(x, y) = A x^2 + B x y + C y^2 + D x + E y + F; negative inside the ellipse (eq. 31)."""
+    A, B, C, D, E, F = coeffs
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    return A * x * x + B * x * y + C * y * y + D * x + E * y + F
 
 
 def weight_matrix(scenario: Scenario) -> np.ndarray:

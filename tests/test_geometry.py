@@ -13,13 +13,13 @@ from hypothesis import strategies as st
 from sctm_cosim.geometry import (
     Clearance,
     clearance,
-    ellipse_coefficients,
-    ellipse_value,
     link_ellipses,
     link_rectangles,
     rectangle_disc_distance,
 )
 from sctm_cosim.scenario import Obstacle, Scenario, load_scenario
+
+from numpy_fitness import ellipse_coefficients, ellipse_value
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 

@@ -16,6 +16,11 @@ from sctm_cosim.refine import refine
 N = 200
 
 
+
+def from_runs(spec) -> list[int]:
+    """A gene list from (law, length) pairs."""
+    return [law for law, length in spec for _ in range(length)]
+
 def _seq(seed: int, structured: bool = True) -> list[int]:
     rng = random.Random(seed)
     if structured:
@@ -37,7 +42,7 @@ def test_runs_round_trip():
     g = [1, 1, 2, 3, 3, 3, 1]
     assert ops.switch_positions(g) == [2, 3, 6]
     assert ops.runs(g) == [(1, 0, 2), (2, 2, 3), (3, 3, 6), (1, 6, 7)]
-    assert ops.from_runs([(law, b - a) for law, a, b in ops.runs(g)]) == g
+    assert from_runs([(law, b - a) for law, a, b in ops.runs(g)]) == g
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -140,8 +145,8 @@ def _quadratic_evaluator(target: list[int], calls: list[int]):
 
 @pytest.mark.parametrize("budget", [1, 7, 50, 300])
 def test_refine_never_worse_and_respects_budget(budget):
-    start = ops.from_runs([(1, 50), (3, 70), (1, 80)])
-    target = ops.from_runs([(1, 61), (3, 66), (1, 73)])
+    start = from_runs([(1, 50), (3, 70), (1, 80)])
+    target = from_runs([(1, 61), (3, 66), (1, 73)])
     calls: list[int] = []
     g, f, used = refine(start, _quadratic_evaluator(target, calls), budget, random.Random(1))
     f0 = float(np.sum(np.asarray(start) != np.asarray(target)))

@@ -84,7 +84,6 @@ def test_write_read_round_trip(tmp_path, run_inputs):
     np.testing.assert_array_equal(t.law, traj.law)
     np.testing.assert_array_equal(t.sample, traj.sample)
     np.testing.assert_array_equal(t.saturated, traj.saturated)
-    np.testing.assert_array_equal(t.at_samples(), traj.at_samples())
     assert data.logbook == logbook
     assert data.summary == summary
 

@@ -102,7 +102,6 @@ def test_shipped_ellipses_enclose_their_rectangles(path: Path):
     """Without the margin, every point of each link's rectangle lies inside its ellipse."""
     scenario = load_scenario(path)
     for link in scenario.links:
-        assert link.encloses_rectangle(), link.name
         a, b = link.semi_axes(0.0)
         # dense points on the rectangle's boundary (the rectangle is convex, so that suffices)
         t = np.linspace(-1.0, 1.0, 401)

@@ -1,0 +1,292 @@
+"""The checks of a scenario file: walks its tables section by section, refusing any unknown,
+missing, mistyped or out-of-range field with a ``ScenarioError`` that names the file, the dotted
+field and what would be accepted."""
+
+from __future__ import annotations
+
+import difflib
+import math
+from typing import Any, Callable
+
+from .scenario import (LINK_NAMES, Controller, GASettings, Link, Obstacle, Penalty, Robot, Scenario, ScenarioError,
+                       Timing, Vec3, Weights)
+
+
+def _fmt(value: Any) -> str:
+    """A short TOML-like rendering of a value for error messages."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, dict):
+        return "{...}" if value else "{}"
+    if isinstance(value, list):
+        text = "[" + ", ".join(_fmt(v) for v in value) + "]"
+        return text if len(text) <= 60 else text[:57] + "...]"
+    return repr(value)
+
+
+def _type_name(value: Any) -> str:
+    """TOML-ish name of a value's type, for error messages."""
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a float"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+Check = Callable[[float], bool]
+
+
+class ScenarioParser:
+    """Walks the dictionary section by section; every check knows its dotted path."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    # -- error helpers
+    def fail(self, path: str, message: str) -> ScenarioError:
+        return ScenarioError(self.source, path, message)
+
+    def fail_value(self, path: str, value: Any, message: str) -> ScenarioError:
+        return ScenarioError(self.source, f"{path} = {_fmt(value)}", message)
+
+    # -- structure
+    def table(self, parent: dict, key: str, path: str, known: tuple[str, ...]) -> dict:
+        if key not in parent:
+            raise self.fail(path, f"missing table (expected [{path}] with keys {', '.join(known)})")
+        value = parent[key]
+        if not isinstance(value, dict):
+            raise self.fail_value(path, value, f"must be a table, got {_type_name(value)}")
+        self.no_unknown(value, path, known)
+        return value
+
+    def no_unknown(self, table: dict, path: str, known: tuple[str, ...]) -> None:
+        for key in table:
+            if key not in known:
+                where = f"{path}.{key}" if path else key
+                lowered = {k.lower(): k for k in known}
+                close = difflib.get_close_matches(str(key).lower(), list(lowered), n=1, cutoff=0.5)
+                hint = (f"did you mean '{lowered[close[0]]}'?" if close
+                        else f"expected one of: {', '.join(known)}")
+                raise self.fail(where, f"unknown key ({hint})")
+
+    def get(self, table: dict, key: str, path: str, what: str) -> Any:
+        if key not in table:
+            raise self.fail(path, f"missing (expected {what})")
+        return table[key]
+
+    # -- scalars
+    def number(self, table: dict, key: str, path: str, what: str,
+               check: Check | None = None, rule: str = "") -> float:
+        value = self.get(table, key, path, what)
+        return self.as_number(value, path, what, check, rule)
+
+    def as_number(self, value: Any, path: str, what: str,
+                  check: Check | None = None, rule: str = "") -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail_value(path, value, f"must be a number, got {_type_name(value)} (expected {what})")
+        number = float(value)
+        if not math.isfinite(number):
+            raise self.fail_value(path, value, f"must be finite (expected {what})")
+        if check is not None and not check(number):
+            raise self.fail_value(path, value, f"must be {rule} ({what})")
+        return number
+
+    def integer(self, table: dict, key: str, path: str, what: str,
+                check: Check | None = None, rule: str = "") -> int:
+        value = self.get(table, key, path, what)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail_value(path, value, f"must be an integer, got {_type_name(value)} (expected {what})")
+        if check is not None and not check(value):
+            raise self.fail_value(path, value, f"must be {rule} ({what})")
+        return value
+
+    def string(self, table: dict, key: str, path: str, what: str, nonempty: bool = False) -> str:
+        value = self.get(table, key, path, what)
+        if not isinstance(value, str):
+            raise self.fail_value(path, value, f"must be a string, got {_type_name(value)} (expected {what})")
+        if nonempty and not value.strip():
+            raise self.fail_value(path, value, f"must not be empty (expected {what})")
+        return value
+
+    def boolean(self, table: dict, key: str, path: str, what: str) -> bool:
+        value = self.get(table, key, path, what)
+        if not isinstance(value, bool):
+            raise self.fail_value(path, value, f"must be true or false, got {_type_name(value)} ({what})")
+        return value
+
+    def vector(self, table: dict, key: str, path: str, length: int, what: str,
+               check: Check | None = None, rule: str = "") -> tuple[float, ...]:
+        value = self.get(table, key, path, f"an array of {length} numbers: {what}")
+        if not isinstance(value, list):
+            raise self.fail_value(path, value,
+                                  f"must be an array of {length} numbers, got {_type_name(value)} ({what})")
+        if len(value) != length:
+            raise self.fail_value(path, value,
+                                  f"has {len(value)} elements, expected {length} ({what})")
+        return tuple(self.as_number(v, f"{path}[{i}]", what, check, rule) for i, v in enumerate(value))
+
+    # -- sections
+    def scenario(self, data: dict) -> Scenario:
+        if not isinstance(data, dict):
+            raise self.fail("", f"must be a table of sections, got {_type_name(data)}")
+        top = ("name", "description", "robot", "controller", "initial", "goal", "time",
+               "genes", "weights", "penalty", "links", "obstacles", "ga")
+        self.no_unknown(data, "", top)
+        name = self.string(data, "name", "name", "a short scenario name", nonempty=True)
+        description = self.string(data, "description", "description", "a one-line description")
+        robot = self.robot(data)
+        controller = self.controller(data)
+        q0, qd0 = self.state(data, "initial", "initial")
+        goal_q, goal_qd = self.state(data, "goal", "desired final")
+        timing = self.timing(data)
+        genes = self.table(data, "genes", "genes", ("count",))
+        gene_count = self.integer(genes, "count", "genes.count", "the number of genes per chromosome",
+                                  lambda v: v >= 1, ">= 1")
+        weights = self.weights(data, timing.n_samples)
+        penalty = self.penalty(data)
+        links = self.links(data)
+        obstacles = self.obstacles(data)
+        ga = self.ga(data)
+        return Scenario(name=name, description=description, robot=robot, controller=controller,
+                        q0=q0, qd0=qd0, goal_q=goal_q, goal_qd=goal_qd, timing=timing,
+                        gene_count=gene_count, weights=weights, penalty=penalty, links=links,
+                        obstacles=obstacles, ga=ga, source=self.source)
+
+    def robot(self, data: dict) -> Robot:
+        positive = {"m_x": "mass of carriage X in kg", "m_y": "mass of carriage Y in kg",
+                    "m": "mass of the arm in kg", "l_g": "pivot to arm centre of mass in m",
+                    "I": "arm moment of inertia about its centre of mass in kg m^2"}
+        damping = {"d_x": "damping of X in N s/m", "d_y": "damping of Y in N s/m",
+                   "d_theta": "damping of the arm joint in N m s/rad"}
+        t = self.table(data, "robot", "robot", tuple(positive) + tuple(damping))
+        values = {k: self.number(t, k, f"robot.{k}", w, lambda v: v > 0, "> 0") for k, w in positive.items()}
+        values |= {k: self.number(t, k, f"robot.{k}", w, lambda v: v >= 0, ">= 0") for k, w in damping.items()}
+        return Robot(**values)
+
+    def controller(self, data: dict) -> Controller:
+        t = self.table(data, "controller", "controller", ("Kp", "Kv", "f_max", "det_min"))
+        kp = self.vector(t, "Kp", "controller.Kp", 3, "position gains for x, y, theta",
+                         lambda v: v > 0, "> 0")
+        kv = self.vector(t, "Kv", "controller.Kv", 3, "velocity gains for x, y, theta",
+                         lambda v: v > 0, "> 0")
+        f_max = self.number(t, "f_max", "controller.f_max", "force limit per carriage in N",
+                            lambda v: v > 0, "> 0")
+        det_min = self.number(t, "det_min", "controller.det_min",
+                              "smallest usable |det| of the law's 2x2 matrix", lambda v: v > 0, "> 0")
+        return Controller(Kp=kp, Kv=kv, f_max=f_max, det_min=det_min)  # type: ignore[arg-type]
+
+    def state(self, data: dict, key: str, what: str) -> tuple[Vec3, Vec3]:
+        t = self.table(data, key, key, ("q", "qd"))
+        q = self.vector(t, "q", f"{key}.q", 3, f"{what} x in m, y in m, theta in rad")
+        qd = self.vector(t, "qd", f"{key}.qd", 3, f"{what} velocities in m/s, m/s, rad/s")
+        return q, qd  # type: ignore[return-value]
+
+    def timing(self, data: dict) -> Timing:
+        t = self.table(data, "time", "time", ("t_end", "sample_period", "integrator_step"))
+        t_end = self.number(t, "t_end", "time.t_end", "the time frame t_N in s", lambda v: v > 0, "> 0")
+        period = self.number(t, "sample_period", "time.sample_period", "the sampling period in s",
+                             lambda v: v > 0, "> 0")
+        step = self.number(t, "integrator_step", "time.integrator_step", "the integrator step in s",
+                           lambda v: v > 0, "> 0")
+        n = round(t_end / period)
+        if n < 1 or abs(n * period - t_end) > 1e-9 * t_end:
+            raise self.fail_value("time.t_end", t["t_end"],
+                                  f"must be a whole multiple of time.sample_period = {_fmt(t['sample_period'])}"
+                                  f" (t_end / sample_period = {t_end / period:.12g})")
+        if step > period * (1 + 1e-12):
+            raise self.fail_value("time.integrator_step", t["integrator_step"],
+                                  f"must be <= time.sample_period = {_fmt(t['sample_period'])}")
+        return Timing(t_end=t_end, sample_period=period, integrator_step=step)
+
+    def weights(self, data: dict, n_samples: int) -> Weights:
+        t = self.table(data, "weights", "weights", ("switch_sample", "w", "w_star"))
+        switch = self.integer(t, "switch_sample", "weights.switch_sample",
+                              f"first sample using w_star, 1..N with N = {n_samples}",
+                              lambda v: 1 <= v <= n_samples, f"in 1..{n_samples}")
+        w = self.vector(t, "w", "weights.w", 6, "early weights for x, y, theta, vx, vy, omega",
+                        lambda v: v >= 0, ">= 0")
+        w_star = self.vector(t, "w_star", "weights.w_star", 6, "late weights for x, y, theta, vx, vy, omega",
+                             lambda v: v >= 0, ">= 0")
+        return Weights(switch_sample=switch, w=w, w_star=w_star)  # type: ignore[arg-type]
+
+    def penalty(self, data: dict) -> Penalty:
+        t = self.table(data, "penalty", "penalty", ("zeta", "margin"))
+        zeta = self.number(t, "zeta", "penalty.zeta", "penalty per obstacle inside an ellipse per sample",
+                           lambda v: v >= 0, ">= 0")
+        margin = self.number(t, "margin", "penalty.margin", "ellipse margin d in m", lambda v: v >= 0, ">= 0")
+        return Penalty(zeta=zeta, margin=margin)
+
+    def links(self, data: dict) -> tuple[Link, Link, Link]:
+        if "links" not in data:
+            raise self.fail("links", f"missing (expected 3 [[links]] tables: {', '.join(LINK_NAMES)})")
+        items = data["links"]
+        if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+            raise self.fail_value("links", items, "must be an array of tables ([[links]])")
+        if len(items) != len(LINK_NAMES):
+            raise self.fail("links", f"has {len(items)} tables, expected exactly 3 "
+                                     f"({', '.join(LINK_NAMES)} in that order)")
+        keys = ("name", "length", "width", "alpha", "beta", "checked")
+        links = []
+        for i, (item, expected) in enumerate(zip(items, LINK_NAMES)):
+            p = f"links[{i}]"
+            self.no_unknown(item, p, keys)
+            name = self.string(item, "name", f"{p}.name", f"'{expected}'")
+            if name != expected:
+                raise self.fail_value(f"{p}.name", name,
+                                      f"expected '{expected}' (links are {', '.join(LINK_NAMES)} in that order)")
+            links.append(Link(
+                name=name,
+                length=self.number(item, "length", f"{p}.length", "a length in m", lambda v: v > 0, "> 0"),
+                width=self.number(item, "width", f"{p}.width", "a width in m", lambda v: v > 0, "> 0"),
+                alpha=self.number(item, "alpha", f"{p}.alpha", "an inflation factor", lambda v: v >= 0, ">= 0"),
+                beta=self.number(item, "beta", f"{p}.beta", "an inflation factor", lambda v: v >= 0, ">= 0"),
+                checked=self.boolean(item, "checked", f"{p}.checked", "whether the penalty checks this link"),
+            ))
+        return tuple(links)  # type: ignore[return-value]
+
+    def obstacles(self, data: dict) -> tuple[Obstacle, ...]:
+        items = data.get("obstacles", [])
+        if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+            raise self.fail_value("obstacles", items, "must be an array of tables ([[obstacles]])")
+        out = []
+        for i, item in enumerate(items):
+            p = f"obstacles[{i}]"
+            self.no_unknown(item, p, ("x", "y", "r"))
+            out.append(Obstacle(
+                x=self.number(item, "x", f"{p}.x", "the centre's x in m"),
+                y=self.number(item, "y", f"{p}.y", "the centre's y in m"),
+                r=self.number(item, "r", f"{p}.r", "a radius in m", lambda v: v > 0, "> 0"),
+            ))
+        return tuple(out)
+
+    def ga(self, data: dict) -> GASettings:
+        keys = ("population", "crossover_rate", "swap_probability", "mutation_rate", "elite",
+                "generations", "seed", "checkpoint_every")
+        t = self.table(data, "ga", "ga", keys)
+        population = self.integer(t, "population", "ga.population", "the number of chromosomes",
+                                  lambda v: v >= 2, ">= 2")
+        prob = (lambda v: 0.0 <= v <= 1.0), "in [0, 1]"
+        crossover = self.number(t, "crossover_rate", "ga.crossover_rate", "a probability", *prob)
+        swap = self.number(t, "swap_probability", "ga.swap_probability",
+                           "a per-gene probability for uniform crossover", *prob)
+        mutation = self.number(t, "mutation_rate", "ga.mutation_rate", "a per-gene probability", *prob)
+        elite = self.integer(t, "elite", "ga.elite", f"the survivors per generation, < population = {population}",
+                             lambda v: 0 <= v < population, f"in 0..{population - 1}")
+        generations = self.integer(t, "generations", "ga.generations", "the number of generations",
+                                   lambda v: v >= 1, ">= 1")
+        seed = self.integer(t, "seed", "ga.seed", "a random seed", lambda v: v >= 0, ">= 0")
+        every = self.integer(t, "checkpoint_every", "ga.checkpoint_every", "generations between checkpoints",
+                             lambda v: v >= 1, ">= 1")
+        return GASettings(population=population, crossover_rate=crossover, swap_probability=swap,
+                          mutation_rate=mutation, elite=elite, generations=generations, seed=seed,
+                          checkpoint_every=every)
