@@ -32,7 +32,7 @@ from sctm_cosim.ga import GAInterrupted, GAResult
 from sctm_cosim.ga import run_ga as _run_ga
 
 # These tests are about the paper's elitist generation (and its checkpoints and back-ends);
-# the default profile, "sctm", has tests of its own in test_profiles.py.
+# the default profile, "sctm", has tests of its own in test_ga_sctm.py.
 run_ga = functools.partial(_run_ga, profile="paper")
 from sctm_cosim.scenario import Scenario
 

@@ -1,4 +1,5 @@
-"""The DEAP GA (sctm_cosim.ga) and the evaluation back-ends (sctm_cosim.parallel).
+"""The paper's GA (sctm_cosim.ga.elitist): its generation against DEAP's operators, elites,
+failed candidates, reproducibility.
 
 All tests use a reduced Case 1 (3.2 s, 100 genes, population 12, elite 4) so a
 generation takes milliseconds.
@@ -10,26 +11,22 @@ import functools
 
 import math
 import random
-import signal
-import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from deap import tools
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluation, Evaluator
-from sctm_cosim.ga import LOGBOOK_HEADER, PROFILES, GAResult, bind_rng, make_toolbox
+from sctm_cosim.ga import LOGBOOK_HEADER, GAResult, make_toolbox
 from sctm_cosim.ga import run_ga as _run_ga
 
 # These tests are about the paper's elitist generation (and its checkpoints and back-ends);
-# the default profile, "sctm", has tests of its own in test_profiles.py.
+# the default profile, "sctm", has tests of its own in test_ga_sctm.py.
 run_ga = functools.partial(_run_ga, profile="paper")
 from sctm_cosim.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 from ga_helpers import rows, same_result, small_scenario  # noqa: E402
-
 
 
 @pytest.fixture(scope="module")
@@ -72,29 +69,6 @@ def test_result_fields_and_logbook(small: Scenario, reference: GAResult):
     for rec in r.logbook:
         assert rec["min"] <= rec["avg"] <= rec["max"]
 
-
-def test_initial_population_uses_all_three_laws(small: Scenario):
-    tb = make_toolbox(small.ga, small.gene_count, random.Random(3))
-    pop = tb.population(n=12)
-    genes = np.array(pop)
-    assert genes.shape == (12, 100)
-    counts = np.bincount(genes.ravel(), minlength=4)
-    assert counts[0] == 0 and all(300 < c < 500 for c in counts[1:])  # about 400 each
-
-
-
-def test_population_is_deaps_initrepeat_draw_for_draw(small: Scenario):
-    """The bulk population against the plain DEAP composition it replaces."""
-    from deap import creator, tools
-
-    ours, ref = random.Random(4), random.Random(4)
-    tb = make_toolbox(small.ga, small.gene_count, ours)
-    gene = functools.partial(ref.choice, (1, 2, 3))
-    expected = tools.initRepeat(list, functools.partial(tools.initRepeat, creator.SCTMIndividual, gene,
-                                                        small.gene_count), 12)
-    pop = tb.population(n=12)
-    assert pop == expected and all(type(ind) is creator.SCTMIndividual for ind in pop)
-    assert ours.getstate() == ref.getstate()
 
 def test_same_seed_same_result_and_different_seeds_differ(small: Scenario, reference: GAResult):
     same_result(reference, run_ga(small, seed=7))
@@ -175,49 +149,6 @@ def test_elite_zero_uses_tournaments(small: Scenario):
     same_result(result, run_ga(s, seed=3, generations=2))
 
 
-def test_progress_callback_and_profiles(small: Scenario):
-    seen = []
-    run_ga(small, seed=1, generations=2, progress=lambda g, b: seen.append((g, b)))
-    assert [g for g, _ in seen] == [0, 1, 2]
-    assert all(b2 <= b1 for (_, b1), (_, b2) in zip(seen, seen[1:]))
-    assert "paper" in PROFILES and str(PROFILES["paper"])
-    quick = run_ga(small, seed=1, generations=1, profile="quick")
-    assert quick.logbook.select("nevals") == [20, 16]
-    with pytest.raises(ValueError, match="unknown GA profile 'nope'"):
-        run_ga(small, profile="nope")
-
-
-def test_signal_handlers_are_restored(small: Scenario):
-    def mine(signum, frame):  # pragma: no cover - never called
-        pass
-
-    old = signal.signal(signal.SIGTERM, mine)
-    try:
-        before_int = signal.getsignal(signal.SIGINT)
-        run_ga(small, seed=1, generations=1)
-        assert signal.getsignal(signal.SIGTERM) is mine
-        assert signal.getsignal(signal.SIGINT) is before_int
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
-def test_run_ga_in_a_thread(small: Scenario, reference: GAResult):
-    """Outside the main thread no signal handlers can be installed; the GA still runs."""
-    out = {}
-    t = threading.Thread(target=lambda: out.setdefault("r", run_ga(small, seed=7)))
-    t.start()
-    t.join(60)
-    same_result(out["r"], reference)
-
-
-def test_operators_are_deap_functions_bound_to_the_run_generator():
-    bound = bind_rng(tools.cxUniform, random.Random(1))
-    assert bound.__code__ is tools.cxUniform.__code__
-    assert bound.__globals__["random"] is not random
-    with pytest.raises(RuntimeError, match="does not use the random module"):
-        bind_rng(lambda x: x, random.Random(1))
-
-
 @pytest.mark.parametrize("elite", [3, 0])
 def test_generation_plan_is_deaps_selection_and_vararnd(small: Scenario, elite: int):
     """The elitist loop draws a generation's randomness ahead (``draw_plan``) and applies it
@@ -271,24 +202,3 @@ def test_elite_is_deaps_selbest_with_ties_and_failures():
         assert [id(i) for i in best.individuals] == [id(i) for i in tools.selBest(population, k)]
         assert best.genes.tolist() == [list(i) for i in best.individuals]
         assert best.values.tolist() == [i.fitness.values[0] for i in best.individuals]
-
-
-def test_hall_of_fame_prefilter_changes_nothing():
-    """``records.update_hall_of_fame`` against DEAP's own ``HallOfFame.update`` on batches with
-    ties, duplicates of entries and failed (FAILED_FITNESS) candidates."""
-    from deap import creator, tools
-
-    from sctm_cosim.ga.records import update_hall_of_fame
-
-    rng = random.Random(5)
-    ours, deaps = tools.HallOfFame(10), tools.HallOfFame(10)
-    for _ in range(40):
-        batch = []
-        for _ in range(rng.randint(0, 30)):
-            ind = creator.SCTMIndividual(rng.randint(1, 3) for _ in range(6))
-            ind.fitness.values = (rng.choice([FAILED_FITNESS, float(rng.randint(0, 50))]),)
-            batch.append(ind)
-        update_hall_of_fame(ours, batch)
-        deaps.update(batch)
-        assert [list(i) for i in ours] == [list(i) for i in deaps]
-        assert [i.fitness.values for i in ours] == [i.fitness.values for i in deaps]

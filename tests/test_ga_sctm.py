@@ -1,5 +1,5 @@
-"""GA profiles: the researched "sctm" profile against "paper", its budget, reproducibility
-and checkpoints.
+"""Our GA (sctm_cosim.ga.sctm, profile "sctm") against "paper": its budget, restarts,
+reproducibility and checkpoints.
 
 Scenario: Case 1 cut to 3.2 s and 100 genes (switch_sample 160), population 20, elite 4,
 10 generations: a run takes about 0.05 s.
@@ -7,10 +7,7 @@ Scenario: Case 1 cut to 3.2 s and 100 genes (switch_sample 160), population 20, 
 
 from __future__ import annotations
 
-import math
-import os
 import random
-import signal
 import statistics
 from pathlib import Path
 
@@ -18,7 +15,7 @@ import pytest
 
 from sctm_cosim.checkpoint import CheckpointError, read_checkpoint
 from sctm_cosim.evaluation import Evaluator
-from sctm_cosim.ga import (LOGBOOK_HEADER, PROFILES, GAInterrupted, GAResult, refine_objective, run_ga,
+from sctm_cosim.ga import (LOGBOOK_HEADER, PROFILES, GAResult, run_ga,
                            selection_score)
 from sctm_cosim.scenario import Scenario, load_scenario
 
@@ -71,34 +68,6 @@ def test_sctm_beats_paper_at_the_same_budget(small: Scenario):
     free = [sum(r.best.collisions == 0 for r in runs) for runs in (sctm, paper)]
     assert free[0] > free[1], free
     assert statistics.median(r.best.total for r in sctm) < statistics.median(r.best.total for r in paper)
-
-
-def test_refinement_improves_on_the_ga_best(tmp_path: Path):
-    """The refined sequence is at least as good by the refinement's objective as the GA's
-    best (read from the checkpoint written at the GA's last generation); its eq. (30)
-    fitness may be a little worse: the objective also steers the final state."""
-    from sctm_cosim.checkpoint import read_checkpoint  # noqa: PLC0415
-    from sctm_cosim.evaluation import Evaluation  # noqa: PLC0415
-
-    s = small_scenario(elite=2)
-    path = tmp_path / "c.pkl"
-    for seed in (1, 2):
-        seen = {}
-
-        def at_end_of_ga(gen: int, best: float) -> None:
-            if gen == 8:  # G for population 20, elite 2, 10 generations
-                ev = dict(read_checkpoint(path).hall_of_fame[0][1])
-                seen["ga_best"] = Evaluation(**(ev | {"final_state": tuple(ev["final_state"])}))
-
-        r = run_ga(s, seed=seed, profile="sctm", checkpoint=path, progress=at_end_of_ga)
-        assert r.ga_generations == 8 and r.refine_evaluations > 0
-        ga_best = seen["ga_best"]
-        assert ga_best.total == r.logbook[8]["min"]
-        assert refine_objective(r.best, goal(s)) < refine_objective(ga_best, goal(s))
-        with Evaluator(s) as ev:
-            assert ev.evaluate(r.best_genes) == r.best
-        assert r.logbook[-1]["min"] == r.best.total
-        assert r.logbook[-1]["best_collisions"] == r.best.collisions
 
 
 # --------------------------------------------------------------------------- budget and records
@@ -200,24 +169,6 @@ def test_resume_after_an_error_in_the_ga(small: Scenario, reference: GAResult, t
         run_ga(small, profile="paper", checkpoint=path, resume=True)
     with pytest.raises(CheckpointError, match="'sctm' run of 10 generations, not 12"):
         run_ga(small, profile="sctm", generations=12, checkpoint=path, resume=True)
-
-
-def test_interrupted_refinement_restarts_from_the_end_of_the_ga(tmp_path: Path):
-    s = small_scenario(elite=2)  # 90 + 2 refinement rows: a signal can arrive between them
-    uninterrupted = run_ga(s, seed=2, profile="sctm")
-    g = uninterrupted.ga_generations
-    assert uninterrupted.generations - g == 2
-    path = tmp_path / "c.pkl"
-
-    def interrupt(gen: int, best: float) -> None:
-        if gen == g + 1:
-            os.kill(os.getpid(), signal.SIGINT)
-
-    with pytest.raises(GAInterrupted) as info:
-        run_ga(s, seed=2, profile="sctm", checkpoint=path, progress=interrupt)
-    assert info.value.generation == g and read_checkpoint(path).generation == g
-    same_result(run_ga(s, profile="sctm", checkpoint=path, resume=True), uninterrupted)
-    assert math.isfinite(uninterrupted.best.total)
 
 
 @pytest.mark.parametrize("workers", [1, 2])
