@@ -122,7 +122,7 @@ endif()
 install(TARGETS sctm_native LIBRARY DESTINATION sctm_cosim/native RUNTIME DESTINATION sctm_cosim/native)
 
 # The C master loop the Python evaluator drives a loaded FMU with.
-add_library(sctm_master SHARED "${CMAKE_CURRENT_SOURCE_DIR}/master/schedule_master.c")
+add_library(sctm_master SHARED "${CMAKE_CURRENT_SOURCE_DIR}/master/sctm_master.c")
 target_include_directories(sctm_master PRIVATE "${FMI2_HEADERS_DIR}")
 target_compile_options(sctm_master PRIVATE ${SCTM_WARNINGS})
 install(TARGETS sctm_master LIBRARY DESTINATION sctm_cosim/native RUNTIME DESTINATION sctm_cosim/native)

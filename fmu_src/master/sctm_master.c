@@ -1,4 +1,5 @@
-/* A minimal co-simulation master loop in C, called from Python through
+/* The library sctm_master (native/libsctm_master, what Evaluator(master="c")
+ * loads): a minimal co-simulation master loop in C, called from Python through
  * ctypes with the function pointers of an FMU that fmpy has loaded: it
  * drives one FMI 2.0 instance through a piecewise-constant Integer input
  * and reads Real outputs at given times.  The FMI calls are the same ones
