@@ -58,14 +58,19 @@ endif()
 
 set(MODEL_DIR "${CMAKE_CURRENT_SOURCE_DIR}/model")
 set(FMI_DIR "${CMAKE_CURRENT_SOURCE_DIR}/fmi")
-set(MODEL_SOURCES "${MODEL_DIR}/ppr.c" "${MODEL_DIR}/sctm.c")
-file(GLOB MODEL_HEADERS CONFIGURE_DEPENDS "${MODEL_DIR}/*.h")
+# The robot and its integrator (ppr.h, integrate.h); the controller on top (psc.h, sctm.h).
+set(PLANT_SOURCES "${MODEL_DIR}/ppr.c")
+set(PLANT_HEADERS "${MODEL_DIR}/ppr.h" "${MODEL_DIR}/ppr_checks.h" "${MODEL_DIR}/ppr_variables.h"
+                  "${MODEL_DIR}/integrate.h")
+set(MODEL_SOURCES ${PLANT_SOURCES} "${MODEL_DIR}/sctm.c")
+set(MODEL_HEADERS ${PLANT_HEADERS} "${MODEL_DIR}/psc.h" "${MODEL_DIR}/sctm.h")
 set(FMI_HEADERS "${FMI_DIR}/model_api.h" "${FMI_DIR}/model_hooks.h")
 
-set(SCTM_FMUS "")
-function(add_fmu name)
+# add_fmu(NAME SOURCES HEADERS): an FMU from NAME/model.c and NAME/config.h, the FMI layer and
+# the listed model sources and headers (the ones its sources/ ships; <SourceFiles> lists the .c).
+function(add_fmu name model_sources model_headers)
   set(dir "${CMAKE_CURRENT_SOURCE_DIR}/${name}")
-  set(srcs "${FMI_DIR}/fmi2_layer.c" "${dir}/model.c" ${MODEL_SOURCES})
+  set(srcs "${FMI_DIR}/fmi2_layer.c" "${dir}/model.c" ${model_sources})
 
   add_library(${name} SHARED ${srcs})
   set_target_properties(${name} PROPERTIES PREFIX "")
@@ -98,19 +103,19 @@ function(add_fmu name)
     COMMAND "${CMAKE_COMMAND}" -E make_directory "${stage}/binaries/${FMI_PLATFORM}" "${stage}/sources"
     COMMAND gen_${name} "${stage}/modelDescription.xml"
     COMMAND "${CMAKE_COMMAND}" -E copy "$<TARGET_FILE:${name}>" "${stage}/binaries/${FMI_PLATFORM}/"
-    COMMAND "${CMAKE_COMMAND}" -E copy ${srcs} "${dir}/config.h" ${MODEL_HEADERS} ${FMI_HEADERS} "${stage}/sources/"
+    COMMAND "${CMAKE_COMMAND}" -E copy ${srcs} "${dir}/config.h" ${model_headers} ${FMI_HEADERS} "${stage}/sources/"
     COMMAND "${CMAKE_COMMAND}" -E rm -f "${fmu}"
     COMMAND "${CMAKE_COMMAND}" -E chdir "${stage}" "${CMAKE_COMMAND}" -E tar cf "${fmu}" --format=zip
             modelDescription.xml binaries sources
-    DEPENDS ${name} gen_${name} ${srcs} "${dir}/config.h" ${MODEL_HEADERS} ${FMI_HEADERS}
+    DEPENDS ${name} gen_${name} ${srcs} "${dir}/config.h" ${model_headers} ${FMI_HEADERS}
     COMMENT "Packaging ${name}.fmu"
     VERBATIM)
   add_custom_target(${name}_fmu ALL DEPENDS "${fmu}")
   install(FILES "${fmu}" DESTINATION sctm_cosim/fmus)
 endfunction()
 
-add_fmu(PPRPlant)
-add_fmu(PPRSCTM)
+add_fmu(PPRPlant "${PLANT_SOURCES}" "${PLANT_HEADERS}")
+add_fmu(PPRSCTM "${MODEL_SOURCES}" "${MODEL_HEADERS}")
 
 # The native limit: the same model and controller sources, no FMI boundary.
 add_library(sctm_native SHARED "${CMAKE_CURRENT_SOURCE_DIR}/native/native_eval.c" ${MODEL_SOURCES})

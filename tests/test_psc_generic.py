@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-MAX_N = 6   # PSC_MAX_N in fmu_src/model/ppr.h
+MAX_N = 6   # PSC_MAX_N in fmu_src/model/psc.h
 
 
 @pytest.fixture(scope="module")

@@ -3,6 +3,7 @@
 #ifndef CONFIG_H
 #define CONFIG_H
 
+#include "integrate.h"   /* PPR_TIME_EPS, the FMI layer's tolerance on the communication point */
 #include "model_api.h"
 #include "ppr.h"
 #include "ppr_variables.h"

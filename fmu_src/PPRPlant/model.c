@@ -1,10 +1,12 @@
-/* PPRPlant equations: the open-loop manipulator under the input forces. */
+/* PPRPlant equations: the open-loop manipulator under the input forces.
+ * Only the robot (ppr.h) and the integrator (integrate.h): no controller. */
 #include <stdio.h>
 #include <string.h>
 
+#include "integrate.h"
 #include "model_hooks.h"
+#include "ppr.h"
 #include "ppr_checks.h"
-#include "sctm.h"
 
 int model_validate(const ModelData *d, char *msg, size_t msg_len) {
     return ppr_check_params(&d->robot, msg, msg_len);
@@ -25,6 +27,6 @@ static void plant_derivative(void *ctx, const double z[PPR_NZ], double dz[PPR_NZ
 }
 
 int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
-    return ppr_integrate(plant_derivative, d, d->z, &d->time, t_end, d->step_size,
+    return rk4_integrate(plant_derivative, d, d->z, &d->time, t_end, d->step_size,
                          NULL, NULL, msg, msg_len);
 }

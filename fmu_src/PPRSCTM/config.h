@@ -6,6 +6,7 @@
 #ifndef CONFIG_H
 #define CONFIG_H
 
+#include "integrate.h"   /* Sampler; PPR_TIME_EPS, the FMI layer's tolerance on the communication point */
 #include "model_api.h"
 #include "ppr.h"
 #include "ppr_variables.h"
@@ -72,7 +73,7 @@ typedef struct {
     SCTM_LINK(X, 1, 2, "Y carriage", 0.1707, 0.1707, 0) \
     SCTM_LINK(X, 2, 3, "arm", 0.34, 0.12, 1) \
     X(arm_length, "arm_length", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.4, 0.0, NONE, "m", set.arm_length, "Arm length; its ellipse is centred at the arm's midpoint") \
-    X(controller, "controller", VT_INTEGER, CA_INPUT, VA_DISCRETE, IN_NONE, 1, 0, PPR_LAWS, "", controller, "Active law: 1 = (x, y), 2 = (y, theta), 3 = (x, theta) controlled; 0 = actuators off") \
+    X(controller, "controller", VT_INTEGER, CA_INPUT, VA_DISCRETE, IN_NONE, 1, 0, SCTM_N_LAWS, "", controller, "Active law: 1 = (x, y), 2 = (y, theta), 3 = (x, theta) controlled; 0 = actuators off") \
     PPR_STATE_OUTPUTS(X) \
     X(fx, "fx", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "N", F[0], "Force on the X carriage at the current state") \
     X(fy, "fy", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "N", F[1], "Force on the Y carriage at the current state") \

@@ -1,6 +1,8 @@
 /* What a model gives the shared FMI 2.0 layer (fmi2_layer.c) and the
  * modelDescription generator.  A model is a config.h (ModelData, the
- * variable table, identity) plus a model.c implementing the hooks below.
+ * variable table, identity, and PPR_TIME_EPS, the layer's tolerance on the
+ * communication point) plus a model.c implementing the hooks of
+ * model_hooks.h.
  *
  * The variable table is the one place where variables are declared:
  *   X(id, "name", type, causality, variability, initial, start, min, max,

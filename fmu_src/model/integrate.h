@@ -1,13 +1,35 @@
-/* The fixed-step RK4 integrator behind ppr_integrate (see ppr.h), inline
- * so that a caller with a known right-hand side gets it inlined. */
+/* The fixed-step RK4 integrator of the PPR state z (PPR_NZ values): its
+ * right-hand-side and sample callbacks, the sample grid, and rk4_integrate,
+ * inline so that a caller with a known right-hand side gets it inlined.
+ * Knows nothing of the controller. */
 #ifndef INTEGRATE_H
 #define INTEGRATE_H
 
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "ppr.h"
+
+/* Right-hand side z' = f(z) for the integrator. */
+typedef void (*DerivFn)(void *ctx, const double z[PPR_NZ], double dz[PPR_NZ]);
+
+/* Called when the integrator lands on a sample instant t0 + k * period. */
+typedef void (*SampleFn)(void *ctx, long k, const double z[PPR_NZ]);
+
+/* Sample grid for SampleFn: period <= 0 switches sampling off. */
+typedef struct {
+    double t0, period;
+    long next;          /* index k of the next sample instant */
+} Sampler;
+
+/* Times closer than this are the same instant [s] (also the FMI layer's
+ * tolerance on the communication point). */
+#define PPR_TIME_EPS 1e-9
+
+/* Most internal steps (plus sample instants) one call may take. */
+#define PPR_MAX_STEPS 1e7
 
 static inline void rk4_step(DerivFn f, void *ctx, double z[PPR_NZ], double h) {
     double k1[PPR_NZ], k2[PPR_NZ], k3[PPR_NZ], k4[PPR_NZ], y[PPR_NZ];
@@ -27,6 +49,11 @@ static inline int all_finite(const double z[PPR_NZ]) {
     return 1;
 }
 
+/* Integrate z from *t to t_end with RK4 steps of at most h_max, cut so that
+ * every sample instant and t_end are hit exactly (sampler and on_sample may
+ * be NULL).  Returns 0, or -1 when the state became non-finite (then *t is
+ * the last good time and msg says why) or the call would need more than
+ * PPR_MAX_STEPS steps. */
 static inline int rk4_integrate(DerivFn f, void *ctx, double z[PPR_NZ], double *t, double t_end,
                                 double h_max, Sampler *sampler, SampleFn on_sample,
                                 char *msg, size_t msg_len) {

@@ -1,11 +1,9 @@
-/* PPR manipulator equations (see ppr.h).  No FMI in here. */
+/* PPR manipulator equations (see ppr.h).  No FMI and no controller in here. */
 #include "ppr.h"
 #include "ppr_checks.h"
-#include "integrate.h"
 
 #include <math.h>
 #include <stdio.h>
-#include <string.h>
 
 double ppr_mass_and_bias(const PPRParams *p, const double z[PPR_NZ],
                          double M[PPR_N * PPR_N], double h[PPR_N]) {
@@ -36,10 +34,15 @@ void ppr_inverse_and_bias(const PPRParams *p, const double z[PPR_NZ],
     Minv[6] = Minv[2];     Minv[7] = Minv[5];     Minv[8] = c33 * inv_d;
 }
 
-int ppr_integrate(DerivFn f, void *ctx, double z[PPR_NZ], double *t, double t_end,
-                  double h_max, Sampler *sampler, SampleFn on_sample,
-                  char *msg, size_t msg_len) {
-    return rk4_integrate(f, ctx, z, t, t_end, h_max, sampler, on_sample, msg, msg_len);
+void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
+                          const double z[PPR_NZ], double dz[PPR_NZ]) {
+    double Minv[PPR_N * PPR_N], h[PPR_N];
+    ppr_inverse_and_bias(p, z, Minv, h);
+    const double r[PPR_N] = {F[0] - h[0], F[1] - h[1], -h[2]};
+    for (int i = 0; i < PPR_N; i++) {
+        dz[i] = z[PPR_N + i];
+        dz[PPR_N + i] = Minv[i * PPR_N] * r[0] + Minv[i * PPR_N + 1] * r[1] + Minv[i * PPR_N + 2] * r[2];
+    }
 }
 
 int ppr_check_params(const PPRParams *p, char *msg, size_t msg_len) {

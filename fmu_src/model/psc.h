@@ -1,13 +1,29 @@
 /* The generic partly stable computed-torque law of eq. (4)-(6) for any m_u
- * controlled coordinates out of n, with dense solvers.  Inline so that a
- * caller with constant n and m_u gets code specialised to its sizes. */
+ * controlled coordinates out of n, with dense solvers: its types (PSCLaw,
+ * PSCInfo) and psc_control.  Inline so that a caller with constant n and m_u
+ * gets code specialised to its sizes.  Knows nothing of the PPR robot. */
 #ifndef PSC_H
 #define PSC_H
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
-#include "ppr.h"
+#define PSC_MAX_N 6      /* largest system the generic controller handles */
+
+/* A partly stable controller: which m_u of the n coordinates it servoes.
+ * The actuators sit on joints 0 .. m_u-1 (eq. 4-6). */
+typedef struct {
+    int n, m_u;
+    int controlled[PSC_MAX_N];
+} PSCLaw;
+
+/* Result flags of one controller evaluation. */
+typedef struct {
+    double det;         /* det(Mc) of eq. (6) before any guard */
+    int near_singular;  /* |det| < det_min: damped least squares was used */
+    int saturated;      /* a force was clipped to +-f_max */
+} PSCInfo;
 
 /* psc_control is forced inline: a caller with a constant law (indices) then
  * gets it specialised, which the compiler does not do by itself for a body

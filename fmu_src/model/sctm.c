@@ -6,7 +6,7 @@
 #include <math.h>
 #include <string.h>
 
-const PSCLaw SCTM_LAWS[PPR_LAWS] = {
+const PSCLaw SCTM_LAWS[SCTM_N_LAWS] = {
     {PPR_N, PPR_M_U, {0, 1}},  /* law 1: x, y */
     {PPR_N, PPR_M_U, {1, 2}},  /* law 2: y, theta (singular where sin(theta) = 0) */
     {PPR_N, PPR_M_U, {0, 2}},  /* law 3: x, theta (singular where cos(theta) = 0) */
@@ -57,17 +57,6 @@ void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
     double F[PPR_M_U];
     closed_loop((SCTMContext *)vctx, z, F, dz + PPR_N);
     for (int i = 0; i < PPR_N; i++) dz[i] = z[PPR_N + i];
-}
-
-void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
-                          const double z[PPR_NZ], double dz[PPR_NZ]) {
-    double Minv[PPR_N * PPR_N], h[PPR_N];
-    ppr_inverse_and_bias(p, z, Minv, h);
-    const double r[PPR_N] = {F[0] - h[0], F[1] - h[1], -h[2]};
-    for (int i = 0; i < PPR_N; i++) {
-        dz[i] = z[PPR_N + i];
-        dz[PPR_N + i] = Minv[i * PPR_N] * r[0] + Minv[i * PPR_N + 1] * r[1] + Minv[i * PPR_N + 2] * r[2];
-    }
 }
 
 /* Eq. (29) coefficients of an ellipse with centre (xc, yc), angle th

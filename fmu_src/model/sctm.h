@@ -5,8 +5,13 @@
 #ifndef SCTM_H
 #define SCTM_H
 
-#include "ppr.h"
+#include <stddef.h>
 
+#include "integrate.h"
+#include "ppr.h"
+#include "psc.h"
+
+#define SCTM_N_LAWS 3    /* C(3, 2) partly stable controllers of the PPR robot */
 #define SCTM_MAX_OBSTACLES 8
 #define SCTM_LINKS 3     /* X carriage, Y carriage, arm */
 
@@ -45,7 +50,7 @@ typedef struct {
 
 /* Controlled coordinates of law k (1-based as in the paper): 1 = (x, y),
  * 2 = (y, theta), 3 = (x, theta). */
-extern const PSCLaw SCTM_LAWS[PPR_LAWS];
+extern const PSCLaw SCTM_LAWS[SCTM_N_LAWS];
 
 /* Carriage forces of the active law at state z (zero for law 0). */
 void sctm_forces(SCTMContext *ctx, const double z[PPR_NZ], double F[PPR_M_U]);
@@ -59,12 +64,8 @@ void sctm_sample(void *ctx, long k, const double z[PPR_NZ]);
 /* P_Total at state z: obstacle centres inside the checked links' ellipses. */
 int sctm_penalty(const SCTMSettings *set, const double z[PPR_NZ]);
 
-/* ppr_integrate of the closed loop with the sampled cost (inlined RHS). */
+/* rk4_integrate of the closed loop with the sampled cost (inlined RHS). */
 int sctm_integrate(SCTMContext *ctx, double z[PPR_NZ], double *t, double t_end, double h_max,
                    Sampler *sampler, char *msg, size_t msg_len);
-
-/* z' of the open-loop plant under carriage forces F (PPRPlant). */
-void ppr_plant_derivative(const PPRParams *p, const double F[PPR_M_U],
-                          const double z[PPR_NZ], double dz[PPR_NZ]);
 
 #endif
