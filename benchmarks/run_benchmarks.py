@@ -243,6 +243,10 @@ def bench_memory(scenario: Scenario, n: int) -> dict:
             "growth_mb": (rss1 - rss0) / 2**20, "fds_before": fds0, "fds_after": fds1, "wall_s": wall}
 
 
+CHOICES_HEADING = "## Measurements behind implementation choices"
+"""docs/BENCHMARKS.md's last section: one-off measurements, kept by hand, that a rerun leaves as it is."""
+
+
 def write_report(path: Path, info: dict) -> None:
     e, agree = info["evaluation"], info["agreement"]
     nat = e["native"]
@@ -355,7 +359,10 @@ def write_report(path: Path, info: dict) -> None:
               "`--quick` runs fewer rounds, a shorter GA and fewer memory evaluations; `--no-full` skips the "
               "full Case 1 run.", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines))
+    kept = ""   # the hand-kept section at the end of the file survives a rerun
+    if path.exists() and CHOICES_HEADING in (old := path.read_text()):
+        kept = "\n" + old[old.index(CHOICES_HEADING):]
+    path.write_text("\n".join(lines) + kept)
 
 
 def main() -> None:

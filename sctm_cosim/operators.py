@@ -31,9 +31,9 @@ Individual = MutableSequence[int]
 
 
 def as_genes(ind: Sequence[int]) -> np.ndarray:
-    """Genes (small ints) as an int8 array: a list through ``bytes``, 3 to 10 times faster
-    than ``np.asarray`` on a list, which matters at 100 individuals a generation; an array
-    as it is; anything else (an int outside 0..255, say) through ``np.asarray``."""
+    """Genes (small ints) as an int8 array: a list through ``bytes`` (faster than ``np.asarray``,
+    docs/BENCHMARKS.md), an array as it is, anything else (an int outside 0..255, say) through
+    ``np.asarray``."""
     if isinstance(ind, np.ndarray):
         return ind
     try:
@@ -125,7 +125,7 @@ BULK_DRAWS_EXACT = _bulk_draws_exact()
 
 def uniform_draws(rng: random.Random, n: int) -> np.ndarray:
     """The next n ``rng.random()`` values as an array, with the generator left where n calls
-    leave it (in bulk, several times faster, where that is verified to give the same numbers)."""
+    leave it (in bulk, where that is verified to give the same numbers)."""
     if n <= 0:
         return np.zeros(0)
     if BULK_DRAWS_EXACT:
@@ -140,7 +140,7 @@ def uniform_swap_mask(n: int, rng: random.Random, indpb: float) -> np.ndarray:
 
 
 _TWO_53 = 9007199254740992.0
-_MIRRORS = threading.local()   # one numpy MT19937 per thread, reused (seeding a new one costs 0.1 ms)
+_MIRRORS = threading.local()   # one numpy MT19937 per thread, reused (seeding a new one is slow)
 
 
 def _mirror_of(internal: tuple) -> np.random.MT19937:
@@ -162,8 +162,7 @@ def _hand_back(rng: random.Random, bitgen: np.random.MT19937, version: int, gaus
 def _pair_swap_masks_mirrored(pairs: int, n: int, rng: random.Random, rate: float,
                               indpb: float) -> list[tuple[int, np.ndarray]]:
     """``pair_swap_masks`` drawn by numpy's MT19937 from ``rng``'s own state, which is then
-    handed back: the same Mersenne Twister words, about three times faster than
-    ``getrandbits`` and its big integer.  random() < p is tested as x < p * 2^53 on the
+    handed back: the same Mersenne Twister words without ``getrandbits``' big integer.  random() < p is tested as x < p * 2^53 on the
     53-bit integer x = (a >> 5) * 2^26 + (b >> 6) it divides by 2^53 (exact both ways)."""
     version, internal, gauss = rng.getstate()
     bitgen = _mirror_of(internal)
@@ -235,8 +234,7 @@ MIRROR_EXACT = _mirror_exact()
 
 def choices(rng: random.Random, seq: Sequence[int], count: int) -> list[int]:
     """``[rng.choice(seq) for _ in range(count)]``, with ``rng`` left where those calls leave
-    it; some 5 times faster for a random population (100 x 1000 genes: 19 against 3.4 ms)
-    where ``MIRROR_EXACT`` confirmed at import that the numpy mirror gives the same draws."""
+    it; drawn by a numpy mirror of the generator where ``MIRROR_EXACT`` confirmed at import that the numpy mirror gives the same draws."""
     if count <= 0:
         return []
     if not seq:
@@ -262,8 +260,8 @@ def cx_uniform(ind1: Individual, ind2: Individual, rng: random.Random,
                indpb: float) -> tuple[Individual, Individual]:
     """DEAP's ``cxUniform`` drawing from ``rng``: position i is swapped if the i-th of
     min(len) draws is < indpb.  The same draws, the same children and the same generator
-    state after it as ``tools.cxUniform`` with ``random`` = rng, about twice as fast (it
-    was most of the GA master's serial time per generation)."""
+    state after it as ``tools.cxUniform`` with ``random`` = rng, with the draws made in bulk
+    (the GA master's serial time per generation is mostly here)."""
     for i in np.flatnonzero(uniform_swap_mask(min(len(ind1), len(ind2)), rng, indpb)).tolist():
         ind1[i], ind2[i] = ind2[i], ind1[i]
     return ind1, ind2
