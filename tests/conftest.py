@@ -29,6 +29,10 @@ from fmpy import read_model_description  # noqa: E402
 
 from sctm_cosim.fmus import fmu_path  # noqa: E402
 
+from ga_helpers import run_paper, small_scenario  # noqa: E402
+from sctm_cosim.ga import GAResult  # noqa: E402
+from sctm_cosim.scenario import Scenario  # noqa: E402
+
 FMU_NAMES = ("PPRPlant", "PPRSCTM")
 
 fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal = 0, 1, 2, 3, 4
@@ -324,3 +328,17 @@ def sctm() -> RawFMU:
 @pytest.fixture(scope="session", params=FMU_NAMES)
 def any_fmu(request) -> RawFMU:
     return RawFMU(request.param)
+
+
+# --------------------------------------------------------------------------- GA fixtures
+
+
+@pytest.fixture(scope="module")
+def small() -> Scenario:
+    return small_scenario()
+
+
+@pytest.fixture(scope="module")
+def reference(small: Scenario) -> GAResult:
+    """The paper GA's run on ``small`` with seed 7: what every equal run must reproduce."""
+    return run_paper(small, seed=7)

@@ -1,13 +1,15 @@
-"""Shared pieces of the GA tests: a reduced scenario and result comparison."""
+"""Shared pieces of the GA tests: a reduced scenario, the paper's GA, result comparison (the
+fixtures ``small`` and ``reference`` built from them are in conftest.py)."""
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
 
-from sctm_cosim.ga import GAResult
+from sctm_cosim.ga import GAResult, run_ga
 from sctm_cosim.scenario import Scenario, Timing, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,3 +38,8 @@ def same_result(a: GAResult, b: GAResult) -> None:
     assert [i.fitness.values for i in a.hall_of_fame] == [i.fitness.values for i in b.hall_of_fame]
     assert (a.evaluations, a.failed, a.generations, a.seed, a.ga_generations, a.refine_evaluations) == \
         (b.evaluations, b.failed, b.generations, b.seed, b.ga_generations, b.refine_evaluations)
+
+
+run_paper = functools.partial(run_ga, profile="paper")
+"""``run_ga`` with the paper's GA (tests of the elitist generation, the loop, the back-ends)."""
+

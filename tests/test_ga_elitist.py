@@ -7,36 +7,22 @@ generation takes milliseconds.
 
 from __future__ import annotations
 
-import functools
 
 import math
 import random
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluation, Evaluator
 from sctm_cosim.ga import LOGBOOK_HEADER, GAResult, make_toolbox
-from sctm_cosim.ga import run_ga as _run_ga
 
 # These tests are about the paper's elitist generation (and its checkpoints and back-ends);
 # the default profile, "sctm", has tests of its own in test_ga_sctm.py.
-run_ga = functools.partial(_run_ga, profile="paper")
 from sctm_cosim.scenario import Scenario
 
-ROOT = Path(__file__).resolve().parents[1]
 from ga_helpers import rows, same_result, small_scenario  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def small() -> Scenario:
-    return small_scenario()
-
-
-@pytest.fixture(scope="module")
-def reference(small: Scenario) -> GAResult:
-    return run_ga(small, seed=7)
+from ga_helpers import run_paper as run_ga  # noqa: E402
 
 
 # --------------------------------------------------------------------------- evolution

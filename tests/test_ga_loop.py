@@ -4,7 +4,6 @@ plugs in without touching the loop."""
 
 from __future__ import annotations
 
-import functools
 import signal
 import threading
 
@@ -18,19 +17,8 @@ from sctm_cosim.ga.toolbox import give_fitness
 from sctm_cosim.ga import run_ga as _run_ga
 from sctm_cosim.scenario import Scenario
 
-from ga_helpers import same_result, small_scenario  # noqa: E402
-
-run_ga = functools.partial(_run_ga, profile="paper")
-
-
-@pytest.fixture(scope="module")
-def small() -> Scenario:
-    return small_scenario()
-
-
-@pytest.fixture(scope="module")
-def reference(small: Scenario) -> GAResult:
-    return run_ga(small, seed=7)
+from ga_helpers import same_result  # noqa: E402
+from ga_helpers import run_paper as run_ga  # noqa: E402
 
 
 def test_progress_callback_and_profiles(small: Scenario):

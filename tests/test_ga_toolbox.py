@@ -12,12 +12,6 @@ from deap import tools
 from sctm_cosim.ga import bind_rng, make_toolbox
 from sctm_cosim.scenario import Scenario
 
-from ga_helpers import small_scenario  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def small() -> Scenario:
-    return small_scenario()
 
 
 def test_initial_population_uses_all_three_laws(small: Scenario):
