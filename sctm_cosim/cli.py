@@ -1,4 +1,4 @@
-"""The `sctm-cosim` command line: run, simulate, plot, export-fmu."""
+"""The `sctm-cosim` command line: run, simulate, check, plot, export-fmu."""
 
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ from .scenario import Scenario, ScenarioError, load_scenario
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
+EXIT_NOT_CONVERGED = 3
+"""`check`: the folder's best sequence did not pass the convergence check."""
 EXIT_INTERRUPTED = 130
 
 
@@ -50,6 +52,11 @@ def _parser() -> argparse.ArgumentParser:
     src.add_argument("--sequence", type=Path, help="a CSV with a `law` column (best_sequence.csv) or one law per line")
     s.add_argument("--out", type=Path, help="output folder (default: runs/<scenario>-sim-<date>-<time>)")
     s.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
+
+    c = sub.add_parser("check", help="re-simulate a run folder's best sequence at finer steps and under tiny "
+                       "perturbations; exit 0 converged, 3 not converged, 2 bad input")
+    c.add_argument("run_dir", type=Path)
+    c.add_argument("--json", action="store_true", help="print the report as JSON instead of a table")
 
     pl = sub.add_parser("plot", help="redraw the figures of a run folder")
     pl.add_argument("run_dir", type=Path)
@@ -96,7 +103,8 @@ def _run_dir(out: Path | None, default_base: Path, name: str, force: bool) -> Pa
 
 def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, extra: dict,
             plots: bool) -> dict:
-    """Simulate the sequence, check clearance exactly, write results and figures."""
+    """Simulate the sequence, check clearance exactly and convergence, write results and figures."""
+    from .convergence import check_convergence
     from .evaluation import Evaluator
     from .geometry import clearance
     from .results import write_run
@@ -105,7 +113,9 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, 
         evaluation = ev.evaluate(genes)
         trajectory = ev.simulate(genes)
     clr = clearance(trajectory.time, trajectory.states, scenario)
-    summary = write_run(run_dir, scenario, genes, evaluation, trajectory, logbook_rows, extra, clr)
+    report = check_convergence(scenario, genes).to_json()
+    summary = write_run(run_dir, scenario, genes, evaluation, trajectory, logbook_rows, extra, clr,
+                        convergence=report)
     if plots:
         from .plotting import plot_run
 
@@ -195,6 +205,12 @@ def _print_summary(run_dir: Path, summary: dict) -> None:
         print(f"  final |q - q_d| max {max(pos.values()):.3g}, |q'| max {max(vel.values()):.3g}")
     print(f"  exact minimum clearance {summary.get('min_clearance')} m, collision-free: "
           f"{summary.get('collision_free')}")
+    conv = summary.get("convergence")
+    if conv:
+        verdict = "converged" if conv.get("converged") else "NOT converged"
+        print(f"  convergence check (steps h/5, h/10, start and parameters +-1e-6): {verdict} "
+              f"at tolerance {conv.get('tolerance')}; meets the targets in every variant: "
+              f"{conv.get('meets_targets')} (details: sctm-cosim check {run_dir})")
     if summary.get("wall_time_s") is not None:
         print(f"  wall time {summary['wall_time_s']:.1f} s, "
               f"{summary.get('evaluations_per_second') or 0:.0f} evaluations/s")
@@ -242,6 +258,42 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    """Exit 0 converged, 3 (EXIT_NOT_CONVERGED) not converged; bad folders are CLIErrors (exit 2)."""
+    import datetime as _dt
+    import json
+
+    from .convergence import check_convergence, format_report
+    from .results import CONVERGENCE_FILE, RunDirError, read_run, write_convergence
+
+    try:
+        data = read_run(args.run_dir)
+    except RunDirError as exc:
+        raise CLIError(str(exc)) from None
+    except (OSError, ValueError) as exc:
+        raise CLIError(f"{args.run_dir}: not a readable run folder ({exc})") from None
+    try:
+        report = check_convergence(data.scenario, data.genes)
+    except ValueError as exc:   # a sequence or scenario the evaluator refuses
+        raise CLIError(f"{args.run_dir}: {exc}") from None
+    doc = {"run_dir": str(data.run_dir), "scenario": data.scenario.name,
+           "summary_created": data.summary.get("created") if isinstance(data.summary, dict) else None,
+           "checked": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+           **report.to_json(),
+           "genes": "".join(str(int(g)) for g in data.genes)}   # the sequence checked, one digit per gene
+    try:
+        path = write_convergence(data.run_dir, doc)
+    except OSError as exc:
+        raise CLIError(f"{data.run_dir}: cannot write {CONVERGENCE_FILE} ({exc.strerror or exc})") from None
+    if args.json:
+        print(json.dumps(doc, indent=2, allow_nan=False))
+    else:
+        print(f"{data.run_dir} ({data.scenario.name}, {len(data.genes)} genes)")
+        print(format_report(report))
+        print(f"report in {path}")
+    return 0 if report.converged else EXIT_NOT_CONVERGED
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from .plotting import plot_run
 
@@ -269,12 +321,13 @@ def cmd_profiles(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "plot": cmd_plot, "export-fmu": cmd_export,
+COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "check": cmd_check, "plot": cmd_plot, "export-fmu": cmd_export,
             "profiles": cmd_profiles}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 1 failed, 2 bad input, 130 interrupted)."""
+    """Entry point; returns the exit status (0 ok, 1 failed, 2 bad input, 3 `check`: not converged,
+    130 interrupted)."""
     from .backends import WorkerCrashed
     from .checkpoint import CheckpointError
 

@@ -6,9 +6,14 @@ A run folder holds (``RESULT_FILES``)::
     best_sequence.csv   gene, t_start, t_end, law: one row per gene (gene = 0-based index)
     trajectory.csv      t, x, y, theta, vx, vy, omega, fx, fy, law, saturated, sample
     logbook.csv         one row per GA generation (header = the rows' keys); empty without a GA
-    summary.json        fitness, final errors, clearance, timing, versions (see write_run)
+    summary.json        fitness, final errors, clearance, convergence, timing, versions (see write_run)
 
-and, once plotted, the figures of ``sctm_cosim.plotting`` (``FIGURE_FILES``).
+and, once plotted, the figures of ``sctm_cosim.plotting`` (``FIGURE_FILES``); once checked with
+``sctm-cosim check``, ``convergence.json`` (``CONVERGENCE_FILE``: the convergence report of
+``sctm_cosim.convergence`` for the folder's scenario and best sequence).
+
+Summary format 2 adds ``convergence`` (the report's ``to_json()``, or null when not computed);
+format 1 folders have no such key and read back the same way.
 
 Completeness rule: every file is written atomically (temp file in the same folder,
 fsync, ``os.replace``) and ``summary.json`` is written LAST.  A folder that contains
@@ -49,16 +54,18 @@ SUMMARY_FILE = "summary.json"
 SEQUENCE_FILE = "best_sequence.csv"
 TRAJECTORY_FILE = "trajectory.csv"
 LOGBOOK_FILE = "logbook.csv"
+CONVERGENCE_FILE = "convergence.json"
 RESULT_FILES = (SCENARIO_FILE, SEQUENCE_FILE, TRAJECTORY_FILE, LOGBOOK_FILE, SUMMARY_FILE)
 """The files write_run writes, summary.json last."""
 FIGURE_FILES = ("states.png", "velocities.png", "xy.png", "fitness.png", "laws.png")
 """The figures plotting.plot_run draws into a run folder."""
-KNOWN_FILES = RESULT_FILES + FIGURE_FILES
+KNOWN_FILES = RESULT_FILES + FIGURE_FILES + (CONVERGENCE_FILE,)
 """Everything that --force may replace in an existing folder; nothing else is touched."""
 
 TRAJECTORY_COLUMNS = ("t", *STATE_NAMES, "fx", "fy", "law", "saturated", "sample")
 SEQUENCE_COLUMNS = ("gene", "t_start", "t_end", "law")
-SUMMARY_FORMAT = 1
+SUMMARY_FORMAT = 2
+"""2: summary.json has ``convergence`` (1: without it)."""
 
 
 class RunDirError(ValueError):
@@ -222,27 +229,29 @@ def _clearance_dict(clearance: Any) -> dict[str, Any] | None:
 
 def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], evaluation: Evaluation,
               trajectory: Trajectory, logbook_rows: list[dict] | None, summary_extra: dict,
-              clearance: Any) -> dict:
+              clearance: Any, convergence: dict | None = None) -> dict:
     """Write a run's result files into ``run_dir`` and return the summary that was written.
 
     ``clearance`` is a ``geometry.Clearance`` (or None if not computed).  ``summary_extra`` is
     merged into the summary last (its keys win); these keys are used when present:
     ``wall_time_s`` (float), ``evaluations`` (int; then ``evaluations_per_second`` is derived
-    unless given) and ``seed`` (default: the scenario's ga.seed).
+    unless given) and ``seed`` (default: the scenario's ga.seed).  ``convergence`` is the
+    convergence report (``ConvergenceReport.to_json()``) of this scenario and sequence, or None.
+    A stale ``convergence.json`` (from ``sctm-cosim check`` of earlier results) is removed.
 
     summary.json keys: format, scenario, description, fitness {total, tracking, penalty},
     collisions, error, switches, genes, final_state {x..omega}, goal, final_position_error
     {x, y, theta} = |q - q_d|, final_velocity {vx, vy, omega} = |q'|, clearance {min_clearance,
     collision_free, time, link, obstacle, per_link}, min_clearance, collision_free,
-    wall_time_s, evaluations, evaluations_per_second, seed, versions, files, created.
+    convergence, wall_time_s, evaluations, evaluations_per_second, seed, versions, files, created.
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise RunDirError(f"run folder {run_dir} does not exist (create it with new_run_dir)")
-    stale = run_dir / SUMMARY_FILE
-    if stale.exists():
-        stale.unlink()
-        fsync_dir(run_dir)
+    for stale in (run_dir / SUMMARY_FILE, run_dir / CONVERGENCE_FILE):   # summary.json first
+        if stale.exists():
+            stale.unlink()
+            fsync_dir(run_dir)
 
     g = np.asarray(genes).astype(np.int64).reshape(-1)
     if g.shape[0] != scenario.gene_count:
@@ -255,10 +264,22 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
     ))
     atomic_write_text(run_dir / TRAJECTORY_FILE, _trajectory_csv(trajectory))
     atomic_write_text(run_dir / LOGBOOK_FILE, _logbook_csv(list(logbook_rows or [])))
-    safe = json_safe(_summary(scenario, int(g.shape[0]), evaluation, trajectory, clearance, summary_extra))
+    safe = json_safe(_summary(scenario, int(g.shape[0]), evaluation, trajectory, clearance, convergence,
+                              summary_extra))
     atomic_write_text(run_dir / SUMMARY_FILE,
                       json.dumps(safe, indent=2, allow_nan=False, ensure_ascii=False) + "\n")
     return safe
+
+
+def write_convergence(run_dir: str | Path, report: dict) -> Path:
+    """Write ``report`` (a convergence report as plain JSON) as the folder's convergence.json, atomically.
+
+    summary.json is not touched, so the folder stays complete (and summary.json stays the file the
+    run wrote last); convergence.json is one of KNOWN_FILES, so --force and write_run remove it.
+    """
+    path = Path(run_dir) / CONVERGENCE_FILE
+    atomic_write_text(path, json.dumps(json_safe(report), indent=2, allow_nan=False, ensure_ascii=False) + "\n")
+    return path
 
 
 def _trajectory_csv(tr: Trajectory) -> str:
@@ -284,7 +305,7 @@ def _logbook_csv(rows: list[dict]) -> str:
 
 
 def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Trajectory, clearance: Any,
-             summary_extra: dict) -> dict[str, Any]:
+             convergence: dict | None, summary_extra: dict) -> dict[str, Any]:
     """summary.json's content (``write_run`` lists the keys); ``summary_extra``'s keys win."""
     final = tuple(float(v) for v in evaluation.final_state)
     if len(final) != 6 or not all(math.isfinite(v) for v in final):
@@ -307,6 +328,7 @@ def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Tr
         "clearance": _clearance_dict(clearance),
         "min_clearance": None if clearance is None else clearance.min_clearance,
         "collision_free": None if clearance is None else bool(clearance.collision_free),
+        "convergence": convergence,
         "wall_time_s": None,
         "evaluations": None,
         "evaluations_per_second": None,
