@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +21,14 @@ from sctm_cosim.results import CONVERGENCE_FILE, SUMMARY_FILE, read_run, write_r
 from sctm_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """`python -m sctm_cosim.cli ARGS` from this checkout, in a subprocess."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    return subprocess.run([sys.executable, "-m", "sctm_cosim.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="module")
@@ -206,8 +217,6 @@ def test_check_bad_input_is_one_line_exit_2(case1, tmp_path, capsys, kind):
 
 def test_simulate_writes_the_convergence_report_and_check_agrees(tmp_path):
     """`simulate` in a subprocess: summary.json carries `convergence`; `check` then exits 0."""
-    from test_cli import cli as run_cli
-
     psc = ROOT / "scenarios" / "psc.toml"
     out = tmp_path / "sim"
     r = run_cli("simulate", str(psc), "--law", "1", "--out", str(out), cwd=tmp_path)
