@@ -188,3 +188,26 @@ def test_elite_is_deaps_selbest_with_ties_and_failures():
         assert [id(i) for i in best.individuals] == [id(i) for i in tools.selBest(population, k)]
         assert best.genes.tolist() == [list(i) for i in best.individuals]
         assert best.values.tolist() == [i.fitness.values[0] for i in best.individuals]
+
+
+def test_a_generation_is_kept_when_sending_the_next_one_fails(small: Scenario, reference: GAResult, tmp_path,
+                                                               monkeypatch):
+    """With a parallel back-end generation g + 1 is sent before g is recorded: if that send fails,
+    g is still recorded and checkpointed, and the resumed run ends as the uninterrupted one."""
+    from sctm_cosim.checkpoint import read_checkpoint
+    from sctm_cosim.ga.elitist import ElitistGA
+
+    original = ElitistGA.send
+
+    def failing(self, mapper, gen):
+        if gen == 3:
+            raise RuntimeError("send failed")
+        return original(self, mapper, gen)
+
+    path = tmp_path / "c.pkl"
+    monkeypatch.setattr(ElitistGA, "_send", failing)
+    with pytest.raises(RuntimeError, match="send failed"):
+        run_ga(small, seed=7, workers=2, checkpoint=path)
+    assert read_checkpoint(path).generation == 2
+    monkeypatch.setattr(ElitistGA, "_send", original)
+    same_result(run_ga(small, checkpoint=path, resume=True), reference)

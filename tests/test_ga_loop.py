@@ -103,7 +103,7 @@ class RandomSearch(Algorithm):
         update_hall_of_fame(state.hall_of_fame, population)
         record_row(state, gen, len(population), failed, self.hooks.lap(), state.hall_of_fame[0],
                    [self.score(ev) for ev in evaluations], "random")
-        return Step(gen, Snapshot.take(state))
+        return self.recorded(Step(gen, Snapshot.take(state)))
 
 
 @pytest.fixture

@@ -81,6 +81,9 @@ class Algorithm(ABC):
         self.state = state
         self.hooks = hooks
         self.toolbox = self.make_toolbox(config.settings, scenario.gene_count, state.rng)
+        self.last: Step | None = None
+        """The last step recorded, set as soon as it is (``recorded``): the loop keeps it even when
+        the step then fails, e.g. while sending the next generation."""
 
     @classmethod
     def make_toolbox(cls, settings: GASettings, gene_count: int, rng: random.Random) -> base.Toolbox:
@@ -108,7 +111,11 @@ class Algorithm(ABC):
         """Whether the run is complete."""
         return self.state.generation is not None and self.state.generation >= self.config.last_ga
 
+    def recorded(self, step: Step) -> Step:
+        self.last = step
+        return step
+
     @abstractmethod
     def step(self, mapper: Mapper) -> Step | None:
-        """Make, evaluate and record the next generation (or phase).  None: stopped early by a
-        signal (``hooks.stop_requested()``), nothing recorded."""
+        """Make, evaluate and record the next generation (or phase), and return ``recorded(Step)``.
+        None: stopped early by a signal (``hooks.stop_requested()``), nothing recorded."""

@@ -32,11 +32,11 @@ from deap import tools
 from .. import operators as ops
 from ..backends import Mapper, chunk_edges
 from ..evaluation import LAWS, Evaluation
-from ..scenario import GASettings
+from ..scenario import GASettings, Scenario
 from ..scores import fitness_of
-from .algorithm import Algorithm, Step
+from .algorithm import Algorithm, Hooks, RunConfig, Step
 from .records import statistics, update_hall_of_fame
-from .state import Snapshot
+from .state import RunState, Snapshot
 from .toolbox import ELITE_ZERO_TOURNAMENT, give_fitness, individuals_of
 
 
@@ -132,8 +132,8 @@ class Sent:
 class ElitistGA(Algorithm):
     """The paper's GA (module docstring), pipelined over the back-end."""
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
+    def __init__(self, config: RunConfig, scenario: Scenario, state: RunState, hooks: Hooks) -> None:
+        super().__init__(config, scenario, state, hooks)
         self._stats = statistics()
         self._ahead: Sent | None = None       # the next generation, sent while one is recorded
         self._plan: Plan | None = None        # its draws, made ahead
@@ -143,7 +143,7 @@ class ElitistGA(Algorithm):
     def in_flight(self) -> bool:
         return self._ahead is not None
 
-    def _send(self, mapper: Mapper, gen: int) -> Sent:
+    def send(self, mapper: Mapper, gen: int) -> Sent:
         """Send generation ``gen`` (0: the random population), then draw the next one's plan."""
         state, settings, n = self.state, self.config.settings, self.scenario.gene_count
         if gen == 0:
@@ -164,7 +164,7 @@ class ElitistGA(Algorithm):
 
     def step(self, mapper: Mapper) -> Step:
         gen = 0 if self.state.generation is None else self.state.generation + 1
-        sent = self._ahead or self._send(mapper, gen)
+        sent = self._ahead or self.send(mapper, gen)
         self._ahead, self._plan = None, sent.plan
         evaluations = [ev for collect in sent.pending for ev in collect()]
         values = [fitness_of(ev) for ev in evaluations]
@@ -174,10 +174,11 @@ class ElitistGA(Algorithm):
         wall = self.hooks.lap()
         try:   # serially, sending is evaluating: there g + 1 waits until g is recorded
             if sent.gen < self.config.last_ga and not self.hooks.stop_requested() and mapper.kind != "serial":
-                self._ahead = self._send(mapper, sent.gen + 1)
+                self._ahead = self.send(mapper, sent.gen + 1)
         finally:   # generation g is kept even if sending g + 1 failed
             self._record(sent, evaluations, values, wall)
-        return Step(sent.gen, Snapshot.take(self.state, sent.rng_state))
+            self.recorded(Step(sent.gen, Snapshot.take(self.state, sent.rng_state)))
+        return self.last  # type: ignore[return-value]
 
     def _record(self, sent: Sent, evaluations: list[Evaluation], values: list[float], wall: float) -> None:
         state = self.state

@@ -54,8 +54,13 @@ class _Run:
                  resumed: bool) -> None:
         self.algorithm, self.state, self.guard = algorithm, algorithm.state, guard
         self.path, self.identity = path, identity
-        self.snapshot = Snapshot.take(self.state) if self.state.generation is not None else None
+        self.initial = Snapshot.take(self.state) if self.state.generation is not None else None
         self.written = self.state.generation if resumed else None
+
+    @property
+    def snapshot(self) -> Snapshot | None:
+        """The last complete state: the algorithm's last recorded step, else the one started from."""
+        return self.algorithm.last.snapshot if self.algorithm.last is not None else self.initial
 
     def save(self, snapshot: Snapshot) -> None:
         if self.path is None:
@@ -80,7 +85,6 @@ class _Run:
             step = algorithm.step(mapper)
             if step is None:
                 return
-            self.snapshot = step.snapshot
             if step.save or step.generation % every == 0:
                 self.save(step.snapshot)
             if progress is not None:

@@ -187,14 +187,15 @@ class SCTMGA(Algorithm):
         if self._ga_done():   # the GA is over: the refinement, to the run's last row
             state.ga_generation = state.generation
             budget = budget_plan(self.config.settings, self.config.target)[0] - state.evaluations
-            return refine_best(state, mapper, self.scenario, self.config, max(0, budget), self.hooks)
+            step = refine_best(state, mapper, self.scenario, self.config, max(0, budget), self.hooks)
+            return None if step is None else self.recorded(step)
         gen, nevals, failed, phase = self._generation(mapper)
         update_hall_of_fame(state.hall_of_fame, state.population)
         wall = self.hooks.lap()
         record_row(state, gen, nevals, failed, wall, tools.selBest(state.population, 1)[0],
                    [fitness_of(ind.evaluation) for ind in state.population], phase)
         # generation G is always kept: a run stopped in the refinement resumes from there
-        return Step(gen, Snapshot.take(state), save=gen == last_ga and self.config.target >= 1)
+        return self.recorded(Step(gen, Snapshot.take(state), save=gen == last_ga and self.config.target >= 1))
 
     def _generation(self, mapper: Mapper) -> tuple[int, int, int, str]:
         """The next generation (0 or a restart: a random population); sets the population and
