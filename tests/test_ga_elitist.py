@@ -205,9 +205,9 @@ def test_a_generation_is_kept_when_sending_the_next_one_fails(small: Scenario, r
         return original(self, mapper, gen)
 
     path = tmp_path / "c.pkl"
-    monkeypatch.setattr(ElitistGA, "_send", failing)
+    monkeypatch.setattr(ElitistGA, "send", failing)
     with pytest.raises(RuntimeError, match="send failed"):
         run_ga(small, seed=7, workers=2, checkpoint=path)
     assert read_checkpoint(path).generation == 2
-    monkeypatch.setattr(ElitistGA, "_send", original)
+    monkeypatch.setattr(ElitistGA, "send", original)
     same_result(run_ga(small, checkpoint=path, resume=True), reference)
