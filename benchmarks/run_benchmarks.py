@@ -179,7 +179,7 @@ def _time_mappers(scenario: Scenario, genes: list[np.ndarray], configs: dict[str
     of the machine hits them alike and no idle cluster runs beside another back-end's
     measurement (a local Dask cluster's processes keep their event loops going: measured
     beside it, the pool lost 10 %)."""
-    from sctm_cosim.parallel import make_mapper
+    from sctm_cosim.backends import make_mapper
 
     times: dict[str, list[float]] = {k: [] for k in configs}
     for _ in range(rounds):

@@ -115,7 +115,7 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from .ga import GAInterrupted, run_ga
-    from .parallel import WorkerCrashed
+    from .backends import WorkerCrashed
 
     scenario = load_scenario(args.scenario)
     if args.resume:
@@ -272,7 +272,7 @@ COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "plot": cmd_plot, "export-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 1 failed, 2 bad input, 130 interrupted)."""
     from .checkpoint import CheckpointError
-    from .parallel import WorkerCrashed
+    from .backends import WorkerCrashed
 
     args = _parser().parse_args(argv)
     try:

@@ -76,7 +76,7 @@ from .checkpoint import (CheckpointData, CheckpointError, check_checkpoint, read
                          scenario_fingerprint)
 from .evaluation import FAILED_FITNESS, LAWS, Evaluation
 from . import operators as ops
-from .parallel import Mapper, make_mapper
+from .backends import Mapper, make_mapper
 from .refine import refine
 from .scenario import GASettings, Scenario
 

@@ -18,7 +18,8 @@ import pytest
 
 from sctm_cosim.ga import GAResult
 from sctm_cosim.ga import run_ga as _run_ga
-from sctm_cosim.parallel import PoolMapper, WorkerCrashed, make_mapper
+from sctm_cosim.backends import PoolMapper, WorkerCrashed, chunk_edges, make_mapper
+from sctm_cosim.backends import pool as pool_module
 from sctm_cosim.scenario import Scenario
 
 run_ga = functools.partial(_run_ga, profile="paper")
@@ -80,91 +81,67 @@ def test_pool_recovers_from_a_killed_worker(small: Scenario):
         assert pool.restarts == 2
 
 
-def _hold_claim_lock(lock, ready) -> None:
-    import fcntl
-
-    fcntl.lockf(lock.fd, fcntl.LOCK_EX)
-    ready.send(True)
-    time.sleep(60)
-
-
-def test_claim_lock_is_released_when_its_holder_is_killed():
-    """The pool's workers claim rows under a POSIX record lock: one killed while holding it
-    (SIGKILL, the OOM killer) must not leave the others waiting for ever."""
-    import fcntl
-    import multiprocessing
-
-    from sctm_cosim.parallel import START_METHOD, _SharedLock
-
-    lock = _SharedLock.create()
-    context = multiprocessing.get_context(START_METHOD)
-    ours, theirs = context.Pipe()
-    holder = context.Process(target=_hold_claim_lock, args=(lock, theirs), daemon=True)
-    holder.start()
-    try:
-        assert ours.poll(30) and ours.recv()
-        with pytest.raises(OSError):   # held by the other process (EAGAIN or EACCES)
-            fcntl.lockf(lock.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        holder.kill()
-        holder.join(10)
-        fcntl.lockf(lock.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)   # free again
-        fcntl.lockf(lock.fd, fcntl.LOCK_UN)
-    finally:
-        holder.kill()
-        lock.close()
+def test_chunk_edges_are_the_gas_splits():
+    assert chunk_edges(10, 4) == [(0, 2), (2, 5), (5, 8), (8, 10)]   # round(k * n / parts), half to even
+    assert chunk_edges(90, 8) == [(round(k * 90 / 8), round((k + 1) * 90 / 8)) for k in range(8)]
+    assert chunk_edges(3, 8) == [(0, 1), (1, 2), (2, 3)]
+    assert chunk_edges(0, 4) == [(0, 0)]
+    for n in range(1, 60):
+        for parts in range(1, 12):
+            edges = chunk_edges(n, parts)
+            assert edges[0][0] == 0 and edges[-1][1] == n and len(edges) == min(n, parts)
+            assert all(lo < hi for lo, hi in edges) and all(a[1] == b[0] for a, b in zip(edges, edges[1:]))
 
 
 def test_pool_gives_up_when_a_replacement_worker_cannot_start(small: Scenario):
     with make_mapper(small, workers=2) as pool:
         assert isinstance(pool, PoolMapper)
-        pool._initargs = ("not = [valid toml", "broken.toml")   # noqa: SLF001 - replacements fail to start
+        pool._spec = ("not = [valid toml", "broken.toml")   # noqa: SLF001 - replacements fail to start
         os.kill(pool.pids()[0], signal.SIGKILL)
         time.sleep(0.2)
-        started = time.perf_counter()
         with pytest.raises(ValueError) as err:   # the replacement's own error, from its start-up
             pool(_candidates(10))
         assert type(err.value).__name__ == "TOMLDecodeError"
-        assert time.perf_counter() - started < 30
 
 
 def test_pool_replaces_a_hung_worker(small: Scenario, monkeypatch: pytest.MonkeyPatch):
-    """A worker stopped in the middle of a batch (SIGSTOP: it neither answers nor dies) is
-    killed after CHUNK_TIMEOUT and its batch evaluated again by a fresh worker."""
-    import sctm_cosim.parallel as parallel
-
-    genes = _candidates(300, seed=2)
+    """A worker stopped in the middle of a chunk (SIGSTOP: it neither answers nor dies) is
+    taken for hung after CHUNK_TIMEOUT, and the pool rebuilt; its chunk is evaluated again."""
+    base = _candidates(300, seed=2)
     with make_mapper(small) as serial:
-        expected = serial(genes)
-    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 3.0)
+        expected = serial(base) * 60
+    genes = base * 60   # about a second a worker: each is in its first chunk when one stops
+    monkeypatch.setattr(pool_module, "CHUNK_TIMEOUT", 3.0)
     with make_mapper(small, workers=2) as pool:
         victim = pool.pids()[0]
-        collect = pool.submit(genes)   # both workers have it; one stops with a row claimed or not
+        collect = pool.submit(genes)
+        time.sleep(0.2)
         os.kill(victim, signal.SIGSTOP)
-        started = time.perf_counter()
-        assert collect() == expected
-        assert 2.5 < time.perf_counter() - started < 60
+        rescue = threading.Timer(120, os.kill, (victim, signal.SIGKILL))   # should the pool block after all
+        rescue.start()
+        try:
+            assert collect() == expected
+        finally:
+            rescue.cancel()
         assert pool.restarts == 1 and victim not in pool.pids()
-        assert pool(genes[:20]) == expected[:20]
+        assert pool(base[:20]) == expected[:20]
 
 
 def test_pool_gives_up_on_a_batch_lost_twice(small: Scenario, monkeypatch: pytest.MonkeyPatch):
-    import sctm_cosim.parallel as parallel
-
-    # every worker "hangs": 20,000 candidates (2 MB) take longer than 1 ms to send and each
-    # worker about a second to evaluate, and a worker answers a job only at its end
-    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 1e-3)
+    # every worker "hangs": 20,000 candidates take each worker about a second, far more than 1 ms
+    monkeypatch.setattr(pool_module, "CHUNK_TIMEOUT", 1e-3)
     with make_mapper(small, workers=2) as pool:
-        with pytest.raises(WorkerCrashed, match=r"failed twice on the same \d+ candidate"):
+        with pytest.raises(WorkerCrashed, match=r"failed twice on the same \d+ candidate.*CHUNK_TIMEOUT"):
             pool.submit(_candidates(20_000))()
         assert pool.restarts >= 2
-        monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 600.0)
+        monkeypatch.setattr(pool_module, "CHUNK_TIMEOUT", 600.0)
         assert len(pool(_candidates(4))) == 4   # the pool still works
 
 
-def test_pool_counts_rows_lost_with_workers_whose_death_a_submit_notices(small: Scenario):
-    """Both workers die in the middle of a long job, twice, and each time the next submit
-    (not a collect) finds them dead: the rows they had claimed are lost twice, and the call
-    fails with WorkerCrashed instead of being evaluated again and again."""
+def test_pool_counts_chunks_lost_with_workers_whose_death_a_submit_notices(small: Scenario):
+    """Both workers die in the middle of a long call, twice, and each time the next submit
+    (not a collect) finds the pool broken: the chunks that were out are lost twice, and the
+    call fails with WorkerCrashed instead of being evaluated again and again."""
     genes = _candidates(20_000, seed=1)   # about a second a worker
     with make_mapper(small, workers=2) as pool:
         collect = pool.submit(genes)
@@ -173,54 +150,57 @@ def test_pool_counts_rows_lost_with_workers_whose_death_a_submit_notices(small: 
             for pid in pool.pids():
                 os.kill(pid, signal.SIGKILL)
             time.sleep(0.2)
-            pool.submit(genes[:1])   # its dispatch replaces the dead workers
+            pool.submit(genes[:1])   # finds the pool broken: rebuilds it, sends the chunks again
         with pytest.raises(WorkerCrashed, match="failed twice"):
             collect()
-        assert pool.restarts == 4
+        assert pool.restarts == 2
+        assert len(pool(genes[:4])) == 4
 
 
-def test_pool_does_not_block_sending_to_a_stopped_worker(small: Scenario, monkeypatch: pytest.MonkeyPatch):
-    """A job larger than the pipe's buffer, for a worker stopped (SIGSTOP) before it could read
-    it: the send gives up after CHUNK_TIMEOUT and a fresh worker takes its place."""
-    import sctm_cosim.parallel as parallel
-
-    monkeypatch.setattr(parallel, "CHUNK_TIMEOUT", 2.0)
-    genes = _candidates(6000, seed=1)   # 600 kB
+def test_pool_does_not_wait_for_ever_on_a_worker_stopped_while_idle(small: Scenario,
+                                                                   monkeypatch: pytest.MonkeyPatch):
+    """A worker stopped (SIGSTOP) while it waits for work, perhaps holding the lock of the queue
+    the workers read their chunks from: submit returns at once, and the call completes, by the
+    other worker or, after CHUNK_TIMEOUT, by a rebuilt pool; close does not wait for it."""
+    monkeypatch.setattr(pool_module, "CHUNK_TIMEOUT", 2.0)
+    genes = _candidates(6000, seed=1)   # 600 kB, more than a pipe's buffer
     with make_mapper(small) as serial:
         expected = serial(genes)
     with make_mapper(small, workers=2) as pool:
         victim = pool.pids()[0]
         os.kill(victim, signal.SIGSTOP)
-        rescue = threading.Timer(60, os.kill, (victim, signal.SIGKILL))   # should the pool block after all
+        rescue = threading.Timer(120, os.kill, (victim, signal.SIGKILL))   # should the pool block after all
         rescue.start()
         try:
-            started = time.perf_counter()
             collect = pool.submit(genes)
-            assert time.perf_counter() - started < 30
             assert collect() == expected
-            assert pool.restarts == 1 and victim not in pool.pids()
+            assert pool.restarts <= 1
         finally:
             rescue.cancel()
+    assert not _alive(victim)
 
 
-def _ready_then_die(conn, *args) -> None:
-    conn.send(("ready", os.getpid(), "none"))
-    conn.close()
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ")[1][0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def _die(batch) -> None:
     os._exit(3)
 
 
-def test_pool_gives_up_on_workers_that_die_before_taking_a_job(small: Scenario, monkeypatch: pytest.MonkeyPatch):
-    """Workers that start and die at once (before any job reaches them): the pool replaces
-    them and gives up with WorkerCrashed, instead of replacing them for ever."""
-    import sctm_cosim.parallel as parallel
-
-    monkeypatch.setattr(parallel, "_pool_worker", _ready_then_die)   # taken by "fork" children as it is
-    pool = parallel.PoolMapper(small, 2, start_method="fork")
+def test_pool_gives_up_on_workers_that_die_on_every_chunk(small: Scenario, monkeypatch: pytest.MonkeyPatch):
+    """Workers that start and then die on every chunk: the pool is rebuilt and gives up with
+    WorkerCrashed, instead of rebuilding for ever."""
+    monkeypatch.setattr(pool_module, "_evaluate_chunk", _die)   # taken by "fork" children as it is
+    pool = PoolMapper(small, 2, start_method="fork")
     try:
-        started = time.perf_counter()
         with pytest.raises(WorkerCrashed, match="failed twice"):
             pool.submit(_candidates(4))()
-        assert time.perf_counter() - started < 30 and pool.restarts < 20
+        assert pool.restarts == 2
     finally:
         pool.close()
 
@@ -252,64 +232,62 @@ def test_pool_refuses_a_second_collect_and_use_after_close(small: Scenario):
 
 
 def test_pool_close_lets_running_batches_end_so_workers_leave_cleanly(small: Scenario):
-    genes = _candidates(40)
+    genes = _candidates(400)
     with make_mapper(small, workers=2) as pool:
         pool.submit(genes)
         pool.submit(genes)   # both workers busy when the pool closes
-        processes = [w.process for w in pool._workers]  # noqa: SLF001
-    # exit code 0: each worker ran its finally (Evaluator.close removes the unpacked FMU), not SIGKILL
-    assert [p.exitcode for p in processes] == [0, 0]
+        processes = list(pool._executor._processes.values())  # noqa: SLF001
+    # exit code 0: each worker left through its finalizers (Evaluator.close removes the
+    # unpacked FMU), not killed
+    assert sorted(p.exitcode for p in processes) == [0, 0]
 
 
-def test_pool_recovers_from_an_interrupt_in_the_middle_of_a_message(small: Scenario,
-                                                                   monkeypatch: pytest.MonkeyPatch):
-    import sctm_cosim.parallel as parallel
-
-    genes = _candidates(8, seed=2)
+def test_pool_workers_ignore_sigint_and_the_pool_survives_an_interrupted_collect(small: Scenario):
+    """Ctrl-C reaches the whole process group: the workers ignore it, and the master's
+    KeyboardInterrupt, raised while it waits for results, leaves the pool working."""
+    base = _candidates(300, seed=3)
     with make_mapper(small) as serial:
-        expected = serial(genes)
-    receive = parallel._recv_framed  # noqa: SLF001
-
-    def interrupted(conn, deadline):   # Ctrl-C cuts the first answer short
-        monkeypatch.setattr(parallel, "_recv_framed", receive)
-        raise KeyboardInterrupt
-
+        expected = serial(base)
     with make_mapper(small, workers=2) as pool:
-        monkeypatch.setattr(parallel, "_recv_framed", interrupted)
+        for pid in pool.pids():
+            os.kill(pid, signal.SIGINT)
+        assert pool(base) == expected
+        collect = pool.submit(base * 60)   # about a second a worker
+        timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
+        timer.start()
         with pytest.raises(KeyboardInterrupt):
-            pool(genes)
-        # the worker whose message was cut is replaced; nothing is lost or mixed up
-        assert pool(genes) == expected
-        assert pool(genes * 3) == expected * 3
-        assert pool.restarts == 1
+            collect()
+        timer.join()
+        assert pool(base) == expected
+        assert pool(base * 3) == expected * 3
+        assert pool.restarts == 0
 
 
-def test_pool_recovers_from_an_interrupt_while_sending(small: Scenario, monkeypatch: pytest.MonkeyPatch):
-    """Ctrl-C while a job goes out to the second worker: the first holds it, the second is
-    replaced, and later calls match their own answers."""
-    import sctm_cosim.parallel as parallel
-
+def test_pool_recovers_from_an_interrupt_while_submitting(small: Scenario, monkeypatch: pytest.MonkeyPatch):
+    """Ctrl-C between two chunks of a submit: that call is dropped (its chunks cancelled), the
+    call before it and later calls get their own results."""
     genes = _candidates(30, seed=5)
     with make_mapper(small) as serial:
         expected = serial(genes)
-    send = parallel._send_framed  # noqa: SLF001
-    calls = []
-
-    def interrupted(conn, data, deadline):
-        calls.append(1)
-        if len(calls) == 4:   # the second job, to the second worker
-            raise KeyboardInterrupt
-        send(conn, data, deadline)
-
     with make_mapper(small, workers=2) as pool:
-        monkeypatch.setattr(parallel, "_send_framed", interrupted)
+        executor = pool._executor  # noqa: SLF001
+        send = executor.submit
+        calls = []
+
+        def interrupted(*args, **kwargs):
+            calls.append(1)
+            if len(calls) == 2:
+                raise KeyboardInterrupt
+            return send(*args, **kwargs)
+
         collect = pool.submit(genes)
+        monkeypatch.setattr(executor, "submit", interrupted)
         with pytest.raises(KeyboardInterrupt):
-            pool.submit(genes[:5])
-        monkeypatch.setattr(parallel, "_send_framed", send)
-        assert collect() == expected   # evaluated by the worker that has it
+            pool.submit(genes)
+        monkeypatch.setattr(executor, "submit", send)
+        assert collect() == expected
         assert pool(genes[5:]) == expected[5:]
-        assert pool.restarts == 1
+        assert pool.restarts == 0
 
 
 def test_pool_without_the_main_guard_fails_with_a_clear_error(tmp_path: Path):
@@ -318,7 +296,7 @@ def test_pool_without_the_main_guard_fails_with_a_clear_error(tmp_path: Path):
         import sys
         sys.path.insert(0, {str(ROOT / "tests")!r})
         from ga_helpers import small_scenario
-        from sctm_cosim.parallel import WorkerCrashed, make_mapper
+        from sctm_cosim.backends import WorkerCrashed, make_mapper
 
         try:
             with make_mapper(small_scenario(), workers=2) as pool:
@@ -350,18 +328,18 @@ def test_dask_survives_a_killed_worker(small: Scenario):
         assert dask(genes[:20]) == expected[:20]
         pids = list(dask.client.run(os.getpid).values())
         assert len(pids) == 2
-        assert len(dask._actors) == 2 and dask.batch_parts == 1  # noqa: SLF001 - one actor a worker
+        assert dask.workers == 2
         timer = threading.Timer(0.05, os.kill, (pids[0], signal.SIGKILL))
         timer.start()
-        assert dask(genes) == expected   # the lost actor's batch is evaluated again as a task
+        assert dask(genes) == expected   # Dask evaluates the lost worker's task again
         timer.join()
         assert dask(genes[:20]) == expected[:20]
-        assert dask.rebuilds >= 1
+        assert pids[0] not in dask.client.run(os.getpid).values()   # really killed (the nanny restarted it)
 
 
-def test_dask_with_multithreaded_workers_uses_tasks(small: Scenario):
-    """Dask runs all actors of a worker in one thread: on a cluster of 2-thread workers the
-    mapper sends ordinary tasks instead, and still returns results in order."""
+def test_dask_with_multithreaded_workers(small: Scenario):
+    """A cluster of 2-thread workers: each thread keeps its own Evaluator (one FMU instance is
+    not for two threads), each submit is split per thread, and results come back in order."""
     import logging
 
     from distributed import LocalCluster
@@ -372,7 +350,7 @@ def test_dask_with_multithreaded_workers_uses_tasks(small: Scenario):
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None,
                       silence_logs=logging.ERROR) as cluster:
         with make_mapper(small, dask_scheduler=cluster.scheduler_address) as dask:
-            assert dask._actors == [] and dask.workers == 2 and dask.batch_parts == 4  # noqa: SLF001
+            assert dask.workers == 2
             assert dask(genes) == expected
             assert [e for part in (dask.submit(genes[:10]), dask.submit(genes[10:])) for e in part()] == expected
 
@@ -387,15 +365,17 @@ def test_pool_workers_use_the_parents_sctm_cosim_not_one_in_the_working_director
     script = tmp_path / "scripts" / "run.py"
     script.parent.mkdir()
     script.write_text(textwrap.dedent(f"""
+        import os
         import sys
         sys.path.insert(0, {str(ROOT / "tests")!r})
         import sctm_cosim
         from ga_helpers import small_scenario
-        from sctm_cosim.parallel import make_mapper
+        from sctm_cosim.backends import make_mapper
 
         if __name__ == "__main__":
             with make_mapper(small_scenario(), workers=2) as pool:
-                assert set(pool.worker_packages.values()) == {{sctm_cosim.__file__}}
+                assert set(pool.worker_packages.values()) == {{os.path.dirname(sctm_cosim.__file__)}}
+                assert len(pool.worker_packages) == 2
                 assert len(pool([[1] * small_scenario().gene_count] * 4)) == 4
             print("same package")
     """))

@@ -1,4 +1,4 @@
-"""The DEAP GA (sctm_cosim.ga) and the evaluation back-ends (sctm_cosim.parallel).
+"""The DEAP GA (sctm_cosim.ga); the evaluation back-ends are tested in test_backends.py.
 
 All tests use a reduced Case 1 (3.2 s, 100 genes, population 12, elite 4) so a
 generation takes milliseconds.

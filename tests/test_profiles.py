@@ -229,7 +229,7 @@ def test_pipelined_sctm_generation_is_the_sequential_one(small: Scenario, worker
     import numpy as np
 
     from sctm_cosim import ga
-    from sctm_cosim.parallel import make_mapper
+    from sctm_cosim.backends import make_mapper
 
     settings = small.ga
     rng_a, rng_b = _random.Random(3), _random.Random(3)

@@ -1,0 +1,83 @@
+"""Dask: each submit is split into one task per worker thread, sent with ``client.submit``
+against the scattered scenario; each worker thread keeps one Evaluator per scenario."""
+
+from __future__ import annotations
+
+import logging
+import pickle
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..evaluation import Evaluation
+from ..scenario import Scenario
+from .base import ScenarioSpec, as_batch, cached_evaluator, chunk_edges, scenario_spec
+
+TASKS_PER_THREAD = 1
+"""Tasks per worker thread a submit is split into."""
+STREAM_PARTS_PER_THREAD = 2
+"""Parts per worker thread of a batch made progressively (the "sctm" profile's children)."""
+
+
+def _dask_eval(spec: ScenarioSpec, batch: np.ndarray) -> bytes:
+    """The batch's evaluations as one pickled list: Dask then moves one bytes object instead of
+    serialising the list's items one by one."""
+    evaluator = cached_evaluator(spec)
+    return pickle.dumps([evaluator.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
+
+
+class DaskMapper:
+    """Evaluates on a Dask distributed cluster: a remote scheduler, or a LocalCluster of
+    ``local_workers`` single-threaded worker processes started here.  Tasks lost with a worker
+    are re-run by Dask (``retries=2`` also covers errors of a worker's process), and results come
+    back in submission order.  A remote cluster's workers need sctm_cosim (with its FMUs)."""
+
+    kind = "dask"
+    batch_parts = 1   # submit splits a batch itself
+
+    def __init__(self, scenario: Scenario, scheduler: str | None = None,
+                 local_workers: int | None = None) -> None:
+        import dask
+        from distributed import Client, LocalCluster
+
+        self._cluster: Any = None
+        if scheduler is not None:
+            self.client = Client(scheduler)
+        else:
+            # without the statistical profiler (it samples each worker's stack every 10 ms,
+            # taking the GIL from the evaluation) and with the event-loop watchdog ticking every
+            # second instead of every 20 ms
+            with dask.config.set({"distributed.worker.profile.enabled": False,
+                                  "distributed.admin.tick.interval": "1s"}):
+                self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None, silence_logs=logging.ERROR)
+                self.client = Client(self._cluster, direct_to_workers=True)
+        # the scenario goes to the workers once; tasks refer to it by its future
+        self._scenario = self.client.scatter(scenario_spec(scenario), broadcast=True)
+        threads = self.client.nthreads()
+        self.workers = max(1, sum(threads.values()))
+        self.stream_parts = STREAM_PARTS_PER_THREAD * self.workers
+
+    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        batch = as_batch(genes_list)
+        edges = chunk_edges(len(batch), TASKS_PER_THREAD * self.workers) if len(batch) else []
+        tasks = [self.client.submit(_dask_eval, self._scenario, batch[lo:hi], pure=False, retries=2)
+                 for lo, hi in edges]
+
+        def collect() -> list[Evaluation]:
+            try:
+                return [e for payload in self.client.gather(tasks) for e in pickle.loads(payload)]
+            finally:
+                for task in tasks:
+                    task.release()
+        return collect
+
+    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+        return self.submit(genes_list)()
+
+    def close(self) -> None:
+        try:
+            self.client.close()
+        finally:
+            if self._cluster is not None:
+                self._cluster.close()
