@@ -19,11 +19,25 @@ STREAM_PARTS_PER_THREAD = 2
 """Parts per worker thread of a batch made progressively (the "sctm" profile's children)."""
 
 
+USE_ACTORS = True
+"""(measurement switch) one actor per single-threaded worker, tasks as the fallback."""
+
+
 def _dask_eval(spec: ScenarioSpec, batch: np.ndarray) -> bytes:
     """The batch's evaluations as one pickled list: Dask then moves one bytes object instead of
     serialising the list's items one by one."""
     evaluator = cached_evaluator(spec)
     return pickle.dumps([evaluator.evaluate(g) for g in batch], protocol=pickle.HIGHEST_PROTOCOL)
+
+
+class EvaluatorActor:
+    """A Dask actor: one Evaluator on one worker, called from the client directly."""
+
+    def __init__(self, spec: ScenarioSpec) -> None:
+        self._spec = spec
+
+    def evaluate(self, batch: np.ndarray) -> bytes:
+        return _dask_eval(self._spec, batch)
 
 
 class DaskMapper:
@@ -54,12 +68,47 @@ class DaskMapper:
                 self.client = Client(self._cluster, direct_to_workers=True)
         # the scenario goes to the workers once; tasks refer to it by its future
         self._scenario = self.client.scatter(scenario_spec(scenario), broadcast=True)
+        self._spec = scenario_spec(scenario)
         threads = self.client.nthreads()
         self.workers = max(1, sum(threads.values()))
         self.stream_parts = STREAM_PARTS_PER_THREAD * self.workers
+        self._actors: list[Any] = []
+        self._actor_futures: list[Any] = []
+        self._stale = USE_ACTORS and all(n == 1 for n in threads.values())
+        self.rebuilds = 0
+
+    def _build_actors(self) -> None:
+        for f in self._actor_futures:
+            f.release()
+        self._stale = False
+        self.rebuilds += 1
+        addresses = sorted(self.client.nthreads())
+        self._actor_futures = [self.client.submit(EvaluatorActor, self._spec, actor=True, workers=[a],
+                                                  allow_other_workers=False, pure=False) for a in addresses]
+        try:
+            self._actors = [f.result(timeout=60) for f in self._actor_futures]
+        except Exception:   # noqa: BLE001
+            self._actors = []
+
+    def _share(self, batch: np.ndarray) -> Callable[[], list[Evaluation]]:
+        edges = chunk_edges(len(batch), len(self._actors)) if len(batch) else []
+        calls = [(batch[lo:hi], actor.evaluate(batch[lo:hi])) for (lo, hi), actor in zip(edges, self._actors)]
+
+        def one(part: np.ndarray, fut: Any) -> bytes:
+            try:
+                return fut.result(timeout=600)
+            except Exception:   # noqa: BLE001 - the actor's worker is gone: as a task
+                self._stale = True
+                task = self.client.submit(_dask_eval, self._scenario, part, pure=False, retries=2)
+                return task.result()
+        return lambda: [e for part, fut in calls for e in pickle.loads(one(part, fut))]
 
     def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
         batch = as_batch(genes_list)
+        if self._stale:
+            self._build_actors()
+        if self._actors:
+            return self._share(batch)
         edges = chunk_edges(len(batch), TASKS_PER_THREAD * self.workers) if len(batch) else []
         tasks = [self.client.submit(_dask_eval, self._scenario, batch[lo:hi], pure=False, retries=2)
                  for lo, hi in edges]
