@@ -188,7 +188,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _die(batch) -> None:
+def _die(*args) -> None:
     os._exit(3)
 
 
@@ -236,7 +236,7 @@ def test_pool_close_lets_running_batches_end_so_workers_leave_cleanly(small: Sce
     with make_mapper(small, workers=2) as pool:
         pool.submit(genes)
         pool.submit(genes)   # both workers busy when the pool closes
-        processes = list(pool._executor._processes.values())  # noqa: SLF001
+        processes = [p for p, _ in pool._procs]  # noqa: SLF001
     # exit code 0: each worker left through its finalizers (Evaluator.close removes the
     # unpacked FMU), not killed
     assert sorted(p.exitcode for p in processes) == [0, 0]
@@ -264,30 +264,29 @@ def test_pool_workers_ignore_sigint_and_the_pool_survives_an_interrupted_collect
 
 
 def test_pool_recovers_from_an_interrupt_while_submitting(small: Scenario, monkeypatch: pytest.MonkeyPatch):
-    """Ctrl-C between two chunks of a submit: that call is dropped (its chunks cancelled), the
-    call before it and later calls get their own results."""
+    """Ctrl-C between two chunks of a submit: that call is dropped; as a message may have been cut
+    short, the pool is rebuilt before its next use, and the call before gets its own results."""
     genes = _candidates(30, seed=5)
     with make_mapper(small) as serial:
         expected = serial(genes)
     with make_mapper(small, workers=2) as pool:
-        executor = pool._executor  # noqa: SLF001
-        send = executor.submit
+        write = pool._write  # noqa: SLF001
         calls = []
 
-        def interrupted(*args, **kwargs):
+        def interrupted(data):
             calls.append(1)
             if len(calls) == 2:
                 raise KeyboardInterrupt
-            return send(*args, **kwargs)
+            write(data)
 
         collect = pool.submit(genes)
-        monkeypatch.setattr(executor, "submit", interrupted)
+        monkeypatch.setattr(pool, "_write", interrupted)
         with pytest.raises(KeyboardInterrupt):
             pool.submit(genes)
-        monkeypatch.setattr(executor, "submit", send)
+        monkeypatch.setattr(pool, "_write", write)
         assert collect() == expected
         assert pool(genes[5:]) == expected[5:]
-        assert pool.restarts == 0
+        assert pool.restarts == 1
 
 
 def test_pool_without_the_main_guard_fails_with_a_clear_error(tmp_path: Path):

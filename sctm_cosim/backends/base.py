@@ -91,3 +91,4 @@ def close_cached_evaluators() -> None:
         _EVALUATORS.clear()
     for evaluator in evaluators:
         evaluator.close()
+

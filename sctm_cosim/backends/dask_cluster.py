@@ -1,5 +1,8 @@
-"""Dask: each submit is split into one task per worker thread, sent with ``client.submit``
-against the scattered scenario; each worker thread keeps one Evaluator per scenario."""
+"""Dask: on single-threaded workers, one actor (an Evaluator) per worker, each submit shared out
+among them, client to worker directly; else, and as the fallback for an actor lost with its
+worker, ``client.submit`` tasks against the scattered scenario, each worker thread keeping one
+Evaluator per scenario.  Actors, not tasks only: 0.93 of the pool against 0.72 on the paper GA
+with 2 workers (docs/BENCHMARKS.md)."""
 
 from __future__ import annotations
 
@@ -13,14 +16,10 @@ from ..evaluation import Evaluation
 from ..scenario import Scenario
 from .base import ScenarioSpec, as_batch, cached_evaluator, chunk_edges, scenario_spec
 
-TASKS_PER_THREAD = 1
-"""Tasks per worker thread a submit is split into."""
-STREAM_PARTS_PER_THREAD = 2
-"""Parts per worker thread of a batch made progressively (the "sctm" profile's children)."""
-
-
-USE_ACTORS = True
-"""(measurement switch) one actor per single-threaded worker, tasks as the fallback."""
+TASKS_PER_THREAD = 1   # tasks per worker thread a submit is split into, without actors
+STREAM_PARTS_PER_THREAD = 2   # parts per worker thread of a batch made progressively ("sctm")
+ACTOR_TIMEOUT = 600.0   # seconds an actor call may take before its share is run as a task
+USE_ACTORS = True   # False: tasks only (for measurements)
 
 
 def _dask_eval(spec: ScenarioSpec, batch: np.ndarray) -> bytes:
@@ -42,9 +41,10 @@ class EvaluatorActor:
 
 class DaskMapper:
     """Evaluates on a Dask distributed cluster: a remote scheduler, or a LocalCluster of
-    ``local_workers`` single-threaded worker processes started here.  Tasks lost with a worker
-    are re-run by Dask (``retries=2`` also covers errors of a worker's process), and results come
-    back in submission order.  A remote cluster's workers need sctm_cosim (with its FMUs)."""
+    ``local_workers`` single-threaded worker processes started here (module docstring).  A
+    share whose actor is lost runs as a task, which Dask re-runs if its worker dies too, and the
+    actors are rebuilt at the next submit.  Results come back in submission order.  A remote
+    cluster's workers need sctm_cosim (with its FMUs) installed."""
 
     kind = "dask"
     batch_parts = 1   # submit splits a batch itself
@@ -76,8 +76,10 @@ class DaskMapper:
         self._actor_futures: list[Any] = []
         self._stale = USE_ACTORS and all(n == 1 for n in threads.values())
         self.rebuilds = 0
+        self._submits = 0
 
     def _build_actors(self) -> None:
+        """One actor on each worker (none if one does not start: tasks then)."""
         for f in self._actor_futures:
             f.release()
         self._stale = False
@@ -87,16 +89,17 @@ class DaskMapper:
                                                   allow_other_workers=False, pure=False) for a in addresses]
         try:
             self._actors = [f.result(timeout=60) for f in self._actor_futures]
-        except Exception:   # noqa: BLE001
+        except Exception:   # noqa: BLE001 - a worker gone or stuck while starting
             self._actors = []
 
     def _share(self, batch: np.ndarray) -> Callable[[], list[Evaluation]]:
+        """The batch in equal shares, one call to each actor."""
         edges = chunk_edges(len(batch), len(self._actors)) if len(batch) else []
         calls = [(batch[lo:hi], actor.evaluate(batch[lo:hi])) for (lo, hi), actor in zip(edges, self._actors)]
 
         def one(part: np.ndarray, fut: Any) -> bytes:
             try:
-                return fut.result(timeout=600)
+                return fut.result(timeout=ACTOR_TIMEOUT)
             except Exception:   # noqa: BLE001 - the actor's worker is gone: as a task
                 self._stale = True
                 task = self.client.submit(_dask_eval, self._scenario, part, pure=False, retries=2)
@@ -105,6 +108,9 @@ class DaskMapper:
 
     def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
         batch = as_batch(genes_list)
+        self._submits += 1
+        if self._actors and self._submits % 10 == 0 and len(self.client.nthreads()) != len(self._actors):
+            self._stale = True   # a worker joined, or came back after a loss
         if self._stale:
             self._build_actors()
         if self._actors:

@@ -1,141 +1,107 @@
-"""Process pool: a ``concurrent.futures.ProcessPoolExecutor`` whose workers keep one Evaluator
-each; a submit is split into chunks that the workers take as they come free, so they end a batch
-together, and a pool whose worker died or hung is rebuilt and its lost chunks sent again, once."""
+"""Process pool on multiprocessing pipes, no helper thread in the master: a submit's chunks go from
+the caller's thread into one pipe that idle workers read in turn; each answers on its own pipe.
+Hand-written: a ProcessPoolExecutor (its threads wait for the GIL while the GA's master works) was
+0.87-0.93 of the old pool on the paper GA with 2 workers, this 0.95 (docs/BENCHMARKS.md).  A death
+or hang rebuilds the pool and sends the chunks out again, once; lost twice -> WorkerCrashed."""
 
-from __future__ import annotations
-
+import contextlib
+import fcntl
 import functools
+import itertools
 import multiprocessing
-import multiprocessing.util
 import os
+import pickle
 import signal
-import threading
 import time
-import weakref
-from concurrent.futures import CancelledError, Future, ProcessPoolExecutor
-from concurrent.futures import wait as wait_futures
-from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..evaluation import Evaluation
+from ..evaluation import Evaluation, Evaluator
 from ..scenario import Scenario
 from .base import ScenarioSpec, WorkerCrashed, as_batch, cached_evaluator, chunk_edges, close_cached_evaluators, \
     scenario_spec
 
-START_METHOD = "forkserver"
-"""Start method of the workers: no fork of a parent that holds threads (Dask, the executor's
-own) or loaded FMUs, and cheaper than "spawn" (the server forks each worker with numpy and fmpy
-imported)."""
-CHUNKS_PER_WORKER = 2
-"""Chunks per worker a submit is split into (at least MIN_CHUNK_ROWS candidates each)."""
+START_METHOD = "forkserver"   # no fork of a parent with threads or loaded FMUs; cheaper than spawn
+CHUNKS_PER_WORKER = 2   # a submit's chunks (of MIN_CHUNK_ROWS or more), taken by workers as they come free
 MIN_CHUNK_ROWS = 4
-STREAM_PARTS_PER_WORKER = 4
-"""Parts per worker of a batch made progressively (the "sctm" profile's children)."""
-CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))
-"""Seconds a collect waits for one chunk before its worker is taken for hung and the pool rebuilt."""
-CLOSE_TIMEOUT = 5.0
-"""Seconds ``close`` gives the workers to end the chunks they are on and leave cleanly."""
-WORKER_START_TIMEOUT = 60.0
-"""Seconds a pool's workers may take to start and build their Evaluators."""
+STREAM_PARTS_PER_WORKER = 4   # parts per worker of a batch made progressively (the "sctm" profile)
+CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))   # s without an answer: hung
+CLOSE_TIMEOUT = 5.0   # seconds for the workers to end their chunk and leave cleanly, on close
+REBUILD_GRACE = 1.0   # the same, when the pool is rebuilt
+WORKER_START_TIMEOUT = 60.0   # seconds for a worker to start and build its Evaluator
 
-PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-"""The sctm_cosim directory this module belongs to (what a worker reports it runs)."""
-
-_WORKER: dict[str, Any] = {}   # in a worker: its scenario and its pool's start barrier
+PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))   # the sctm_cosim a worker runs
 
 
-# --------------------------------------------------------------------------- in the workers
+def _picklable(exc: BaseException) -> BaseException:
+    with contextlib.suppress(Exception):
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    return RuntimeError(f"{type(exc).__name__}: {exc}")
 
 
-def _init_worker(spec: ScenarioSpec, barrier: Any) -> None:
-    """Executor initializer: Ctrl-C is the GA's to handle; the Evaluator is closed (its unpacked
-    FMU removed) when the worker leaves, also when the executor terminates it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _leave)
-    _WORKER.update(spec=spec, barrier=barrier)
-    multiprocessing.util.Finalize(None, close_cached_evaluators, exitpriority=0)
-
-
-def _leave(signum: int, frame: Any) -> None:
-    close_cached_evaluators()
-    os._exit(128 + signum)
-
-
-def _hello() -> tuple[int, str]:
-    """Start-up probe: build the Evaluator (a bad scenario raises here), then wait for the other
-    workers, so that each worker takes exactly one probe; returns (pid, package directory)."""
-    barrier = _WORKER["barrier"]
-    try:
-        cached_evaluator(_WORKER["spec"])
-    except BaseException:
-        barrier.abort()
-        raise
-    barrier.wait(WORKER_START_TIMEOUT)
-    return os.getpid(), PACKAGE_DIR
-
-
-def _evaluate_chunk(batch: np.ndarray) -> list[Evaluation]:
-    evaluator = cached_evaluator(_WORKER["spec"])
+def _evaluate_chunk(evaluator: Evaluator, batch: np.ndarray) -> list[Evaluation]:
     return [evaluator.evaluate(g) for g in batch]
 
 
-# --------------------------------------------------------------------------- in the master
+def _pool_worker(tasks: Connection, lock: Any, answers: Connection, spec: ScenarioSpec) -> None:
+    """Build the Evaluator, say ("ready", pid, package), then answer each chunk ``(key, batch)`` of
+    the shared pipe with ``(key, evaluations, error)`` until the pipes close.  Ctrl-C is the GA's."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        try:
+            evaluator = cached_evaluator(spec)
+        except BaseException as exc:   # noqa: BLE001 - the master raises it
+            answers.send(("raise", _picklable(exc)))
+            return
+        answers.send(("ready", os.getpid(), PACKAGE_DIR))
+        while True:
+            with lock:
+                key, batch = pickle.loads(tasks.recv_bytes())
+            try:
+                answer = (key, _evaluate_chunk(evaluator, batch), None)
+            except Exception as exc:   # noqa: BLE001 - e.g. invalid genes: the caller's error
+                answer = (key, None, _picklable(exc))
+            answers.send(answer)
+    except (EOFError, OSError):   # the master closed the pipes, or is gone
+        return
+    finally:
+        close_cached_evaluators()   # removes the unpacked FMU
 
 
-def _stop(executor: ProcessPoolExecutor, timeout: float) -> None:
-    """Shut ``executor`` down: its workers get ``timeout`` seconds to end their chunks and leave,
-    then are killed (a hung or stopped one would keep shutdown(wait=True) waiting for ever)."""
-    processes = list((executor._processes or {}).values())   # noqa: SLF001 - there is no public way
-    executor.shutdown(wait=False, cancel_futures=True)
-    deadline = time.monotonic() + timeout
-    for p in processes:
-        p.join(max(0.0, deadline - time.monotonic()))
-    for p in processes:
-        if p.is_alive():
-            p.kill()
-            p.join(5.0)
+def _pipe_capacity(conn: Connection) -> int:
+    """Grow a pipe to 1 MiB where Linux allows it; its size in bytes."""
+    with contextlib.suppress(OSError):
+        fcntl.fcntl(conn.fileno(), 1031, 1 << 20)   # F_SETPIPE_SZ
+        return fcntl.fcntl(conn.fileno(), 1032)     # F_GETPIPE_SZ
+    return 16384
 
 
-def _ok(future: Future | None) -> bool:
-    return future is not None and future.done() and not future.cancelled() and future.exception() is None
-
-
-def _sent_and_lost(future: Future | None) -> bool:
-    """Whether a chunk not done was with the workers when they broke (an attempt at it)."""
-    if future is None or future.cancelled():
-        return False
-    return future.running() or (future.done() and isinstance(future.exception(), BrokenProcessPool))
+@dataclass(eq=False)
+class _Call:   # one submit
+    results: list
+    left: int = 0
+    error: BaseException | None = None
+    lost: str | None = None   # why lost_rows of its candidates were lost twice
+    lost_rows: int = 0
+    over: bool = False        # collected, or dropped by an interrupted submit
 
 
 @dataclass(eq=False)
 class _Chunk:
+    call: _Call
     lo: int
-    hi: int
-    future: Future | None = None
-    attempts: int = 0   # times lost with workers that died or hung
-
-
-@dataclass(eq=False)
-class _Call:
-    """One ``submit``: its candidates and chunks."""
-
     batch: np.ndarray
-    chunks: list[_Chunk] = field(default_factory=list)
-    collected: bool = False
-    lost: str | None = None   # why its candidates were lost twice
+    attempts: int = 0   # times out with workers that died or hung
+    size: int = 0       # bytes of its message while out
 
 
 class PoolMapper:
-    """``workers`` processes of a ProcessPoolExecutor, one Evaluator each (module docstring).
-
-    A worker that dies breaks the executor (``BrokenProcessPool``); one that hangs is found when a
-    chunk takes more than ``CHUNK_TIMEOUT``, and killed.  Either way the pool is rebuilt and every
-    chunk that was out is sent again; a chunk lost twice raises ``WorkerCrashed``.  Not for use
-    from several threads at once.
-    """
+    """``workers`` processes with one Evaluator each (module docstring); not thread-safe."""
 
     kind = "pool"
     batch_parts = 1   # submit splits a batch itself
@@ -148,136 +114,176 @@ class PoolMapper:
         self._spec = scenario_spec(scenario)
         self._context = multiprocessing.get_context(start_method)
         if start_method == "forkserver":
-            # Not sctm_cosim nor __main__ (the default): up to Python 3.12 the server imports its
-            # preloads with the parent's working directory first on sys.path, so in a checkout the
-            # workers would get the source tree's sctm_cosim while the parent uses the installed
-            # one.  Workers import sctm_cosim once they have the parent's sys.path.
+            # not __main__ (the default): up to Python 3.12 the server imports it with the working
+            # directory first on sys.path, so a checkout's sctm_cosim would shadow the parent's
             self._context.set_forkserver_preload(["numpy", "fmpy"])
         self.restarts = 0
-        self.worker_packages: dict[int, str] = {}
-        """pid -> the sctm_cosim directory each worker runs (the parent's, see above)."""
-        self._calls: weakref.WeakSet[_Call] = weakref.WeakSet()   # submitted, collectable
-        self._executor: ProcessPoolExecutor | None = self._start_executor()
+        self.worker_packages: dict[int, str] = {}   # pid -> the sctm_cosim each worker runs
+        self._keys = itertools.count()
+        self._out: dict[int, _Chunk] = {}       # sent, not answered, by key
+        self._backlog: deque[_Chunk] = deque()  # not sent (the task pipe would be full); _inflight: bytes out
+        self._inflight, self._dirty = 0, False  # dirty: a message to or from a worker was cut short
+        self._procs: list[tuple[Any, Connection]] = []
+        self._start()
 
-    def _start_executor(self) -> ProcessPoolExecutor:
-        """A new executor with all its workers started and their Evaluators built."""
-        n = self.workers
-        executor = ProcessPoolExecutor(n, mp_context=self._context, initializer=_init_worker,
-                                       initargs=(self._spec, self._context.Barrier(n)))
+    def _start(self) -> None:
+        """Start the workers and wait until each has built its Evaluator."""
+        reader, self._tasks = self._context.Pipe(duplex=False)
+        self._capacity = _pipe_capacity(self._tasks)
+        lock = self._context.Lock()
         try:
-            hellos = [executor.submit(_hello) for _ in range(n)]
-            done, waiting = wait_futures(hellos, timeout=WORKER_START_TIMEOUT + 5.0)
-            errors = [f.exception() for f in done if f.exception() is not None]
-            if not errors and not waiting:
-                self.worker_packages = dict(f.result() for f in hellos)
-                return executor
+            for _ in range(self.workers):
+                answers, child = self._context.Pipe(duplex=False)
+                p = self._context.Process(target=_pool_worker, args=(reader, lock, child, self._spec),
+                                          name="sctm-cosim-worker", daemon=True)
+                p.start()
+                self._procs.append((p, answers))
+                child.close()   # the worker holds the other end: its death reads as EOF here
+            reader.close()
+            self._await_ready()
         except BaseException:
-            _stop(executor, 0.0)
+            self._shut(0.0)
             raise
-        _stop(executor, 0.0)
-        for error in errors:   # the scenario's own error, from building an Evaluator
-            if not isinstance(error, (BrokenProcessPool, threading.BrokenBarrierError)):
-                raise error
-        what = "died while starting" if errors else \
-            f"did not start within WORKER_START_TIMEOUT = {WORKER_START_TIMEOUT:g} s"
-        raise WorkerCrashed(
-            f"an evaluation worker process ({self._context.get_start_method()}) {what}; its error, if any, "
-            "is printed above. A script that uses workers > 1 must guard its top-level code with "
-            "`if __name__ == \"__main__\":`, and sctm_cosim (with its FMUs) must be importable in a "
-            "fresh interpreter.")
 
-    def pids(self) -> list[int]:
-        """Process ids of the current workers (for tests and diagnostics)."""
+    def _await_ready(self) -> None:
+        deadline = time.monotonic() + WORKER_START_TIMEOUT
+        self.worker_packages = {}
+        for p, conn in self._procs:
+            ready = wait([conn], timeout=max(0.0, deadline - time.monotonic()))
+            msg = None
+            with contextlib.suppress(EOFError, OSError):
+                msg = conn.recv() if ready else None
+            if msg is not None and msg[0] == "ready":
+                self.worker_packages[msg[1]] = msg[2]
+                continue
+            if msg is not None and msg[0] == "raise":
+                raise msg[1]   # the worker's Evaluator could not be built: the scenario's error
+            what = "died while starting" if ready else \
+                f"did not start within WORKER_START_TIMEOUT = {WORKER_START_TIMEOUT:g} s"
+            raise WorkerCrashed(f"an evaluation worker process ({self._context.get_start_method()}) {what}; its "
+                                "error, if any, is printed above. A script that uses workers > 1 must guard its "
+                                "top-level code with `if __name__ == \"__main__\":`, and sctm_cosim (with its "
+                                "FMUs) must be importable in a fresh interpreter.")
+
+    def _shut(self, timeout: float) -> None:
+        """Close the pipes (each worker leaves after the chunk it is on) and stop the workers."""
+        procs, self._procs = self._procs, []
+        for conn in [self._tasks] + [c for _, c in procs]:
+            conn.close()
+        deadline = time.monotonic() + timeout
+        for p, _ in procs:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(5.0)
+
+    def pids(self) -> list[int]:   # of the current workers
         return list(self.worker_packages)
 
-    def _executor_or_raise(self) -> ProcessPoolExecutor:
-        if self._executor is None:
-            raise RuntimeError("the PoolMapper is closed (or could not restart its workers): "
-                               "submit and collect inside its `with` block")
-        return self._executor
+    def _check_open(self) -> None:
+        if not self._procs:
+            raise RuntimeError("the PoolMapper is closed (or could not restart its workers): use it in its `with`")
+        if self._dirty:
+            self._rebuild("was interrupted", counted=False)
+        elif wait([p.sentinel for p, _ in self._procs], timeout=0):
+            self._rebuild("died")
 
-    def _send(self, call: _Call, chunk: _Chunk, rebuild: bool = True) -> None:
-        """Give ``chunk`` to the workers.  A pool found broken before the chunk went out is
-        rebuilt, which sends it (``rebuild``), or the chunk gets a failed future: lost once."""
-        try:
-            chunk.future = self._executor_or_raise().submit(_evaluate_chunk, call.batch[chunk.lo:chunk.hi])
-        except BrokenProcessPool as exc:
-            if rebuild:
-                self._rebuild("died")
-            else:
-                chunk.future = Future()
-                chunk.future.set_exception(exc)
-
-    def _rebuild(self, why: str, hung: _Chunk | None = None) -> None:
-        """Replace a broken (or hung: ``hung`` timed out) executor and send again every chunk that
-        was out; a chunk lost a second time loses its call (``WorkerCrashed`` at its collect)."""
-        outstanding = [(call, chunk) for call in list(self._calls) if call.lost is None
-                       for chunk in call.chunks if not _ok(chunk.future)]
-        lost = {id(chunk) for call, chunk in outstanding if chunk is hung or _sent_and_lost(chunk.future)}
-        old, self._executor = self._executor_or_raise(), None
-        _stop(old, 0.0)
+    def _rebuild(self, why: str, counted: bool = True) -> None:
+        """Replace all workers; the chunks out go first in line again (a chunk lost twice loses its call)."""
+        out, self._out, self._inflight, self._dirty = list(self._out.values()), {}, 0, False
+        self._shut(REBUILD_GRACE)
         self.restarts += 1
-        self._executor = self._start_executor()
-        for call, chunk in outstanding:
-            chunk.attempts += id(chunk) in lost
+        again = []
+        for chunk in out:
+            chunk.attempts += counted
             if chunk.attempts >= 2:
-                call.lost = call.lost or why
-            elif call.lost is None:
-                chunk.future = None
-                self._send(call, chunk, rebuild=False)
+                chunk.call.lost = chunk.call.lost or why
+                chunk.call.lost_rows += len(chunk.batch)
+            elif not chunk.call.over and chunk.call.lost is None:
+                again.append(chunk)
+        self._backlog.extendleft(reversed(again))
+        self._start()
 
-    def _chunk_result(self, call: _Call, chunk: _Chunk) -> list[Evaluation]:
-        while call.lost is None:
-            future = chunk.future
+    def _write(self, data: bytes) -> None:   # a seam for the tests
+        self._tasks.send_bytes(data)
+
+    def _flush(self) -> None:
+        """Send waiting chunks while the task pipe has room for them (so sending never blocks)."""
+        while self._backlog:
+            chunk = self._backlog[0]
+            key = next(self._keys)
+            data = pickle.dumps((key, chunk.batch), protocol=pickle.HIGHEST_PROTOCOL)
+            if self._out and self._inflight + len(data) > self._capacity:
+                return
             try:
-                return future.result(timeout=CHUNK_TIMEOUT)   # type: ignore[union-attr]
-            except BrokenProcessPool:
-                if future is chunk.future:   # not sent again yet (by a rebuild for another chunk)
-                    self._rebuild("died")
-            except TimeoutError:
-                if future is chunk.future:
-                    self._rebuild(f"took more than CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s", hung=chunk)
-            except CancelledError:   # by a rebuild's shutdown: sent again
-                if future is chunk.future:
-                    self._rebuild("died")
-        n = sum(c.hi - c.lo for c in call.chunks if c.attempts >= 2)
-        raise WorkerCrashed(
-            f"evaluation worker processes failed twice on the same {n} candidate(s): they {call.lost} "
-            "(a crash or a hang in the FMU, the out-of-memory killer, or a killed process). "
-            "Run with workers=1 to see the error in this process.")
+                self._write(data)
+            except OSError:   # broken pipe: every worker is gone
+                self._rebuild("died")
+                continue
+            except BaseException:
+                self._dirty = True   # perhaps half a message in the pipe
+                raise
+            self._backlog.popleft()
+            chunk.size = len(data)
+            self._inflight += chunk.size
+            self._out[key] = chunk
+
+    def _pump(self) -> None:
+        """Take the answers that come; rebuild the pool if a worker died or none came in CHUNK_TIMEOUT."""
+        self._flush()
+        ready = wait([c for _, c in self._procs] + [p.sentinel for p, _ in self._procs], timeout=CHUNK_TIMEOUT)
+        if not ready:
+            return self._rebuild(f"took more than CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s")
+        for p, conn in self._procs:
+            if conn in ready:   # a dead worker's last answers are still in its pipe, before the EOF
+                try:
+                    while conn.poll():
+                        key, evaluations, error = conn.recv()
+                        chunk = self._out.pop(key)
+                        self._inflight -= chunk.size
+                        chunk.call.left -= 1
+                        chunk.call.error = chunk.call.error or error
+                        if error is None:
+                            chunk.call.results[chunk.lo:chunk.lo + len(evaluations)] = evaluations
+                except (EOFError, OSError, pickle.UnpicklingError):
+                    return self._rebuild("died")
+                except BaseException:
+                    self._dirty = True
+                    raise
+        if any(p.sentinel in ready for p, _ in self._procs):
+            return self._rebuild("died")
+        self._flush()
 
     def _collect(self, call: _Call) -> list[Evaluation]:
-        if call.collected:
+        if call.over:
             raise RuntimeError("this batch's results were collected already: call each submit's collect once")
-        self._executor_or_raise()
-        results: list[Evaluation] = []
-        try:
-            for chunk in call.chunks:
-                results.extend(self._chunk_result(call, chunk))
-        except Exception:   # an evaluation's error or WorkerCrashed: the call is over
-            call.collected = True
-            self._calls.discard(call)
-            raise
-        call.collected = True
-        self._calls.discard(call)
-        return results
+        self._check_open()
+        while call.left and call.lost is None:
+            self._pump()
+        call.over = True
+        if call.lost is not None:
+            raise WorkerCrashed(f"evaluation worker processes failed twice on the same {call.lost_rows} candidate(s): "
+                                f"they {call.lost} (a crash or a hang in the FMU, the out-of-memory killer, or a "
+                                "killed process). Run with workers=1 to see the error in this process.")
+        if call.error is not None:
+            raise call.error
+        return call.results
 
     def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
-        self._executor_or_raise()
-        call = _Call(as_batch(genes_list))
-        n = len(call.batch)
-        parts = min(CHUNKS_PER_WORKER * self.workers, max(1, n // MIN_CHUNK_ROWS))
-        self._calls.add(call)
+        self._check_open()
+        batch = as_batch(genes_list)
+        n = len(batch)
+        call = _Call([None] * n)
+        parts = min(max(CHUNKS_PER_WORKER * self.workers, -(-batch.nbytes * 8 // self._capacity)),
+                    max(1, n // MIN_CHUNK_ROWS))
+        for lo, hi in chunk_edges(n, parts) if n else []:
+            self._backlog.append(_Chunk(call, lo, batch[lo:hi]))
+            call.left += 1
         try:
-            for lo, hi in chunk_edges(n, parts) if n else []:
-                chunk = _Chunk(lo, hi)
-                call.chunks.append(chunk)
-                self._send(call, chunk)
-        except BaseException:   # an interrupt, or workers that cannot restart: no half-sent call
-            self._calls.discard(call)
-            for chunk in call.chunks:
-                if chunk.future is not None:
-                    chunk.future.cancel()
+            self._flush()
+        except BaseException:
+            call.over = True   # dropped: its chunks are not sent, its answers not wanted
+            self._backlog = deque(c for c in self._backlog if c.call is not call)
             raise
         return functools.partial(self._collect, call)
 
@@ -285,9 +291,8 @@ class PoolMapper:
         return self.submit(genes_list)()
 
     def close(self) -> None:
-        """Stop the workers: chunks being evaluated get CLOSE_TIMEOUT seconds to end, so that their
-        workers leave cleanly (removing their unpacked FMU); then they are killed."""
-        executor, self._executor = self._executor, None
-        self._calls.clear()
-        if executor is not None:
-            _stop(executor, CLOSE_TIMEOUT)
+        """Stop the workers: each may end its chunk and leave cleanly (removing its unpacked FMU)."""
+        self._backlog.clear()
+        self._out.clear()
+        if self._procs:
+            self._shut(CLOSE_TIMEOUT)
