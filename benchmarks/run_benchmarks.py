@@ -329,12 +329,11 @@ def write_report(path: Path, info: dict) -> None:
                   "elite (an argsort) and applies the next generation's draws (made beforehand, as index arrays): "
                   "about 0.1 ms. The rest (DEAP fitness, hall of fame, statistics, checkpoint state, the draws of "
                   "the generation after) runs while the next one is evaluated, and on 2 cores what the master does "
-                  "then is taken from a worker. The pool's workers claim a generation's candidates one at a time "
-                  "from a shared counter, so they finish within about a quarter of an evaluation of each other "
-                  "however that work lands on the cores. Dask evaluates through one actor per worker, half a "
-                  "generation each (client to worker directly); each call's round trip through Dask's event loops "
-                  "(about 1.5 ms out and 1.5 ms back, measured) and the client's CPU are what it loses against "
-                  "the pool; with one scheduled task per batch it reached 0.70 of the pool.", ""]
+                  "then is taken from a worker. The pool's master writes a generation's chunks (2 per worker) into one "
+                  "pipe from its own thread, and idle workers take them in turn. Dask evaluates through one actor "
+                  "per worker, half a generation each (client to worker directly); each call's round trip through "
+                  "Dask's event loops and the client's CPU are what it loses against the pool. Why this pool and "
+                  "these Dask actors: see \"Back-end choices\" below.", ""]
     if "full" in info:
         f = info["full"]
         lines += ["## The full Case 1 run", "",

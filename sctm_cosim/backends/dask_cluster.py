@@ -1,7 +1,7 @@
 """Dask: on single-threaded workers, one actor (an Evaluator) per worker, each submit shared out
 among them, client to worker directly; else, and as the fallback for an actor lost with its
 worker, ``client.submit`` tasks against the scattered scenario, each worker thread keeping one
-Evaluator per scenario.  Actors, not tasks only: 0.93 of the pool against 0.72 on the paper GA
+Evaluator per scenario.  Actors, not tasks only: 0.90 of the pool against 0.71 on the paper GA
 with 2 workers (docs/BENCHMARKS.md)."""
 
 from __future__ import annotations
