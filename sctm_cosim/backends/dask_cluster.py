@@ -1,6 +1,6 @@
 """Dask: on single-threaded workers, one actor (an Evaluator) per worker, each submit shared out
 among them, client to worker directly; else, and as the fallback for an actor lost with its
-worker, ``client.submit`` tasks against the scattered scenario, each worker thread keeping one
+worker, ``client.submit`` tasks carrying the scenario, each worker thread keeping one
 Evaluator per scenario.  Actors, not tasks only: 0.90 of the pool against 0.71 on the paper GA
 with 2 workers (docs/BENCHMARKS.md)."""
 
@@ -66,8 +66,8 @@ class DaskMapper:
                 self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
                                              dashboard_address=None, silence_logs=logging.ERROR)
                 self.client = Client(self._cluster, direct_to_workers=True)
-        # the scenario goes to the workers once; tasks refer to it by its future
-        self._scenario = self.client.scatter(scenario_spec(scenario), broadcast=True)
+        # the scenario goes with each task, by value (a few kB): a scattered copy could be lost
+        # with a killed worker, and the task with it ("lost dependencies")
         self._spec = scenario_spec(scenario)
         threads = self.client.nthreads()
         self.workers = max(1, sum(threads.values()))
@@ -102,7 +102,7 @@ class DaskMapper:
                 return fut.result(timeout=ACTOR_TIMEOUT)
             except Exception:   # noqa: BLE001 - the actor's worker is gone: as a task
                 self._stale = True
-                task = self.client.submit(_dask_eval, self._scenario, part, pure=False, retries=2)
+                task = self.client.submit(_dask_eval, self._spec, part, pure=False, retries=2)
                 return task.result()
         return lambda: [e for part, fut in calls for e in pickle.loads(one(part, fut))]
 
@@ -116,7 +116,7 @@ class DaskMapper:
         if self._actors:
             return self._share(batch)
         edges = chunk_edges(len(batch), TASKS_PER_THREAD * self.workers) if len(batch) else []
-        tasks = [self.client.submit(_dask_eval, self._scenario, batch[lo:hi], pure=False, retries=2)
+        tasks = [self.client.submit(_dask_eval, self._spec, batch[lo:hi], pure=False, retries=2)
                  for lo, hi in edges]
 
         def collect() -> list[Evaluation]:
