@@ -1,0 +1,300 @@
+"""Process pool on multiprocessing pipes, no helper thread in the master: a submit's chunks go from
+the caller's thread into one pipe that idle workers read in turn; each answers on its own pipe.
+Hand-written: a ProcessPoolExecutor (its threads wait for the GIL while the GA's master works) was
+0.87-0.93 of the old pool on the paper GA with 2 workers, this 0.95 (docs/BENCHMARKS.md).  A death
+or hang rebuilds the pool and sends the chunks out again, once; lost twice -> WorkerCrashed."""
+
+import contextlib
+import fcntl
+import functools
+import itertools
+import multiprocessing
+import os
+import pickle
+import signal
+import time
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..evaluation import Evaluation, Evaluator
+from ..scenario import Scenario
+from .base import ScenarioSpec, WorkerCrashed, as_batch, cached_evaluator, chunk_edges, close_cached_evaluators, \
+    scenario_spec
+
+START_METHOD = "forkserver"   # no fork of a parent with threads or loaded FMUs; cheaper than spawn
+CHUNKS_PER_WORKER = 2   # a submit's chunks (of MIN_CHUNK_ROWS or more), taken by workers as they come free
+MIN_CHUNK_ROWS = 4
+STREAM_PARTS_PER_WORKER = 4   # parts per worker of a batch made progressively (the "sctm" profile)
+CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))   # s without an answer: hung
+CLOSE_TIMEOUT = 5.0   # seconds for the workers to end their chunk and leave cleanly, on close
+REBUILD_GRACE = 1.0   # the same, when the pool is rebuilt
+WORKER_START_TIMEOUT = 60.0   # seconds for a worker to start and build its Evaluator
+PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))   # the sctm_cosim a worker runs
+
+
+def _picklable(exc: BaseException) -> BaseException:
+    with contextlib.suppress(Exception):
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    return RuntimeError(f"{type(exc).__name__}: {exc}")
+
+
+def evaluate_chunk(evaluator: Evaluator, batch: np.ndarray) -> list[Evaluation]:
+    return [evaluator.evaluate(g) for g in batch]
+
+
+def _pool_worker(tasks: Connection, lock: Any, answers: Connection, spec: ScenarioSpec) -> None:
+    """Build the Evaluator, say ("ready", pid, package), then answer each chunk ``(key, batch)`` of
+    the shared pipe with ``(key, evaluations, error)`` until the pipes close.  Ctrl-C is the GA's."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        try:
+            evaluator = cached_evaluator(spec)
+        except BaseException as exc:   # noqa: BLE001 - the master raises it
+            answers.send(("raise", _picklable(exc)))
+            return
+        answers.send(("ready", os.getpid(), PACKAGE_DIR))
+        while True:
+            with lock:
+                key, batch = pickle.loads(tasks.recv_bytes())
+            try:
+                answer = (key, evaluate_chunk(evaluator, batch), None)
+            except Exception as exc:   # noqa: BLE001 - e.g. invalid genes: the caller's error
+                answer = (key, None, _picklable(exc))
+            answers.send(answer)
+    except (EOFError, OSError):   # the master closed the pipes, or is gone
+        return
+    finally:
+        close_cached_evaluators()   # removes the unpacked FMU
+
+
+def _pipe_capacity(conn: Connection) -> int:
+    """Grow a pipe to 1 MiB where Linux allows it; its size in bytes."""
+    with contextlib.suppress(OSError):
+        fcntl.fcntl(conn.fileno(), 1031, 1 << 20)   # F_SETPIPE_SZ
+        return fcntl.fcntl(conn.fileno(), 1032)     # F_GETPIPE_SZ
+    return 16384
+
+
+@dataclass(eq=False)
+class _Call:   # one submit
+    results: list
+    left: int = 0
+    error: BaseException | None = None
+    lost: str | None = None   # why lost_rows of its candidates were lost twice
+    lost_rows: int = 0
+    over: bool = False        # collected, or dropped by an interrupted submit
+
+
+@dataclass(eq=False)
+class _Chunk:
+    call: _Call
+    lo: int
+    batch: np.ndarray
+    attempts: int = 0   # times out with workers that died or hung
+    size: int = 0       # bytes of its message while out
+
+
+class PoolMapper:
+    """``workers`` processes with one Evaluator each (module docstring); not thread-safe."""
+
+    kind = "pool"
+    batch_parts = 1   # submit splits a batch itself
+
+    def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD) -> None:
+        if workers < 1:
+            raise ValueError(f"a process pool needs workers >= 1, got {workers}")
+        self.workers = workers
+        self.stream_parts = STREAM_PARTS_PER_WORKER * workers
+        self.spec = scenario_spec(scenario)
+        self._context = multiprocessing.get_context(start_method)
+        if start_method == "forkserver":
+            # not __main__ (the default): up to Python 3.12 the server imports it with the working
+            # directory first on sys.path, so a checkout's sctm_cosim would shadow the parent's
+            self._context.set_forkserver_preload(["numpy", "fmpy"])
+        self.restarts = 0
+        self.worker_packages: dict[int, str] = {}   # pid -> the sctm_cosim each worker runs
+        self._keys = itertools.count()
+        self._out: dict[int, _Chunk] = {}       # sent, not answered, by key
+        self._backlog: deque[_Chunk] = deque()  # not sent (the task pipe would be full); _inflight: bytes out
+        self._inflight, self._dirty = 0, False  # dirty: a message to or from a worker was cut short
+        self._procs: list[tuple[Any, Connection]] = []
+        self._start()
+
+    def _start(self) -> None:
+        """Start the workers and wait until each has built its Evaluator."""
+        reader, self._tasks = self._context.Pipe(duplex=False)
+        self._capacity = _pipe_capacity(self._tasks)
+        lock = self._context.Lock()
+        try:
+            for _ in range(self.workers):
+                answers, child = self._context.Pipe(duplex=False)
+                p = self._context.Process(target=_pool_worker, args=(reader, lock, child, self.spec),
+                                          name="sctm-cosim-worker", daemon=True)
+                p.start()
+                self._procs.append((p, answers))
+                child.close()   # the worker holds the other end: its death reads as EOF here
+            reader.close()
+            self._await_ready()
+        except BaseException:
+            self._shut(0.0)
+            raise
+
+    def _await_ready(self) -> None:
+        deadline = time.monotonic() + WORKER_START_TIMEOUT
+        self.worker_packages = {}
+        for p, conn in self._procs:
+            ready = wait([conn], timeout=max(0.0, deadline - time.monotonic()))
+            msg = None
+            with contextlib.suppress(EOFError, OSError):
+                msg = conn.recv() if ready else None
+            if msg is not None and msg[0] == "ready":
+                self.worker_packages[msg[1]] = msg[2]
+                continue
+            if msg is not None and msg[0] == "raise":
+                raise msg[1]   # the worker's Evaluator could not be built: the scenario's error
+            what = "died while starting" if ready else \
+                f"did not start within WORKER_START_TIMEOUT = {WORKER_START_TIMEOUT:g} s"
+            raise WorkerCrashed(f"an evaluation worker process ({self._context.get_start_method()}) {what}; its "
+                                "error, if any, is printed above. A script that uses workers > 1 must guard its "
+                                "top-level code with `if __name__ == \"__main__\":`, and sctm_cosim (with its "
+                                "FMUs) must be importable in a fresh interpreter.")
+
+    def _shut(self, timeout: float) -> None:
+        """Close the pipes (each worker leaves after the chunk it is on) and stop the workers."""
+        procs, self._procs = self._procs, []
+        for conn in [self._tasks] + [c for _, c in procs]:
+            conn.close()
+        deadline = time.monotonic() + timeout
+        for p, _ in procs:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(5.0)
+
+    def processes(self) -> list[Any]:   # the current workers' multiprocessing.Process objects
+        return [p for p, _ in self._procs]
+
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.processes()]
+
+    def _check_open(self) -> None:
+        if not self._procs:
+            raise RuntimeError("the PoolMapper is closed (or could not restart its workers): use it in its `with`")
+        if self._dirty:
+            self._rebuild("was interrupted", counted=False)
+        elif wait([p.sentinel for p, _ in self._procs], timeout=0):
+            self._rebuild("died")
+
+    def _rebuild(self, why: str, counted: bool = True) -> None:
+        """Replace all workers; the chunks out go first in line again (a chunk lost twice loses its call)."""
+        out, self._out, self._inflight, self._dirty = list(self._out.values()), {}, 0, False
+        self._shut(REBUILD_GRACE)
+        self.restarts += 1
+        again = []
+        for chunk in out:
+            chunk.attempts += counted
+            if chunk.attempts >= 2:
+                chunk.call.lost = chunk.call.lost or why
+                chunk.call.lost_rows += len(chunk.batch)
+            elif not chunk.call.over and chunk.call.lost is None:
+                again.append(chunk)
+        self._backlog.extendleft(reversed(again))
+        self._start()
+
+    def write(self, data: bytes) -> None:   # every write to the task pipe (a seam for fault injection)
+        self._tasks.send_bytes(data)
+
+    def _flush(self) -> None:
+        """Send waiting chunks while the task pipe has room for them (so sending never blocks)."""
+        while self._backlog:
+            chunk = self._backlog[0]
+            key = next(self._keys)
+            data = pickle.dumps((key, chunk.batch), protocol=pickle.HIGHEST_PROTOCOL)
+            if self._out and self._inflight + len(data) > self._capacity:
+                return
+            try:
+                self.write(data)
+            except OSError:   # broken pipe: every worker is gone
+                self._rebuild("died")
+                continue
+            except BaseException:
+                self._dirty = True   # perhaps half a message in the pipe
+                raise
+            self._backlog.popleft()
+            chunk.size = len(data)
+            self._inflight += chunk.size
+            self._out[key] = chunk
+
+    def _pump(self) -> None:
+        """Take the answers that come; rebuild the pool if a worker died or none came in CHUNK_TIMEOUT."""
+        self._flush()
+        ready = wait([c for _, c in self._procs] + [p.sentinel for p, _ in self._procs], timeout=CHUNK_TIMEOUT)
+        if not ready:
+            return self._rebuild(f"took more than CHUNK_TIMEOUT = {CHUNK_TIMEOUT:g} s")
+        for p, conn in self._procs:
+            if conn in ready:   # a dead worker's last answers are still in its pipe, before the EOF
+                try:
+                    while conn.poll():
+                        key, evaluations, error = conn.recv()
+                        chunk = self._out.pop(key)
+                        self._inflight -= chunk.size
+                        chunk.call.left -= 1
+                        chunk.call.error = chunk.call.error or error
+                        if error is None:
+                            chunk.call.results[chunk.lo:chunk.lo + len(evaluations)] = evaluations
+                except (EOFError, OSError, pickle.UnpicklingError):
+                    return self._rebuild("died")
+                except BaseException:
+                    self._dirty = True
+                    raise
+        if any(p.sentinel in ready for p, _ in self._procs):
+            return self._rebuild("died")
+        self._flush()
+
+    def _collect(self, call: _Call) -> list[Evaluation]:
+        if call.over:
+            raise RuntimeError("this batch's results were collected already: call each submit's collect once")
+        self._check_open()
+        while call.left and call.lost is None:
+            self._pump()
+        call.over = True
+        if call.lost is not None:
+            raise WorkerCrashed(f"evaluation worker processes failed twice on the same {call.lost_rows} candidate(s): "
+                                f"they {call.lost} (a crash or a hang in the FMU, the out-of-memory killer, or a "
+                                "killed process). Run with workers=1 to see the error in this process.")
+        if call.error is not None:
+            raise call.error
+        return call.results
+
+    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+        self._check_open()
+        batch = as_batch(genes_list)
+        n = len(batch)
+        call = _Call([None] * n)
+        parts = min(max(CHUNKS_PER_WORKER * self.workers, -(-batch.nbytes * 8 // self._capacity)),
+                    max(1, n // MIN_CHUNK_ROWS))
+        for lo, hi in chunk_edges(n, parts) if n else []:
+            self._backlog.append(_Chunk(call, lo, batch[lo:hi]))
+            call.left += 1
+        try:
+            self._flush()
+        except BaseException:
+            call.over = True   # dropped: its chunks are not sent, its answers not wanted
+            self._backlog = deque(c for c in self._backlog if c.call is not call)
+            raise
+        return functools.partial(self._collect, call)
+
+    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+        return self.submit(genes_list)()
+
+    def close(self) -> None:
+        """Stop the workers: each may end its chunk and leave cleanly (removing its unpacked FMU)."""
+        self._backlog.clear()
+        self._out.clear()
+        if self._procs:
+            self._shut(CLOSE_TIMEOUT)
