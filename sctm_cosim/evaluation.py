@@ -129,7 +129,9 @@ class Evaluator:
 
     def __init__(self, scenario: Scenario, fmu: str | Path | None = None, master: str = "c") -> None:
         self.scenario = scenario
-        self._start_values = fmu_start_values(scenario)
+        self.start_values = fmu_start_values(scenario)
+        """The parameters and start values set on the FMU before each candidate (replace the dict,
+        not its items, to change them: it is prepared again when it is another object)."""
         self._prepared_for: dict | None = None
         self._prepared: list = []
         self.fmu = FMUInstance(fmu or fmu_path("PPRSCTM"), instance_name=f"sctm_{scenario.name}")
@@ -186,9 +188,9 @@ class Evaluator:
         return g.astype(np.int64, copy=False)
 
     def _start(self) -> None:
-        if self._prepared_for is not self._start_values:   # built once, not per candidate
-            self._prepared = self.fmu.prepare_values(self._start_values)
-            self._prepared_for = self._start_values
+        if self._prepared_for is not self.start_values:   # built once, not per candidate
+            self._prepared = self.fmu.prepare_values(self.start_values)
+            self._prepared_for = self.start_values
         self.fmu.start(self._prepared, stop_time=self.t_end)
 
     def evaluate(self, genes: Sequence[int]) -> Evaluation:

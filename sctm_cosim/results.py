@@ -79,7 +79,7 @@ class RunDirExistsError(RunDirError, FileExistsError):
 # --------------------------------------------------------------------------- folders
 
 
-def _timestamp() -> str:
+def timestamp() -> str:
     """Local time as YYYYmmdd-HHMMSS (a function so tests can pin it)."""
     return _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
 
@@ -129,7 +129,7 @@ def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str |
         return folder
 
     base.mkdir(parents=True, exist_ok=True)
-    stem = f"{_safe_name(scenario_name)}-{_timestamp()}"
+    stem = f"{_safe_name(scenario_name)}-{timestamp()}"
     for n in range(1, 10_000):
         folder = base / (stem if n == 1 else f"{stem}-{n}")
         try:

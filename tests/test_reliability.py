@@ -76,9 +76,9 @@ def test_a_failed_candidate_is_worst_and_the_next_one_is_unaffected() -> None:
         assert broken.evaluate(good) == failed          # failing is repeatable, not sticky garbage
     bad = np.array([2] * 10)
     with Evaluator(s) as ev, Evaluator(s) as fresh:
-        ev._start_values = dict(ev._start_values, omega0=1e150)   # one failing candidate ...
+        ev.start_values = dict(ev.start_values, omega0=1e150)   # one failing candidate ...
         failed = ev.evaluate(bad)
-        ev._start_values = dict(ev._start_values, omega0=0.0)     # ... then valid ones again
+        ev.start_values = dict(ev.start_values, omega0=0.0)     # ... then valid ones again
         assert failed.total == FAILED_FITNESS and not failed.ok
         assert "non-finite" in failed.error and "fmi2DoStep" in failed.error
         assert all(math.isnan(x) for x in failed.final_state)

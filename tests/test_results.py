@@ -173,14 +173,14 @@ def test_failed_rewrite_leaves_folder_incomplete(tmp_path, run_inputs, monkeypat
 
 
 def test_default_folder_name(tmp_path, monkeypatch):
-    monkeypatch.setattr(results, "_timestamp", lambda: "20240102-030405")
+    monkeypatch.setattr(results, "timestamp", lambda: "20240102-030405")
     folder = new_run_dir(tmp_path / "runs", "case1")
     assert folder == tmp_path / "runs" / "case1-20240102-030405"
     assert folder.is_dir()
 
 
 def test_two_runs_in_the_same_second_get_different_folders(tmp_path, monkeypatch):
-    monkeypatch.setattr(results, "_timestamp", lambda: "20240102-030405")
+    monkeypatch.setattr(results, "timestamp", lambda: "20240102-030405")
     folders = [new_run_dir(tmp_path, "case1") for _ in range(3)]
     assert [f.name for f in folders] == ["case1-20240102-030405", "case1-20240102-030405-2",
                                          "case1-20240102-030405-3"]
