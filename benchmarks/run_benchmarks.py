@@ -334,7 +334,7 @@ def write_report(path: Path, info: dict) -> None:
                   "elite (an argsort) and applies the next generation's draws (made beforehand, as index arrays): "
                   "about 0.1 ms. The rest (DEAP fitness, hall of fame, statistics, checkpoint state, the draws of "
                   "the generation after) runs while the next one is evaluated, and on 2 cores what the master does "
-                  "then is taken from a worker. The pool's master writes a generation's chunks (2 per worker) into one "
+                  "then is taken from a worker. The pool's master writes a generation's chunks (each 1/4 of the rows left, down to 2 rows) into one "
                   "pipe from its own thread, and idle workers take them in turn. Dask evaluates through one actor "
                   "per worker, half a generation each (client to worker directly); each call's round trip through "
                   "Dask's event loops and the client's CPU are what it loses against the pool. Why this pool and "

@@ -70,6 +70,27 @@ def test_pool_recovers_from_a_killed_worker(small: Scenario):
         assert pool.restarts == 2
 
 
+def test_pool_chunks_shrink_to_a_small_tail_and_cover_the_batch():
+    """The pool hands a batch out in chunks of 1/(2 workers) of what is left (guided
+    self-scheduling): contiguous, in order, never growing, at most ``most`` rows, down to
+    MIN_CHUNK_ROWS, so two workers end within a small chunk of each other."""
+    from sctm_cosim.backends.pool import MIN_CHUNK_ROWS, guided_edges
+
+    assert guided_edges(0, 2, 100) == []
+    for n in (1, 2, 3, 11, 90, 91, 720, 1000):
+        for workers in (1, 2, 3, 8):
+            for most in (1, 5, 10**6):
+                edges = guided_edges(n, workers, most)
+                assert edges[0][0] == 0 and edges[-1][1] == n
+                assert all(a[1] == b[0] for a, b in zip(edges, edges[1:]))
+                sizes = [hi - lo for lo, hi in edges]
+                assert all(0 < s <= max(most, 1) for s in sizes)
+                assert all(a >= b for a, b in zip(sizes, sizes[1:-1]))   # the last may be a remainder
+                assert sizes[-1] <= max(MIN_CHUNK_ROWS, -(-n // (2 * workers)))
+    sizes = [hi - lo for lo, hi in guided_edges(90, 2, 10**6)]   # a paper generation on 2 workers
+    assert sizes[0] == 23 and sizes[-1] <= MIN_CHUNK_ROWS and len(sizes) <= 16
+
+
 def test_chunk_edges_are_the_gas_splits():
     assert chunk_edges(10, 4) == [(0, 2), (2, 5), (5, 8), (8, 10)]   # round(k * n / parts), half to even
     assert chunk_edges(90, 8) == [(round(k * 90 / 8), round((k + 1) * 90 / 8)) for k in range(8)]

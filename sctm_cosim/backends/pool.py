@@ -22,12 +22,11 @@ import numpy as np
 
 from ..evaluation import Evaluation, Evaluator
 from ..scenario import Scenario
-from .base import ScenarioSpec, WorkerCrashed, as_batch, cached_evaluator, chunk_edges, close_cached_evaluators, \
+from .base import ScenarioSpec, WorkerCrashed, as_batch, cached_evaluator, close_cached_evaluators, \
     scenario_spec
 
 START_METHOD = "forkserver"   # no fork of a parent with threads or loaded FMUs; cheaper than spawn
-CHUNKS_PER_WORKER = 2   # a submit's chunks (of MIN_CHUNK_ROWS or more), taken by workers as they come free
-MIN_CHUNK_ROWS = 4
+MIN_CHUNK_ROWS = 2   # the last chunks of a submit: the workers end within about that many rows
 STREAM_PARTS_PER_WORKER = 4   # parts per worker of a batch made progressively (the "sctm" profile)
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))   # s without an answer: hung
 CLOSE_TIMEOUT = 5.0   # seconds for the workers to end their chunk and leave cleanly, on close
@@ -41,6 +40,18 @@ def _picklable(exc: BaseException) -> BaseException:
         pickle.loads(pickle.dumps(exc))
         return exc
     return RuntimeError(f"{type(exc).__name__}: {exc}")
+
+
+def guided_edges(n: int, workers: int, most: int) -> list[tuple[int, int]]:
+    """A batch's chunks, each 1/(2 workers) of the rows left (guided self-scheduling), from ``most``
+    down to MIN_CHUNK_ROWS: few messages, and the workers, taking them as they come free, end
+    within a small chunk of each other however the cores are shared."""
+    edges, lo = [], 0
+    while lo < n:
+        hi = min(n, lo + min(most, max(MIN_CHUNK_ROWS, -(-(n - lo) // (2 * workers)))))
+        edges.append((lo, hi))
+        lo = hi
+    return edges
 
 
 def evaluate_chunk(evaluator: Evaluator, batch: np.ndarray) -> list[Evaluation]:
@@ -276,9 +287,8 @@ class PoolMapper:
         batch = as_batch(genes_list)
         n = len(batch)
         call = _Call([None] * n)
-        parts = min(max(CHUNKS_PER_WORKER * self.workers, -(-batch.nbytes * 8 // self._capacity)),
-                    max(1, n // MIN_CHUNK_ROWS))
-        for lo, hi in chunk_edges(n, parts) if n else []:
+        most = max(1, self._capacity // (8 * max(1, batch.nbytes // max(n, 1))))   # rows that fit the pipe
+        for lo, hi in guided_edges(n, self.workers, most):
             self._backlog.append(_Chunk(call, lo, batch[lo:hi]))
             call.left += 1
         try:
