@@ -74,7 +74,7 @@ def test_pool_chunks_shrink_to_a_small_tail_and_cover_the_batch():
     """The pool hands a batch out in chunks of 1/(2 workers) of what is left (guided
     self-scheduling): contiguous, in order, never growing, at most ``most`` rows, down to
     MIN_CHUNK_ROWS, so two workers end within a small chunk of each other."""
-    from sctm_cosim.backends.pool import MIN_CHUNK_ROWS, guided_edges
+    from sctm_cosim.backends.base import MIN_CHUNK_ROWS, guided_edges
 
     assert guided_edges(0, 2, 100) == []
     for n in (1, 2, 3, 11, 90, 91, 720, 1000):

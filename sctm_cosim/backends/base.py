@@ -60,6 +60,21 @@ def chunk_edges(n: int, parts: int) -> list[tuple[int, int]]:
     return list(zip(edges[:-1], edges[1:]))
 
 
+MIN_CHUNK_ROWS = 2   # the pool's last chunks of a submit: its workers end within about that many rows
+
+
+def guided_edges(n: int, workers: int, most: int) -> list[tuple[int, int]]:
+    """A batch's chunks, each 1/(2 workers) of the rows left (guided self-scheduling), from ``most``
+    down to MIN_CHUNK_ROWS: few messages, and the workers, taking them as they come free, end
+    within a small chunk of each other however the cores are shared."""
+    edges, lo = [], 0
+    while lo < n:
+        hi = min(n, lo + min(most, max(MIN_CHUNK_ROWS, -(-(n - lo) // (2 * workers)))))
+        edges.append((lo, hi))
+        lo = hi
+    return edges
+
+
 def scenario_spec(scenario: Scenario) -> ScenarioSpec:
     return scenario.to_toml(), scenario.source
 

@@ -1,7 +1,7 @@
 """Process pool on multiprocessing pipes, no helper thread in the master: a submit's chunks go from
 the caller's thread into one pipe that idle workers read in turn; each answers on its own pipe.
 Hand-written: a ProcessPoolExecutor (its threads wait for the GIL while the GA's master works) was
-0.87-0.93 of the old pool on the paper GA with 2 workers, this 0.95 (docs/BENCHMARKS.md).  A death
+0.87-0.93 of the old pool on the paper GA with 2 workers, this 0.93-0.95 (docs/BENCHMARKS.md).  A death
 or hang rebuilds the pool and sends the chunks out again, once; lost twice -> WorkerCrashed."""
 
 import contextlib
@@ -22,11 +22,10 @@ import numpy as np
 
 from ..evaluation import Evaluation, Evaluator
 from ..scenario import Scenario
-from .base import ScenarioSpec, WorkerCrashed, as_batch, cached_evaluator, close_cached_evaluators, \
+from .base import ScenarioSpec, WorkerCrashed, as_batch, cached_evaluator, close_cached_evaluators, guided_edges, \
     scenario_spec
 
 START_METHOD = "forkserver"   # no fork of a parent with threads or loaded FMUs; cheaper than spawn
-MIN_CHUNK_ROWS = 2   # the last chunks of a submit: the workers end within about that many rows
 STREAM_PARTS_PER_WORKER = 4   # parts per worker of a batch made progressively (the "sctm" profile)
 CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))   # s without an answer: hung
 CLOSE_TIMEOUT = 5.0   # seconds for the workers to end their chunk and leave cleanly, on close
@@ -40,18 +39,6 @@ def _picklable(exc: BaseException) -> BaseException:
         pickle.loads(pickle.dumps(exc))
         return exc
     return RuntimeError(f"{type(exc).__name__}: {exc}")
-
-
-def guided_edges(n: int, workers: int, most: int) -> list[tuple[int, int]]:
-    """A batch's chunks, each 1/(2 workers) of the rows left (guided self-scheduling), from ``most``
-    down to MIN_CHUNK_ROWS: few messages, and the workers, taking them as they come free, end
-    within a small chunk of each other however the cores are shared."""
-    edges, lo = [], 0
-    while lo < n:
-        hi = min(n, lo + min(most, max(MIN_CHUNK_ROWS, -(-(n - lo) // (2 * workers)))))
-        edges.append((lo, hi))
-        lo = hi
-    return edges
 
 
 def evaluate_chunk(evaluator: Evaluator, batch: np.ndarray) -> list[Evaluation]:
