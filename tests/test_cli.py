@@ -4,25 +4,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from sctm_cosim.scenario import load_scenario
 
+from cli_helpers import run_cli as cli  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 RUN_FILES = ["scenario.toml", "summary.json", "best_sequence.csv", "trajectory.csv", "logbook.csv",
              "states.png", "velocities.png", "xy.png", "fitness.png", "laws.png"]
-
-
-def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
-    return subprocess.run([sys.executable, "-m", "sctm_cosim.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="module")

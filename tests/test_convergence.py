@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,15 +17,9 @@ from sctm_cosim.geometry import clearance
 from sctm_cosim.results import CONVERGENCE_FILE, SUMMARY_FILE, read_run, write_run
 from sctm_cosim.scenario import load_scenario
 
+from cli_helpers import run_cli  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    """`python -m sctm_cosim.cli ARGS` from this checkout, in a subprocess."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
-    return subprocess.run([sys.executable, "-m", "sctm_cosim.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="module")
