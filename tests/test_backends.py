@@ -18,6 +18,7 @@ import pytest
 from sctm_cosim.ga import GAResult
 from sctm_cosim.backends import PoolMapper, WorkerCrashed, chunk_edges, make_mapper
 from sctm_cosim.backends import pool as pool_module
+from sctm_cosim.backends import pool_worker
 from sctm_cosim.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -205,7 +206,7 @@ def _die(*args) -> None:
 def test_pool_gives_up_on_workers_that_die_on_every_chunk(small: Scenario, monkeypatch: pytest.MonkeyPatch):
     """Workers that start and then die on every chunk: the pool is rebuilt and gives up with
     WorkerCrashed, instead of rebuilding for ever."""
-    monkeypatch.setattr(pool_module, "evaluate_chunk", _die)   # taken by "fork" children as it is
+    monkeypatch.setattr(pool_worker, "evaluate_chunk", _die)   # taken by "fork" children as it is
     pool = PoolMapper(small, 2, start_method="fork")
     try:
         with pytest.raises(WorkerCrashed, match="failed twice"):

@@ -1,8 +1,9 @@
 """Process pool on multiprocessing pipes, no helper thread in the master: a submit's chunks go from
 the caller's thread into one pipe that idle workers read in turn; each answers on its own pipe.
 Hand-written: a ProcessPoolExecutor (its threads wait for the GIL while the GA's master works) was
-0.87-0.93 of the old pool on the paper GA with 2 workers, this 0.93-0.95 (docs/BENCHMARKS.md).  A death
-or hang rebuilds the pool and sends the chunks out again, once; lost twice -> WorkerCrashed."""
+0.87-0.93 of the old pool on the paper GA with 2 workers, this 0.93-1.06 (docs/BENCHMARKS.md).  A death
+or hang rebuilds the pool and sends the chunks out again, once; lost twice -> WorkerCrashed.  The
+workers' side is pool_worker.py."""
 
 import contextlib
 import fcntl
@@ -11,7 +12,6 @@ import itertools
 import multiprocessing
 import os
 import pickle
-import signal
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -20,9 +20,10 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..evaluation import Evaluation, Evaluator
+from ..evaluation import Evaluation
 from ..scenario import Scenario
-from .base import ScenarioSpec, WorkerCrashed, as_batch, cached_evaluator, close_cached_evaluators, guided_edges, \
+from .pool_worker import run_worker
+from .base import WorkerCrashed, as_batch, guided_edges, \
     scenario_spec
 
 START_METHOD = "forkserver"   # no fork of a parent with threads or loaded FMUs; cheaper than spawn
@@ -31,43 +32,6 @@ CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))   # s w
 CLOSE_TIMEOUT = 5.0   # seconds for the workers to end their chunk and leave cleanly, on close
 REBUILD_GRACE = 1.0   # the same, when the pool is rebuilt
 WORKER_START_TIMEOUT = 60.0   # seconds for a worker to start and build its Evaluator
-PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))   # the sctm_cosim a worker runs
-
-
-def _picklable(exc: BaseException) -> BaseException:
-    with contextlib.suppress(Exception):
-        pickle.loads(pickle.dumps(exc))
-        return exc
-    return RuntimeError(f"{type(exc).__name__}: {exc}")
-
-
-def evaluate_chunk(evaluator: Evaluator, batch: np.ndarray) -> list[Evaluation]:
-    return [evaluator.evaluate(g) for g in batch]
-
-
-def _pool_worker(tasks: Connection, lock: Any, answers: Connection, spec: ScenarioSpec) -> None:
-    """Build the Evaluator, say ("ready", pid, package), then answer each chunk ``(key, batch)`` of
-    the shared pipe with ``(key, evaluations, error)`` until the pipes close.  Ctrl-C is the GA's."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        try:
-            evaluator = cached_evaluator(spec)
-        except BaseException as exc:   # noqa: BLE001 - the master raises it
-            answers.send(("raise", _picklable(exc)))
-            return
-        answers.send(("ready", os.getpid(), PACKAGE_DIR))
-        while True:
-            with lock:
-                key, batch = pickle.loads(tasks.recv_bytes())
-            try:
-                answer = (key, evaluate_chunk(evaluator, batch), None)
-            except Exception as exc:   # noqa: BLE001 - e.g. invalid genes: the caller's error
-                answer = (key, None, _picklable(exc))
-            answers.send(answer)
-    except (EOFError, OSError):   # the master closed the pipes, or is gone
-        return
-    finally:
-        close_cached_evaluators()   # removes the unpacked FMU
 
 
 def _pipe_capacity(conn: Connection) -> int:
@@ -131,7 +95,7 @@ class PoolMapper:
         try:
             for _ in range(self.workers):
                 answers, child = self._context.Pipe(duplex=False)
-                p = self._context.Process(target=_pool_worker, args=(reader, lock, child, self.spec),
+                p = self._context.Process(target=run_worker, args=(reader, lock, child, self.spec),
                                           name="sctm-cosim-worker", daemon=True)
                 p.start()
                 self._procs.append((p, answers))
@@ -238,13 +202,13 @@ class PoolMapper:
             if conn in ready:   # a dead worker's last answers are still in its pipe, before the EOF
                 try:
                     while conn.poll():
-                        key, evaluations, error = conn.recv()
-                        chunk = self._out.pop(key)
-                        self._inflight -= chunk.size
-                        chunk.call.left -= 1
-                        chunk.call.error = chunk.call.error or error
-                        if error is None:
-                            chunk.call.results[chunk.lo:chunk.lo + len(evaluations)] = evaluations
+                        for key, evaluations, error in conn.recv():
+                            chunk = self._out.pop(key)
+                            self._inflight -= chunk.size
+                            chunk.call.left -= 1
+                            chunk.call.error = chunk.call.error or error
+                            if error is None:
+                                chunk.call.results[chunk.lo:chunk.lo + len(evaluations)] = evaluations
                 except (EOFError, OSError, pickle.UnpicklingError):
                     return self._rebuild("died")
                 except BaseException:
