@@ -113,7 +113,7 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, 
         evaluation = ev.evaluate(genes)
         trajectory = ev.simulate(genes)
     clr = clearance(trajectory.time, trajectory.states, scenario)
-    report = check_convergence(scenario, genes).to_json()
+    report = check_convergence(scenario, genes, nominal=(evaluation, trajectory)).to_json()
     summary = write_run(run_dir, scenario, genes, evaluation, trajectory, logbook_rows, extra, clr,
                         convergence=report)
     if plots:

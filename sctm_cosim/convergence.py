@@ -164,17 +164,23 @@ def _simulate(scenario: Scenario, genes: np.ndarray):
     return evaluation, trajectory, None
 
 
+def _given(evaluation: Any, trajectory: Any) -> tuple[Any, Any, str | None]:
+    """``_simulate``'s result from an evaluation and trajectory the caller already has."""
+    return evaluation, trajectory if evaluation.ok else None, evaluation.error
+
+
 def check_convergence(scenario: Scenario, genes: Sequence[int], tolerance: float = TOLERANCE,
                       step_divisors: Sequence[int] = STEP_DIVISORS, state_eps: float = STATE_EPS,
-                      param_rel: float = PARAM_REL) -> ConvergenceReport:
-    """Re-simulate ``genes`` in every variant of ``scenario`` and judge whether the outcome converged."""
+                      param_rel: float = PARAM_REL, nominal: tuple[Any, Any] | None = None) -> ConvergenceReport:
+    """Re-simulate ``genes`` in every variant of ``scenario`` and judge whether the outcome converged;
+    ``nominal``: the (evaluation, trajectory) of the scenario as it is, if the caller has them already."""
     from .geometry import clearance
 
     g = np.asarray(genes).astype(np.int64).reshape(-1)
     goal = np.array([*scenario.goal_q, *scenario.goal_qd], dtype=float)
     runs = []
-    for name, description, sc in variants(scenario, step_divisors, state_eps, param_rel):
-        evaluation, trajectory, error = _simulate(sc, g)
+    for k, (name, description, sc) in enumerate(variants(scenario, step_divisors, state_eps, param_rel)):
+        evaluation, trajectory, error = _given(*nominal) if k == 0 and nominal is not None else _simulate(sc, g)
         runs.append((name, description, sc, evaluation, trajectory, error))
 
     nominal_traj = runs[0][4]

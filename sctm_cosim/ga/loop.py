@@ -76,10 +76,11 @@ class _Run:
         if self.snapshot is not None and self.written != self.snapshot.generation:
             self.save(self.snapshot)
 
-    def loop(self, mapper: Any, every: int, progress: Callable[[int, float], None] | None) -> None:
+    def loop(self, mapper: Any, every: int) -> None:
         """Step the algorithm until it is finished or a signal came (a generation in flight is
         finished and kept); checkpoint and report each step."""
         algorithm, guard, state = self.algorithm, self.guard, self.state
+        progress = algorithm.hooks.progress
         algorithm.hooks.lap()   # the first row's wall starts here
         while not algorithm.finished() and (not guard.stop_requested() or algorithm.in_flight):
             step = algorithm.step(mapper)
@@ -129,7 +130,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
             with backend as mapper:
                 guard.abandonable = True
                 try:
-                    run.loop(mapper, config.settings.checkpoint_every, progress)
+                    run.loop(mapper, config.settings.checkpoint_every)
                 finally:
                     guard.abandonable = False
         except Abandon:
