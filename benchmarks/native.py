@@ -30,6 +30,7 @@ class SCTMSettings(ctypes.Structure):
         ("ellipse_a", ctypes.c_double * 3), ("ellipse_b", ctypes.c_double * 3),
         ("check_link", ctypes.c_int * 3),
         ("arm_length", ctypes.c_double),
+        ("det_guard", ctypes.c_double), ("swing_guard", ctypes.c_double),
     ]
 
 
@@ -69,6 +70,7 @@ class NativeEvaluator:
             st.ellipse_a[i], st.ellipse_b[i] = link.semi_axes(s.penalty.margin)
             st.check_link[i] = int(link.checked)
         st.arm_length = s.links[2].length
+        st.det_guard, st.swing_guard = s.penalty.det_guard, s.penalty.swing_guard
         self._settings = st
         self._z0 = (ctypes.c_double * 6)(*s.q0, *s.qd0)
         self._w = (ctypes.c_double * 6)(*s.weights.w)

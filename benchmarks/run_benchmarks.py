@@ -119,18 +119,24 @@ def check_agreement(scenario: Scenario, genes: list[np.ndarray]) -> dict:
 
 
 def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -> dict:
+    """Per-candidate time of each path on ``scenario`` without its robustness measures (the native
+    driver has none), and of the Evaluator with them as ``scenario`` sets them (the search's cost)."""
+    robust, scenario = scenario, scenario.without_robustness()
     nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
         SimulateFMU(scenario)
+    evr = Evaluator(robust)
     plain = SimulateFMU(scenario, prepared=False)
-    res: dict[str, list[float]] = {"native": [], "evaluator": [], "evaluator_python_master": [],
-                                   "simulate_fmu": [], "simulate_fmu_file": []}
+    res: dict[str, list[float]] = {"native": [], "evaluator": [], "evaluator_robust": [],
+                                   "evaluator_python_master": [], "simulate_fmu": [], "simulate_fmu_file": []}
     for _ in range(rounds):   # interleaved: every round measures every method
         res["native"].append(time_per_eval(nat.evaluate, genes))
         res["evaluator"].append(time_per_eval(ev.evaluate, genes))
+        res["evaluator_robust"].append(time_per_eval(evr.evaluate, genes))
         res["evaluator_python_master"].append(time_per_eval(evp.evaluate, genes))
         res["simulate_fmu"].append(time_per_eval(sim.evaluate, genes[:2]))
         res["simulate_fmu_file"].append(time_per_eval(plain.evaluate, genes[:2]))
     ev.close()
+    evr.close()
     evp.close()
     return {k: statistics.median(v) for k, v in res.items()} | {"rounds": rounds}
 
@@ -272,6 +278,7 @@ def write_report(path: Path, info: dict) -> None:
         "|---|---|---|---|",
     ]
     names = {"native": "native limit (C, no FMI)", "evaluator": "`Evaluator.evaluate` (fmpy, C master loop)",
+             "evaluator_robust": "the same with the scenario's robustness measures (twin, fragile-use watch)",
              "evaluator_python_master": "`Evaluator(master='python')` (fmpy, Python loop)",
              "simulate_fmu": "`fmpy.simulate_fmu` + input table, FMU unzipped once",
              "simulate_fmu_file": "`fmpy.simulate_fmu('PPRSCTM.fmu', ...)` + input table, as a new user writes it"}
@@ -288,6 +295,11 @@ def write_report(path: Path, info: dict) -> None:
         f"The native limit itself, no FMI at all, is {e['simulate_fmu_file'] / nat:.0f} times faster than "
         "the first. Both use the laws in their inverse-dynamics form (README, \"Equations and choices\"), "
         "which made the native limit 1.6 times faster than forming M^-1 and Mc as eq. (6) reads.",
+        "",
+        "The first rows evaluate the scenario without its `[penalty]` robustness measures, as the native "
+        "driver does; with them (what the `sctm` search evaluates: the twin at twice the step and the "
+        f"fragile-use watch, docs/FIDELITY.md) a candidate costs **{e['evaluator_robust'] / e['evaluator']:.2f} "
+        "times** as much.",
         "",
     ]
     if "ga" in info:
@@ -377,7 +389,7 @@ def main() -> None:
     info: dict = {"quick": a.quick, "scenario": s.name, "date": time.strftime("%Y-%m-%d"),
                   "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"}
     print("checking agreement ...", flush=True)
-    info["agreement"] = check_agreement(s, genes)
+    info["agreement"] = check_agreement(s.without_robustness(), genes)
     print("evaluation ...", flush=True)
     info["evaluation"] = bench_evaluation(s, genes, rounds)
     print(info["evaluation"], flush=True)

@@ -1,9 +1,10 @@
 """Regenerate docs/REPRODUCTION.md from real runs: Fig. 3, and Case 1 and
-Case 2 over five seeds with the paper's GA settings and with our default
-profile, each result checked by the exact clearance test.
+Case 2 with the paper's GA settings (seeds 1-5) and with our default profile
+(seeds 1-10), each result checked by the exact clearance test and by the
+convergence check (a run meets the targets only if its converged result does).
 
-    python scripts/reproduce.py                 # all runs (~13 min on 2 cores)
-    python scripts/reproduce.py --seeds 1 2     # fewer seeds
+    python scripts/reproduce.py                 # all runs (~30 min on 2 cores)
+    python scripts/reproduce.py --seeds 1 2     # fewer seeds, every profile
     python scripts/reproduce.py --reuse         # rebuild the report from runs/reproduction/
 
 Every run is a normal run folder under runs/reproduction/ (summary.json,
@@ -23,6 +24,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
+from sctm_cosim.convergence import check_convergence  # noqa: E402
 from sctm_cosim.evaluation import Evaluator  # noqa: E402
 from sctm_cosim.ga import DEFAULT_PROFILE, PROFILES, run_ga  # noqa: E402
 from sctm_cosim.geometry import clearance  # noqa: E402
@@ -35,6 +37,7 @@ FIGS = DOCS / "figures"
 RUNS = ROOT / "runs" / "reproduction"
 CASES = ("case1", "case2")
 TOL = 1e-3
+SEEDS = {"paper": [1, 2, 3, 4, 5], "sctm": list(range(1, 11))}
 
 
 def run_one(case: str, profile: str, seed: int, workers: int) -> Path:
@@ -48,10 +51,11 @@ def run_one(case: str, profile: str, seed: int, workers: int) -> Path:
         evaluation = ev.evaluate(r.best_genes)
         traj = ev.simulate(r.best_genes)
     clr = clearance(traj.time, traj.states, scenario)
+    report = check_convergence(scenario, r.best_genes, nominal=(evaluation, traj)).to_json()
     write_run(out, scenario, r.best_genes, evaluation, traj, [dict(x) for x in r.logbook],
               {"seed": seed, "profile": profile, "generations": r.generations, "evaluations": r.evaluations,
                "failed_evaluations": r.failed, "wall_time_s": wall,
-               "evaluations_per_second": r.evaluations / wall, "workers": workers}, clr)
+               "evaluations_per_second": r.evaluations / wall, "workers": workers}, clr, convergence=report)
     return out
 
 
@@ -59,12 +63,17 @@ def row(run_dir: Path) -> dict:
     s = json.loads((run_dir / "summary.json").read_text())
     pos = max(s["final_position_error"].values())
     vel = max(s["final_velocity"].values())
+    conv = s.get("convergence") or {}
+    step = [v["deviation"] for v in conv.get("variants", []) if v["name"].startswith("h/")]
+    meets = bool(s["collision_free"]) and pos <= TOL and vel <= TOL
     return {
         "dir": run_dir, "seed": s["seed"], "fitness": s["fitness"]["total"], "tracking": s["fitness"]["tracking"],
         "penalty": s["fitness"]["penalty"], "pos": pos, "vel": vel, "switches": s["switches"],
         "clearance": s["min_clearance"], "free": s["collision_free"], "wall": s["wall_time_s"],
         "eps": s["evaluations_per_second"], "evaluations": s["evaluations"],
-        "meets": bool(s["collision_free"]) and pos <= TOL and vel <= TOL,
+        "meets": meets, "converged": bool(conv.get("converged")),
+        "step_dev": max(step) if step else None,
+        "meets_converged": meets and bool(conv.get("converged")) and bool(conv.get("meets_targets")),
     }
 
 
@@ -87,20 +96,23 @@ def fmt(x: float) -> str:
 
 def table(rows: list[dict]) -> list[str]:
     out = ["| seed | fitness | tracking | penalty | max abs(q - q_d) | max abs(q') | switches | min clearance [m] "
-           "| collision-free | targets met | wall [s] | evals/s |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "| collision-free | targets met at h | h/5, h/10 off by | converged | targets met, converged "
+           "| wall [s] | evals/s |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['seed']} | {fmt(r['fitness'])} | {fmt(r['tracking'])} | {fmt(r['penalty'])} | "
                    f"{r['pos']:.2e} | {r['vel']:.2e} | {r['switches']} | {fmt(r['clearance'])} | "
-                   f"{'yes' if r['free'] else 'NO'} | {'yes' if r['meets'] else 'no'} | {r['wall']:.1f} | "
-                   f"{r['eps']:.0f} |")
+                   f"{'yes' if r['free'] else 'NO'} | {'yes' if r['meets'] else 'no'} | "
+                   f"{'-' if r['step_dev'] is None else format(r['step_dev'], '.2g')} | "
+                   f"{'yes' if r['converged'] else 'NO'} | {'**yes**' if r['meets_converged'] else 'no'} | "
+                   f"{r['wall']:.1f} | {r['eps']:.0f} |")
     med = {k: statistics.median(r[k] for r in rows) for k in ("fitness", "pos", "vel", "wall", "eps", "clearance")}
     worst = {"fitness": max(r["fitness"] for r in rows), "pos": max(r["pos"] for r in rows),
              "vel": max(r["vel"] for r in rows), "wall": max(r["wall"] for r in rows),
              "eps": min(r["eps"] for r in rows), "clearance": min(r["clearance"] for r in rows)}
     for label, d in (("median", med), ("worst", worst)):
         out.append(f"| **{label}** | {fmt(d['fitness'])} | | | {d['pos']:.2e} | {d['vel']:.2e} | | "
-                   f"{fmt(d['clearance'])} | | | {d['wall']:.1f} | {d['eps']:.0f} |")
+                   f"{fmt(d['clearance'])} | | | | | | {d['wall']:.1f} | {d['eps']:.0f} |")
     return out
 
 
@@ -159,8 +171,11 @@ def findings(results: dict, profiles: list[str]) -> list[str]:
         free = sum(r["free"] for r in rows)
         meets = sum(r["meets"] for r in rows)
         final = sum(r["pos"] <= TOL and r["vel"] <= TOL for r in rows)
+        conv = sum(r["converged"] for r in rows)
+        robust = sum(r["meets_converged"] for r in rows)
         out.append(f"- `{prof}`: collision-free by the exact check on {free} of {len(rows)} runs, final state "
-                   f"within {TOL} on {final}, all targets on {meets}.")
+                   f"within {TOL} on {final}, all targets at the step found on {meets}; the convergence check "
+                   f"passes on {conv}, and the converged result meets every target on **{robust} of {len(rows)}**.")
     gap = [r for case in CASES for prof in profiles for r in results[case, prof] if r["penalty"] == 0 and not r["free"]]
     out.append(f"- Runs with no penalised sample but an exact collision (the 0.01 s sampling or the ellipse "
                f"inflation letting a collision through): {len(gap)}. The margin d = 0.1 m exceeds the obstacle "
@@ -180,10 +195,10 @@ def findings(results: dict, profiles: list[str]) -> list[str]:
         p0, p1 = profiles[:2]
         pairs = [(r0, r1) for case in CASES for r0, r1 in zip(results[case, p0], results[case, p1])]
         wins = sum(r1["fitness"] < r0["fitness"] for r0, r1 in pairs)
-        all_met = sum(r1["meets"] and r1["fitness"] < r0["fitness"] for r0, r1 in pairs)
+        all_met = sum(r1["meets_converged"] and r1["fitness"] < r0["fitness"] for r0, r1 in pairs)
         out.append(f"- `{p1}` has a lower eq. (30) fitness than `{p0}` (same seed) on {wins} of {len(pairs)} runs, "
-                   f"and meets every target of the issue (collision-free, final state within {TOL}, lower fitness "
-                   f"than `{p0}`) on {all_met} of {len(pairs)}.")
+                   f"and meets every target (collision-free, final state within {TOL}, converged, lower fitness "
+                   f"than `{p0}`) on {all_met} of {len(pairs)} (seeds both profiles ran).")
         if p1 == "sctm":
             out.append("- What makes the difference: near the goal every further switch of a random sequence kicks "
                        "the uncontrolled coordinate away again (law 2 is singular at theta = pi and saturates), so "
@@ -191,16 +206,27 @@ def findings(results: dict, profiles: list[str]) -> list[str]:
                        "t = 16 s, where the weights are 1000 times larger. `sctm`'s hold move (one law from a "
                        "random gene to the end) removes it at once. " + held_tail_effect(results, p0))
         default = "the default of `sctm-cosim run` and `run_ga`" if DEFAULT_PROFILE == p1 else "not the default"
-        verdict = ("it meets every target on every run" if all_met == len(pairs)
-                   else f"it misses them on {len(pairs) - all_met} run(s), see the tables")
+        rows1 = [r for case in CASES for r in results[case, p1]]
+        robust1 = sum(r["meets_converged"] for r in rows1)
+        verdict = ("its converged result meets every target on every run" if robust1 == len(rows1)
+                   else f"its converged result misses them on {len(rows1) - robust1} of {len(rows1)} runs, "
+                        "see the tables")
         out.append(f"- `{p1}` is {default}; {verdict}.")
     out.append("")
     return out
 
 
+def seed_text(a: argparse.Namespace) -> str:
+    if a.seeds:
+        return "seeds " + ", ".join(map(str, a.seeds))
+    return "; ".join(f"`{p}` seeds {SEEDS.get(p, SEEDS['paper'])[0]}-{SEEDS.get(p, SEEDS['paper'])[-1]}"
+                     for p in a.profiles)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    p.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="seeds of every profile (default: paper 1-5, sctm 1-10)")
     p.add_argument("--profiles", nargs="+", default=["paper", "sctm"])
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--reuse", action="store_true", help="use existing run folders, run only missing ones")
@@ -213,7 +239,7 @@ def main() -> None:
     for case in CASES:
         for prof in a.profiles:
             rows = []
-            for seed in a.seeds:
+            for seed in (a.seeds or SEEDS.get(prof, SEEDS["paper"])):
                 d = RUNS / f"{case}-{prof}-seed{seed}"
                 if not (a.reuse and (d / "summary.json").is_file()):
                     print(f"{case} {prof} seed {seed} ...", flush=True)
@@ -223,9 +249,12 @@ def main() -> None:
     fig3_path, fig3_lines = fig3()
     lines = ["# Reproduction of Udawatta et al. (2002)", "",
              f"Generated by `python scripts/reproduce.py` on {time.strftime('%Y-%m-%d')} from real runs "
-             f"(seeds {', '.join(map(str, a.seeds))}, {a.workers} worker processes); each row is a run folder "
-             "under `runs/reproduction/`. Targets of the issue: collision-free by the exact clearance check, "
-             f"final max abs(q - q_d) <= {TOL} (m, rad) and max abs(q') <= {TOL}.", "",
+             f"({seed_text(a)}, {a.workers} worker processes); each row is a run folder "
+             "under `runs/reproduction/`. Targets: collision-free by the exact clearance check, "
+             f"final max abs(q - q_d) <= {TOL} (m, rad) and max abs(q') <= {TOL}, met by the converged result: "
+             "the best sequence passes the convergence check (docs/FIDELITY.md: finer integrator steps h/5 "
+             "and h/10 and 1e-6 perturbations of the start and the parameters move its final state by at "
+             "most 1e-4) and meets the targets in every variant.", "",
              "## Fig. 3: each partly stable law alone from Case 1's start", "",
              f"![Fig. 3](figures/{fig3_path.name})", "", *fig3_lines, "",
              "Each law brings its own two coordinates to the goal and leaves the third uncontrolled, as the "
@@ -237,7 +266,8 @@ def main() -> None:
         for prof in a.profiles:
             rows = results[case, prof]
             lines += [f"### profile `{prof}`: {PROFILES[prof]}", "", *table(rows), "",
-                      f"Targets met on {sum(r['meets'] for r in rows)} of {len(rows)} seeds.", "",
+                      f"Targets met at the step found on {sum(r['meets'] for r in rows)} of {len(rows)} seeds; "
+                      f"by the converged result on {sum(r['meets_converged'] for r in rows)} of {len(rows)}.", "",
                       *figures_for(case, prof, rows)]
         if len(a.profiles) >= 2:
             p0, p1 = a.profiles[:2]
@@ -245,10 +275,11 @@ def main() -> None:
             best1 = min(results[case, p1], key=lambda r: r["fitness"])
             hist = plot_fitness(read_run(best0["dir"]).logbook, FIGS / f"{case}_evolution.png",
                                 other=read_run(best1["dir"]).logbook, labels=(p0, p1))
-            wins = sum(r1["fitness"] < r0["fitness"] for r0, r1 in zip(results[case, p0], results[case, p1]))
+            pairs = list(zip(results[case, p0], results[case, p1]))
+            wins = sum(r1["fitness"] < r0["fitness"] for r0, r1 in pairs)
             lines += ["Evolution histories (best seed of each profile, same budget of evaluations):", "",
                       f"![{case} evolution](figures/{hist.name})", "",
-                      f"`{p1}` has the lower fitness on {wins} of {len(a.seeds)} seeds. The best `paper` seed may be one "
+                      f"`{p1}` has the lower fitness on {wins} of {len(pairs)} seeds both ran. The best `paper` seed may be one "
                       "that collides. In `sctm`'s history the last rows are its refinement, whose objective also "
                       "pulls the final state to the goal: eq. (30) may rise there, and the mean is over the "
                       "refinement's candidate batches.", ""]

@@ -229,6 +229,44 @@ def check_convergence(scenario: Scenario, genes: Sequence[int], tolerance: float
                              reasons=tuple(reasons), step_spread=spread, variants=tuple(results))
 
 
+class FinalStateCheck:
+    """The check's final-state test alone, on Evaluators kept open (about 20 evaluations' worth
+    a sequence, no trajectory): ``passes(genes)`` when every variant evaluates, every final state
+    is within ``tolerance`` of nominal's, the step variants within it of each other, and every
+    variant has nominal's penalised samples.  The screen before the full check; close() it."""
+
+    def __init__(self, scenario: Scenario, tolerance: float = TOLERANCE) -> None:
+        from .evaluation import Evaluator
+
+        self.tolerance = tolerance
+        self._evaluators = [(name, Evaluator(sc.without_robustness()))
+                            for name, _, sc in variants(scenario)]
+
+    def passes(self, genes: Sequence[int]) -> bool:
+        finals, steps, collisions = [], [], set()
+        for name, ev in self._evaluators:
+            e = ev.evaluate(genes)
+            if not e.ok:
+                return False
+            finals.append(np.asarray(e.final_state, dtype=float))
+            collisions.add(e.collisions)
+            if name.startswith("h/"):
+                steps.append(finals[-1])
+        spread = max((_max_abs(a - b) for i, a in enumerate(steps) for b in steps[i + 1:]), default=0.0)
+        return (len(collisions) == 1 and spread <= self.tolerance
+                and all(_max_abs(f - finals[0]) <= self.tolerance for f in finals))
+
+    def close(self) -> None:
+        for _, ev in self._evaluators:
+            ev.close()
+
+    def __enter__(self) -> "FinalStateCheck":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def _max_abs(values) -> float:
     a = np.abs(np.asarray(values, dtype=float))
     return math.nan if np.isnan(a).any() else float(np.max(a, initial=0.0))

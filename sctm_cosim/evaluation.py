@@ -40,6 +40,8 @@ class Evaluation:
     final_state: tuple[float, ...]
     switches: int
     error: str | None = None
+    fragile: int = 0  # sample instants closing an interval of fragile law use (penalty guards)
+    sensitivity: float | None = None  # the twin's final deviation (twin_deviation); None: no twin
 
     @property
     def ok(self) -> bool:
@@ -67,6 +69,8 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
         "m_x": r.m_x, "m_y": r.m_y, "m": r.m, "l_g": r.l_g, "I": r.I,
         "d_x": r.d_x, "d_y": r.d_y, "d_theta": r.d_theta,
         "f_max": c.f_max, "det_min": c.det_min,
+        "det_guard": s.penalty.det_guard, "swing_guard": s.penalty.swing_guard,
+        "twin_eps": s.penalty.twin_eps,
         "step_size": s.timing.integrator_step, "sample_period": s.timing.sample_period,
         "n_obstacles": len(s.obstacles), "arm_length": s.links[2].length,
     }
@@ -159,10 +163,10 @@ class Evaluator:
             self._fn_do_step = f.function_pointer("fmi2DoStep")
             self._fn_set_integer = f.function_pointer("fmi2SetInteger")
             self._fn_get_real = f.function_pointer("fmi2GetReal")
-        self._state_vr = f.vrs(STATE_NAMES)
-        self._state = (ctypes.c_double * 6)()
-        self._counts_vr = f.vrs(["penalised_samples", "sample_count"])
-        self._counts = (ctypes.c_int * 2)()
+        self._state_vr = f.vrs([*STATE_NAMES, "twin_deviation"])
+        self._state = (ctypes.c_double * 7)()
+        self._counts_vr = f.vrs(["penalised_samples", "sample_count", "fragile_samples"])
+        self._counts = (ctypes.c_int * 3)()
         self._traj_vr = f.vrs([*STATE_NAMES, "fx", "fy"])
         self._traj_out = (ctypes.c_double * 8)()
         self._sat_vr = f.vrs(["saturated"])
@@ -210,8 +214,8 @@ class Evaluator:
                 self._run_c(bounds, laws)
             else:
                 self._run_python(bounds, laws)
-            f.check(f.get_real_raw(comp, self._state_vr, 6, self._state), "fmi2GetReal")
-            f.check(f.get_integer_raw(comp, self._counts_vr, 2, self._counts), "fmi2GetInteger")
+            f.check(f.get_real_raw(comp, self._state_vr, 7, self._state), "fmi2GetReal")
+            f.check(f.get_integer_raw(comp, self._counts_vr, 3, self._counts), "fmi2GetInteger")
         except FMUError as exc:
             return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0,
                               (math.nan,) * 6, len(times) - 1, error=str(exc))
@@ -220,8 +224,10 @@ class Evaluator:
         reads = self._reads
         before = reads[0] if len(reads) == 2 else [0.0] * 7
         total, tracking, penalty = weighted_sums(before, reads[-1], self._w, self._w_star, self._zeta)
-        return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state),
-                          len(times) - 1)
+        twin = self.scenario.penalty.twin_eps
+        return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state[:6]),
+                          len(times) - 1, fragile=int(self._counts[2]),
+                          sensitivity=self._state[6] if twin > 0 else None)
 
     def _run_c(self, bounds: np.ndarray, laws: np.ndarray) -> None:
         """The switch loop in C (native/libsctm_master), same FMI calls as _run_python."""

@@ -240,7 +240,8 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
     A stale ``convergence.json`` (from ``sctm-cosim check`` of earlier results) is removed.
 
     summary.json keys: format, scenario, description, fitness {total, tracking, penalty},
-    collisions, error, switches, genes, final_state {x..omega}, goal, final_position_error
+    collisions, fragile_samples, twin_deviation (the robustness measures of the scenario's
+    ``[penalty]`` guards; twin_deviation null without a twin), error, switches, genes, final_state {x..omega}, goal, final_position_error
     {x, y, theta} = |q - q_d|, final_velocity {vx, vy, omega} = |q'|, clearance {min_clearance,
     collision_free, time, link, obstacle, per_link}, min_clearance, collision_free,
     convergence, wall_time_s, evaluations, evaluations_per_second, seed, versions, files, created.
@@ -318,6 +319,8 @@ def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Tr
         "fitness": {"total": evaluation.total, "tracking": evaluation.tracking,
                     "penalty": evaluation.penalty},
         "collisions": evaluation.collisions,
+        "fragile_samples": evaluation.fragile,
+        "twin_deviation": evaluation.sensitivity,
         "error": evaluation.error,
         "switches": evaluation.switches,
         "genes": gene_count,

@@ -96,10 +96,14 @@ class Weights:
 
 @dataclass(frozen=True)
 class Penalty:
-    """Eq. (30) penalty factor zeta and the ellipse margin d."""
+    """Eq. (30) penalty factor zeta and the ellipse margin d; the fragile-use guards of the
+    "sctm" ranking (docs/FIDELITY.md), 0 = off."""
 
     zeta: float
     margin: float
+    det_guard: float = 0.0
+    swing_guard: float = 0.0
+    twin_eps: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -186,6 +190,12 @@ class Scenario:
             if link.name == name:
                 return link
         raise KeyError(name)
+
+    def without_robustness(self) -> "Scenario":
+        """This scenario with the ``[penalty]`` robustness measures (det_guard, swing_guard,
+        twin_eps) off: the same eq. (30), less evaluation time."""
+        return self.with_overrides(penalty=dataclasses.replace(self.penalty, det_guard=0.0, swing_guard=0.0,
+                                                               twin_eps=0.0))
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a plain dictionary in the TOML layout (inverse of parse_scenario)."""

@@ -46,6 +46,16 @@ def _type_name(value: Any) -> str:
 Check = Callable[[float], bool]
 
 
+GUARDS = (
+    ("det_guard", "the |det(Mc)| below which a law's use is fragile", lambda v: v >= 0, ">= 0 (0 = off)"),
+    ("swing_guard", "the force swing in N within a sample period that makes a law's use fragile",
+     lambda v: v >= 0, ">= 0 (0 = off)"),
+    ("twin_eps", "the start offset of the twin that measures sensitivity", lambda v: 0 <= v <= 1e-2,
+     "in [0, 0.01] (0 = no twin; PPRSCTM's twin_eps range)"),
+)
+"""The optional robustness fields of [penalty] (docs/FIDELITY.md): name, meaning, check, rule."""
+
+
 class ScenarioParser:
     """Walks the dictionary section by section; every check knows its dotted path."""
 
@@ -220,11 +230,13 @@ class ScenarioParser:
         return Weights(switch_sample=switch, w=w, w_star=w_star)  # type: ignore[arg-type]
 
     def penalty(self, data: dict) -> Penalty:
-        t = self.table(data, "penalty", "penalty", ("zeta", "margin"))
+        t = self.table(data, "penalty", "penalty", ("zeta", "margin", "det_guard", "swing_guard", "twin_eps"))
         zeta = self.number(t, "zeta", "penalty.zeta", "penalty per obstacle inside an ellipse per sample",
                            lambda v: v >= 0, ">= 0")
         margin = self.number(t, "margin", "penalty.margin", "ellipse margin d in m", lambda v: v >= 0, ">= 0")
-        return Penalty(zeta=zeta, margin=margin)
+        guards = {k: self.as_number(t[k], f"penalty.{k}", what, check, rule)
+                  for k, what, check, rule in GUARDS if k in t}
+        return Penalty(zeta=zeta, margin=margin, **guards)
 
     def links(self, data: dict) -> tuple[Link, Link, Link]:
         if "links" not in data:

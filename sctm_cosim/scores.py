@@ -16,6 +16,14 @@ FAILED_FITNESS = math.inf
 """Fitness of a candidate whose simulation failed (the worst possible)."""
 COLLISION_WEIGHT = 1e7
 """The "sctm" ranking: added per penalised sample, so collision-free sequences rank first."""
+FRAGILE_WEIGHT = 1e6
+"""The "sctm" ranking: added per fragile sample (the scenario's ``[penalty]`` guards), below a
+collision's weight, so robust sequences rank first among the collision-free."""
+SENSITIVITY_LIMIT = 1e-4
+"""The "sctm" ranking: the twin's final deviation (``Evaluation.sensitivity``) allowed before
+it costs (docs/FIDELITY.md: converged schedules 2e-5, the closest of the others 5e-4)."""
+SENSITIVE_WEIGHT = 1e6
+"""The "sctm" ranking: added per decade of the twin's deviation above SENSITIVITY_LIMIT."""
 FINAL_TOLERANCE = 5e-4
 """The refinement objective: final-state error allowed per component before it costs."""
 FINAL_WEIGHT = 1e10
@@ -46,11 +54,23 @@ def fitness_of(evaluation: Evaluation) -> float:
 
 
 def selection_score(evaluation: Evaluation) -> float:
-    """The "sctm" ranking: eq. (30) + COLLISION_WEIGHT per penalised sample."""
+    """The "sctm" ranking: eq. (30) + COLLISION_WEIGHT per penalised sample + FRAGILE_WEIGHT per
+    fragile one + the twin's ``sensitivity_penalty``."""
     f = fitness_of(evaluation)
     if not math.isfinite(f):
         return FAILED_FITNESS
-    return f + COLLISION_WEIGHT * int(evaluation.collisions)
+    return (f + COLLISION_WEIGHT * int(evaluation.collisions) + FRAGILE_WEIGHT * int(evaluation.fragile)
+            + sensitivity_penalty(evaluation.sensitivity))
+
+
+def sensitivity_penalty(deviation: float | None) -> float:
+    """SENSITIVE_WEIGHT per decade of the twin's final deviation above SENSITIVITY_LIMIT (a
+    failed twin, NaN, counts as 40 decades); 0 without a twin."""
+    if deviation is None:
+        return 0.0
+    if not deviation <= 1e30:
+        return SENSITIVE_WEIGHT * 40.0
+    return SENSITIVE_WEIGHT * max(0.0, math.log10(max(deviation, 1e-300) / SENSITIVITY_LIMIT))
 
 
 def refine_objective(evaluation: Evaluation, goal: Sequence[float]) -> float:
@@ -62,3 +82,4 @@ def refine_objective(evaluation: Evaluation, goal: Sequence[float]) -> float:
         return FAILED_FITNESS
     excess = sum(max(0.0, abs(x - g) - FINAL_TOLERANCE) ** 2 for x, g in zip(state, goal))
     return f + FINAL_WEIGHT * excess
+

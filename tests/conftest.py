@@ -31,7 +31,7 @@ from sctm_cosim.fmus import fmu_path  # noqa: E402
 
 from ga_helpers import run_paper, small_scenario  # noqa: E402
 from sctm_cosim.ga import GAResult  # noqa: E402
-from sctm_cosim.scenario import Scenario  # noqa: E402
+from sctm_cosim.scenario import Scenario, load_scenario  # noqa: E402
 
 FMU_NAMES = ("PPRPlant", "PPRSCTM")
 
@@ -342,3 +342,15 @@ def small() -> Scenario:
 def reference(small: Scenario) -> GAResult:
     """The paper GA's run on ``small`` with seed 7: what every equal run must reproduce."""
     return run_paper(small, seed=7)
+
+
+@pytest.fixture(scope="session")
+def case1() -> Scenario:
+    """scenarios/case1.toml as shipped."""
+    return load_scenario(ROOT / "scenarios" / "case1.toml")
+
+
+@pytest.fixture(scope="session")
+def case2() -> Scenario:
+    """scenarios/case2.toml as shipped (starts at theta = 0, law 2's singularity)."""
+    return load_scenario(ROOT / "scenarios" / "case2.toml")

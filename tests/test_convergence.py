@@ -22,16 +22,6 @@ from cli_helpers import run_cli  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def case1():
-    return load_scenario(ROOT / "scenarios" / "case1.toml")
-
-
-@pytest.fixture(scope="module")
-def case2():
-    return load_scenario(ROOT / "scenarios" / "case2.toml")
-
-
 def alternating_2_3(scenario) -> np.ndarray:
     """Law 2 (singular at theta = 0, where Case 2 starts) alternating with law 3 from the first gene."""
     return np.array([2, 3] * (scenario.gene_count // 2), dtype=np.int64)

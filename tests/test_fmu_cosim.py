@@ -248,15 +248,22 @@ def test_get_set_fmu_state_reruns_identically(sctm):
         assert inst.free_state(s) == 0
 
 
-@pytest.mark.parametrize("name", ["PPRPlant", "PPRSCTM"])
+ROBUSTNESS_ON = {"twin_eps": 1e-6, "det_guard": 0.7, "swing_guard": 5.0}   # law 1: |det| 0.54-0.60
+
+
+@pytest.mark.parametrize("name", ["PPRPlant", "PPRSCTM", "PPRSCTM+robustness"])
 def test_serialised_state_continues_identically(name, request):
     """Serialise at t1, run on; deserialise into the same instance and into a
-    second (only instantiated) instance: both continuations equal the first."""
+    second (only instantiated) instance: both continuations equal the first (with the twin and
+    the fragile-use watch on, their outputs too: their state is part of the FMU state)."""
     fmu = request.getfixturevalue("plant" if name == "PPRPlant" else "sctm")
-    sched = SWITCHES if name == "PPRSCTM" else {0: {"fx": 0.4}, 40: {"fy": -0.3}}
-    later = LATER if name == "PPRSCTM" else {120: {"fx": -1.0}, 160: {"fy": 0.8}}
+    sched = SWITCHES if name != "PPRPlant" else {0: {"fx": 0.4}, 40: {"fy": -0.3}}
+    later = LATER if name != "PPRPlant" else {120: {"fx": -1.0}, 160: {"fy": 0.8}}
+    extra = ROBUSTNESS_ON if name.endswith("robustness") else {}
     with fmu.instantiate("one") as a, fmu.instantiate("two") as b:
-        run(a, {"m": 0.45}, 0.01, 100, schedule=sched)
+        run(a, {"m": 0.45, **extra}, 0.01, 100, schedule=sched)
+        if extra:
+            assert a.get(["twin_deviation"])[0] > 0 and a.get(["fragile_samples"])[0] > 0
         s = a.get_state()
         blob = a.serialize(s)
         assert a.free_state(s) == 0

@@ -20,7 +20,8 @@ from conftest import FMU_NAMES, RawFMU, bits, fmu_file, run
 
 # Real variables whose unit depends on the active law, so none can be declared:
 # det(Mc) is in 1/kg^2 under law 1 and 1/(kg^2 m) under laws 2 and 3.
-LAW_DEPENDENT_UNIT = {"det_Mc", "det_min"}
+LAW_DEPENDENT_UNIT = {"det_Mc", "det_min", "det_guard"}
+MIXED_UNIT = {"twin_eps", "twin_deviation"}   # over x, y, theta, vx, vy, omega at once
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)
@@ -79,7 +80,7 @@ def test_every_real_variable_has_a_unit(name):
     variables are exempt (their unit changes with the law)."""
     md = read_model_description(str(fmu_file(name)))
     missing = [v.name for v in md.modelVariables
-               if v.type == "Real" and not v.unit and not v.declaredType and v.name not in LAW_DEPENDENT_UNIT]
+               if v.type == "Real" and not v.unit and not v.declaredType and v.name not in LAW_DEPENDENT_UNIT | MIXED_UNIT]
     assert missing == [], f"Real variables without a unit: {missing}"
 
 

@@ -14,16 +14,25 @@ from sctm_cosim.evaluation import Evaluator
 from sctm_cosim.ga import GAInterrupted, refine_objective, run_ga
 
 from ga_helpers import same_result  # noqa: E402
+from sctm_cosim.ga import refinement as refinement_module  # noqa: E402
 
 from test_ga_sctm import goal, small_scenario  # noqa: E402
 
 
-def test_refinement_improves_on_the_ga_best(tmp_path: Path):
+def no_pick(*args, **kwargs):
+    """``pick.pick_converged`` finding nothing: the result is the refined sequence."""
+    return None, 0
+
+
+def test_refinement_improves_on_the_ga_best(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     """The refined sequence is at least as good by the refinement's objective as the GA's
     best (read from the checkpoint written at the GA's last generation); its eq. (30)
-    fitness may be a little worse: the objective also steers the final state."""
+    fitness may be a little worse: the objective also steers the final state.  Without the
+    final pick, which may prefer a worse sequence that converges (test_robustness.py)."""
     from sctm_cosim.checkpoint import read_checkpoint  # noqa: PLC0415
     from sctm_cosim.evaluation import Evaluation  # noqa: PLC0415
+
+    monkeypatch.setattr(refinement_module, "pick_converged", no_pick)
 
     s = small_scenario(elite=2)
     path = tmp_path / "c.pkl"

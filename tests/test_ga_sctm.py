@@ -17,6 +17,7 @@ from sctm_cosim.checkpoint import CheckpointError, read_checkpoint
 from sctm_cosim.evaluation import Evaluator
 from sctm_cosim.ga import (LOGBOOK_HEADER, PROFILES, GAResult, run_ga,
                            selection_score)
+from sctm_cosim.ga import refinement as refinement_module
 from sctm_cosim.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,8 +57,10 @@ def test_sctm_beats_paper_at_the_same_budget(small: Scenario):
 
     "paper" gets 12 generations = 212 evaluations, "sctm" 10 = at most 200.  The budget is
     tiny (a full run has 175 times more), so neither finds a detour on every seed; "paper"'s
-    best sequences mostly collide (30-55 penalised samples).
+    best sequences mostly collide (30-55 penalised samples).  Without the robustness measures,
+    which "sctm" trades eq. (30) for and "paper" ignores (test_robustness.py tests them).
     """
+    small = small.without_robustness()
     sctm = [run_ga(small, seed=s, profile="sctm") for s in SEEDS]
     paper = [run_ga(small, seed=s, profile="paper", generations=12) for s in SEEDS]
     assert all(a.evaluations <= 200 < b.evaluations for a, b in zip(sctm, paper))
@@ -112,8 +115,10 @@ def test_duplicates_are_not_reevaluated(small: Scenario, reference: GAResult, mo
         return original(self, genes)
 
     monkeypatch.setattr(Evaluator, "evaluate", counting)
+    # the final pick's checks evaluate too (not the search's evaluations): it finds none here
+    monkeypatch.setattr(refinement_module, "pick_converged", lambda *args, **kwargs: (None, 0))
     result = run_ga(small, seed=7, profile="sctm")
-    same_result(result, reference)
+    assert rows(result) == rows(reference)   # the same search (the pick may differ)
     assert len(calls) == result.evaluations
     ga_calls = calls[: result.evaluations - result.refine_evaluations]
     assert len(set(ga_calls)) == len(ga_calls), "the GA evaluated a sequence twice"

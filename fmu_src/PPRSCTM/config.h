@@ -31,8 +31,12 @@ typedef struct {
     double F[PPR_M_U];       /* applied carriage forces at the current state */
     int saturated, near_singular;
     double det;
+    double twin_deviation;
     SCTMCost cost;
     Sampler sampler;
+    double twin_eps;         /* start offset of the twin state (0: no twin) */
+    double twin[PPR_NZ];     /* the twin: the same schedule from z0 + twin_eps * (+ - + - + -) */
+    SCTMCost twin_cost;      /* the twin's fragile-use watch (scratch, not an output) */
 } ModelData;
 
 #define SCTM_OBSTACLE(X, i, n, x0, y0) \
@@ -63,6 +67,9 @@ typedef struct {
     X(omega_d, "omega_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "rad/s", set.goal[5], "Goal arm angular velocity") \
     X(f_max, "f_max", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 50.0, 0.0, NONE, "N", set.f_max, "Actuator force limit per carriage: each law's force is clipped to [-f_max, f_max]") \
     X(det_min, "det_min", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1e-9, 0.0, NONE, "", set.det_min, "Singularity guard: where |det(Mc)| < det_min the law solves by damped least squares") \
+    X(det_guard, "det_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", set.det_guard, "Fragile-use guard: a sample counts in fragile_samples if the active law's |det(Mc)| fell below det_guard since the previous sample (0: off)") \
+    X(swing_guard, "swing_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "N", set.swing_guard, "Fragile-use guard: a sample counts in fragile_samples if a force of the active law swung over more than swing_guard since the previous sample, law switches aside (0: off)") \
+    X(twin_eps, "twin_eps", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", twin_eps, "Start offset of a twin state integrated beside the state under the same schedule, in signs (+ - + - + -) over x, y, theta, vx, vy, omega, with RK4 steps of twice step_size not cut at the sample instants (0: no twin)") \
     X(sample_period, "sample_period", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.01, 0.0, NONE, "s", sample_period, "Period of the sample instants k*T at which the cost sums are accumulated (0: none)") \
     X(n_obstacles, "n_obstacles", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 0, SCTM_MAX_OBSTACLES, "", set.n_obstacles, "Number of obstacles used of obstacle_x/obstacle_y") \
     SCTM_OBSTACLE(X, 0, 1, 0.25, 0.25) SCTM_OBSTACLE(X, 1, 2, 0.0, 0.0) \
@@ -84,6 +91,8 @@ typedef struct {
     SCTM_SQ_ERR(X, 3, 4, "vx", "m2/s2") SCTM_SQ_ERR(X, 4, 5, "vy", "m2/s2") SCTM_SQ_ERR(X, 5, 6, "omega", "rad2/s2") \
     X(penalty_sum, "penalty_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "1", cost.penalty, "Sum over the sample instants so far of P_Total(k), eq. (31)") \
     X(penalised_samples, "penalised_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.penalised_samples, "Number of sample instants so far with P_Total(k) > 0") \
+    X(twin_deviation, "twin_deviation", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", twin_deviation, "Max-norm distance of the twin state from the state (0 without a twin): the schedule's sensitivity to the step and to its start") \
+    X(fragile_samples, "fragile_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.fragile_samples, "Number of sample instants so far that close an interval of fragile law use (det_guard, swing_guard)") \
     X(sample_count, "sample_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.samples, "Number of sample instants so far")
 
 #endif

@@ -1,5 +1,6 @@
 /* PPRSCTM equations: the manipulator closed by the active partly stable
  * law, with the sampled cost sums. */
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -26,6 +27,17 @@ int model_validate(const ModelData *d, char *msg, size_t msg_len) {
                  d->set.det_min);
         return -1;
     }
+    if (!(d->set.det_guard >= 0.0) || !(d->set.swing_guard >= 0.0) || !isfinite(d->set.det_guard) ||
+        !isfinite(d->set.swing_guard)) {
+        snprintf(msg, msg_len, "det_guard = %g, swing_guard = %g are invalid: each must be 0 (off) or a "
+                 "finite threshold > 0", d->set.det_guard, d->set.swing_guard);
+        return -1;
+    }
+    if (!(d->twin_eps >= 0.0 && d->twin_eps <= 1e-2)) {
+        snprintf(msg, msg_len, "twin_eps = %g is invalid: use 0 (no twin) or a start offset in (0, 0.01]",
+                 d->twin_eps);
+        return -1;
+    }
     if (d->sample_period != 0.0 && !(d->sample_period >= 1e-6)) {
         snprintf(msg, msg_len, "sample_period = %g is invalid: use 0 (no cost sums) or at least 1e-6 s",
                  d->sample_period);
@@ -46,7 +58,12 @@ int model_check_state(const ModelData *d, char *msg, size_t msg_len) {
     const SCTMCost *c = &d->cost;
     int ok = isfinite(s->t0) && isfinite(s->period) && s->period >= 0.0 && s->next >= 0 &&
              c->samples >= 0 && c->penalised_samples >= 0 && c->penalised_samples <= c->samples &&
-             isfinite(c->penalty) && c->penalty >= 0.0 && isfinite(d->det);
+             c->fragile_samples >= 0 && c->fragile_samples <= c->samples &&
+             c->watch_law >= 0 && c->watch_law <= SCTM_N_LAWS && (c->fragile_pending & ~1) == 0 &&
+             !isnan(c->det_low) && c->det_low >= 0.0 &&
+             isfinite(c->penalty) && c->penalty >= 0.0 && isfinite(d->det) &&
+             !(d->twin_eps < 0.0);
+    for (int j = 0; j < PPR_M_U; j++) ok = ok && !isnan(c->f_low[j]) && !isnan(c->f_high[j]);
     for (int i = 0; i < PPR_NZ; i++) ok = ok && isfinite(c->sq_err[i]) && c->sq_err[i] >= 0.0;
     if (!ok) {
         snprintf(msg, msg_len, "the sample clock or the cost sums are inconsistent");
@@ -64,6 +81,13 @@ void model_update_outputs(ModelData *d) {
     SCTMContext ctx = context(d);
     sctm_forces(&ctx, d->z, d->F);
     d->det = ctx.info.det;
+    double dev = 0.0;
+    if (d->twin_eps > 0.0)
+        for (int i = 0; i < PPR_NZ; i++) {
+            const double e = fabs(d->twin[i] - d->z[i]);
+            dev = (e <= dev) ? dev : (isfinite(e) ? e : DBL_MAX);   /* a failed twin: DBL_MAX, never NaN */
+        }
+    d->twin_deviation = dev;
 }
 
 void model_initialize(ModelData *d) {
@@ -72,15 +96,31 @@ void model_initialize(ModelData *d) {
     d->sampler.t0 = d->time;
     d->sampler.period = d->sample_period;
     d->sampler.next = 1;
+    for (int i = 0; i < PPR_NZ; i++) d->twin[i] = d->z0[i] + ((i & 1) ? -d->twin_eps : d->twin_eps);
+    memset(&d->twin_cost, 0, sizeof d->twin_cost);
     d->saturated = d->near_singular = 0;
     model_update_outputs(d);
 }
 
 int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
     SCTMContext ctx = context(d);
+    const double t_start = d->time;
     const int rc = sctm_integrate(&ctx, d->z, &d->time, t_end, d->step_size,
                                  &d->sampler, msg, msg_len);
     d->saturated = ctx.any_saturated;
     d->near_singular = ctx.any_near_singular;
+    if (rc == 0 && d->twin_eps > 0.0) {
+        /* The twin takes RK4 steps of twice step_size, not cut at the sample instants: its
+         * deviation measures the step's error (about 15 times the state's own where the
+         * trajectory is smooth, more where it is not) as well as the start offset's effect.
+         * A failing twin is not the state's failure: it is left non-finite and shows in
+         * twin_deviation. */
+        SCTMContext tctx = {&d->set, d->controller, &d->twin_cost, {0.0, 0, 0}, 0, 0};
+        double t = t_start;
+        char tmsg[16];
+        if (all_finite(d->twin) && sctm_integrate(&tctx, d->twin, &t, t_end, 2.0 * d->step_size, NULL,
+                                                  tmsg, sizeof tmsg))
+            for (int i = 0; i < PPR_NZ; i++) d->twin[i] = NAN;
+    }
     return rc;   /* fx, fy, det_Mc: model_update_outputs, when the layer reads them */
 }

@@ -53,10 +53,39 @@ void sctm_forces(SCTMContext *ctx, const double z[PPR_NZ], double F[PPR_M_U]) {
     closed_loop(ctx, z, F, qdd);
 }
 
+/* Starts watching a new interval of fragile use under `law`. */
+static void watch_reset(SCTMCost *c, int law) {
+    c->watch_law = law;
+    c->det_low = INFINITY;
+    for (int j = 0; j < PPR_M_U; j++) { c->f_low[j] = INFINITY; c->f_high[j] = -INFINITY; }
+}
+
+/* Whether the watched interval was fragile use of its law. */
+static int watch_fragile(const SCTMSettings *s, const SCTMCost *c) {
+    if (c->watch_law == 0) return 0;
+    int fragile = s->det_guard > 0.0 && c->det_low < s->det_guard;
+    for (int j = 0; j < PPR_M_U; j++)
+        fragile |= s->swing_guard > 0.0 && c->f_high[j] - c->f_low[j] > s->swing_guard;
+    return fragile;
+}
+
 void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
+    SCTMContext *ctx = (SCTMContext *)vctx;
     double F[PPR_M_U];
-    closed_loop((SCTMContext *)vctx, z, F, dz + PPR_N);
+    closed_loop(ctx, z, F, dz + PPR_N);
     for (int i = 0; i < PPR_N; i++) dz[i] = z[PPR_N + i];
+    SCTMCost *c = ctx->cost;
+    if (ctx->law == 0) return;
+    if (c->watch_law != ctx->law) {   /* a law switch closes the interval and starts a new one */
+        c->fragile_pending |= watch_fragile(ctx->set, c);
+        watch_reset(c, ctx->law);
+    }
+    const double d = fabs(ctx->info.det);
+    if (!(d >= c->det_low)) c->det_low = d;
+    for (int j = 0; j < PPR_M_U; j++) {
+        if (F[j] < c->f_low[j]) c->f_low[j] = F[j];
+        if (F[j] > c->f_high[j]) c->f_high[j] = F[j];
+    }
 }
 
 /* Eq. (29) coefficients of an ellipse with centre (xc, yc), angle th
@@ -117,6 +146,9 @@ void sctm_sample(void *vctx, long k, const double z[PPR_NZ]) {
     const int p = sctm_penalty(ctx->set, z);
     c->penalty += p;
     c->penalised_samples += (p > 0);
+    c->fragile_samples += c->fragile_pending || watch_fragile(ctx->set, c);
+    c->fragile_pending = 0;
+    if (c->watch_law != 0) watch_reset(c, c->watch_law);
     c->samples++;
 }
 

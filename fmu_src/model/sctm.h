@@ -29,6 +29,10 @@ typedef struct {
     double ellipse_a[SCTM_LINKS], ellipse_b[SCTM_LINKS];
     int check_link[SCTM_LINKS];
     double arm_length;
+    /* Fragile-use guards (0 = off): a sample counts in fragile_samples when, since the
+     * previous sample and under one law, the active law's |det(Mc)| fell below det_guard
+     * or one of its forces swung over more than swing_guard [N]. */
+    double det_guard, swing_guard;
 } SCTMSettings;
 
 /* Running sums over the sample instants k = 1, 2, ... */
@@ -36,7 +40,12 @@ typedef struct {
     double sq_err[PPR_NZ];   /* sum_k (x_d,i - x_i(k))^2 */
     double penalty;          /* sum_k P_Total(k) */
     int penalised_samples;   /* samples with P_Total(k) > 0 */
+    int fragile_samples;     /* samples closing an interval of fragile law use (guards above) */
     int samples;
+    /* The interval being watched for fragile use: its law (0 = none yet), the least |det(Mc)|
+     * and each force's range over every right-hand-side evaluation in it. */
+    int watch_law, fragile_pending;   /* pending: an interval a law switch closed was fragile */
+    double det_low, f_low[PPR_M_U], f_high[PPR_M_U];
 } SCTMCost;
 
 /* Everything one evaluation of the right-hand side needs. */

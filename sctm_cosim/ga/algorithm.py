@@ -86,6 +86,12 @@ class Algorithm(ABC):
         the step then fails, e.g. while sending the next generation."""
 
     @classmethod
+    def evaluated(cls, scenario: Scenario) -> Scenario:
+        """The scenario the back-end evaluates candidates in (the robustness measures of
+        ``[penalty]`` cost evaluation time: an algorithm whose score ignores them turns them off)."""
+        return scenario
+
+    @classmethod
     def make_toolbox(cls, settings: GASettings, gene_count: int, rng: random.Random) -> base.Toolbox:
         return make_toolbox(settings, gene_count, rng)
 

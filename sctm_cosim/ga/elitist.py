@@ -132,6 +132,11 @@ class Sent:
 class ElitistGA(Algorithm):
     """The paper's GA (module docstring), pipelined over the back-end."""
 
+    @classmethod
+    def evaluated(cls, scenario: Scenario) -> Scenario:
+        """Eq. (30) alone ranks here: no twin, no fragile-use watch."""
+        return scenario.without_robustness()
+
     def __init__(self, config: RunConfig, scenario: Scenario, state: RunState, hooks: Hooks) -> None:
         super().__init__(config, scenario, state, hooks)
         self._stats = statistics()

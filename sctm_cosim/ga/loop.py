@@ -126,7 +126,8 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     with guard:
         try:
             backend = (contextlib.nullcontext() if algorithm.finished()   # nothing left to evaluate
-                       else make_mapper(scenario, workers, dask_scheduler, dask_local_workers))
+                       else make_mapper(config.algorithm.evaluated(scenario), workers, dask_scheduler,
+                                        dask_local_workers))
             with backend as mapper:
                 guard.abandonable = True
                 try:

@@ -17,6 +17,7 @@ from ..refine import refine
 from ..scenario import Scenario
 from ..scores import fitness_of, refine_objective, selection_score
 from .algorithm import Hooks, RunConfig, Step
+from .pick import pick_converged
 from .records import record_row
 from .state import RunState, Snapshot
 from .toolbox import individual
@@ -93,6 +94,7 @@ def refine_best(state: RunState, mapper: Mapper, scenario: Scenario, config: Run
         raise RuntimeError("sctm_cosim.ga: the refinement's result does not match its evaluations")
     if run.incumbent is not start:
         state.hall_of_fame.update([run.incumbent])
-    state.best = run.incumbent
+    picked, _ = pick_converged(scenario, [run.incumbent, *state.hall_of_fame, *state.population])
+    state.best = run.incumbent if picked is None else picked
     state.refined = True
     return Step(config.target, Snapshot.take(state), save=True)

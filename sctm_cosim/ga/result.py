@@ -19,7 +19,9 @@ class GAResult:
     ``best_genes`` (int8) and ``best`` are the best candidate: the hall of fame's first entry,
     or the refinement's result where the profile has one ("sctm": ranked by
     ``scores.refine_objective``; the hall of fame is ranked by ``scores.selection_score`` and
-    holds the refined sequence only if it ranks there).  ``evaluations`` and ``failed`` count
+    holds the refined sequence only if it ranks there), replaced by ``pick.pick_converged``'s
+    choice where the refined sequence fails the convergence check's final-state test and another
+    candidate passes it (the last logbook row still describes the refined one).  ``evaluations`` and ``failed`` count
     every evaluation of the run (before a resume too); ``wall_time`` is the sum of the logbook's
     ``wall`` column (no pool or cluster start-up); ``generations`` is the last completed logbook
     row (0 = only the initial population) and ``ga_generations`` the GA's last generation (less
