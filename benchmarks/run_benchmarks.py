@@ -18,6 +18,7 @@ It first checks that 1, 2 and 3 give the same fitness for the same candidates.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import os
 import platform
@@ -118,10 +119,20 @@ def check_agreement(scenario: Scenario, genes: list[np.ndarray]) -> dict:
     return {"candidates": len(genes), "simulate_fmu_rel_diff": worst_sim}
 
 
+def with_robustness(scenario: Scenario) -> Scenario:
+    """``scenario`` with its robustness measures, or case2.toml's where it has none."""
+    if scenario.penalty.twin_eps > 0:
+        return scenario
+    shipped = load_scenario(ROOT / "scenarios" / "case2.toml").penalty
+    return scenario.with_overrides(penalty=dataclasses.replace(
+        scenario.penalty, det_guard=shipped.det_guard, swing_guard=shipped.swing_guard, twin_eps=shipped.twin_eps))
+
+
 def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -> dict:
     """Per-candidate time of each path on ``scenario`` without its robustness measures (the native
-    driver has none), and of the Evaluator with them as ``scenario`` sets them (the search's cost)."""
-    robust, scenario = scenario, scenario.without_robustness()
+    driver has none), and of the Evaluator with them (as ``scenario`` sets them, else as
+    scenarios/case2.toml does): what they cost the search."""
+    robust, scenario = with_robustness(scenario), scenario.without_robustness()
     nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
         SimulateFMU(scenario)
     evr = Evaluator(robust)
@@ -278,7 +289,7 @@ def write_report(path: Path, info: dict) -> None:
         "|---|---|---|---|",
     ]
     names = {"native": "native limit (C, no FMI)", "evaluator": "`Evaluator.evaluate` (fmpy, C master loop)",
-             "evaluator_robust": "the same with the scenario's robustness measures (twin, fragile-use watch)",
+             "evaluator_robust": "the same with the robustness measures of case2.toml (twin, fragile-use watch)",
              "evaluator_python_master": "`Evaluator(master='python')` (fmpy, Python loop)",
              "simulate_fmu": "`fmpy.simulate_fmu` + input table, FMU unzipped once",
              "simulate_fmu_file": "`fmpy.simulate_fmu('PPRSCTM.fmu', ...)` + input table, as a new user writes it"}
