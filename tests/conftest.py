@@ -354,3 +354,25 @@ def case1() -> Scenario:
 def case2() -> Scenario:
     """scenarios/case2.toml as shipped (starts at theta = 0, law 2's singularity)."""
     return load_scenario(ROOT / "scenarios" / "case2.toml")
+
+
+SNAPSHOT_CHECKSUM_AT = 56   # bytes of a serialised state before its checksum (magic, version, size, GUID)
+SNAPSHOT_RUN_AT = 64        # ... and before its Run
+
+
+def snapshot_checksum(blob: bytes) -> int:
+    """fmi2_layer.c's FNV-1a of a serialised state, its checksum field taken as 0 (written here
+    again, so that a test can forge a state whose checksum is right and whose values are not)."""
+    b = bytearray(blob)
+    b[SNAPSHOT_CHECKSUM_AT:SNAPSHOT_RUN_AT] = bytes(8)
+    h = 1469598103934665603
+    for byte in b:
+        h = ((h ^ byte) * 1099511628211) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def resealed(blob: bytes) -> bytes:
+    """A (changed) serialised state with its checksum made right again."""
+    b = bytearray(blob)
+    b[SNAPSHOT_CHECKSUM_AT:SNAPSHOT_RUN_AT] = snapshot_checksum(blob).to_bytes(8, "little")
+    return bytes(b)

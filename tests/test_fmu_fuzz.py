@@ -56,7 +56,8 @@ from collections import Counter
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conftest import FMU_NAMES, ROOT, TESTS, Instance, RawFMU, bits, fmi2CoSimulation, fmi2ModelExchange
+from conftest import (FMU_NAMES, ROOT, SNAPSHOT_RUN_AT, TESTS, Instance, RawFMU, bits, fmi2CoSimulation,
+                      fmi2ModelExchange, resealed)
 
 # ---------------------------------------------------------------- reference state machine
 
@@ -83,8 +84,8 @@ ALLOWED = {
 }
 
 TIME_EPS = 1e-9          # PPR_TIME_EPS: the layer's tolerance on currentCommunicationPoint
-HEADER = 56              # bytes of a serialised state before its Run (magic, version, size, GUID)
-OFF_STATE, OFF_TIME = 56, 72   # Run.state (uint32) and ModelData.time (double) in a serialised state
+HEADER = SNAPSHOT_RUN_AT  # bytes of a serialised state before its Run (magic, version, size, GUID, checksum)
+OFF_STATE, OFF_TIME = HEADER, HEADER + 16   # Run.state (uint32) and ModelData.time (double) in a serialised state
 MAX_INTERNAL_STEPS = 20_000    # doStep calls needing more RK4 steps / samples are not made in-process
 
 NAN, INF = float("nan"), float("inf")
@@ -443,7 +444,10 @@ class Fuzzer:
         for _ in range(self.ch.int(1, 4)):
             i = self.ch.int(lo, hi - 1)
             b[i] ^= self.ch.int(1, 255)
-        return bytes(b), "header flipped" if k == 5 else "body flipped"
+        if k == 5:
+            return bytes(b), "header flipped"
+        # a flipped body with its checksum made right again, as a hostile caller can: the values' checks
+        return resealed(bytes(b)), "body flipped"
 
     def op_deserialize(self) -> None:
         if not self.blobs:
@@ -703,7 +707,7 @@ def test_accepted_corrupted_states_are_valid_states(name, part, data):
             b[i:i + 8] = struct.pack("<d", data.draw(st.sampled_from([NAN, INF, -INF, 1e308, -1.0, 0.0])))
         else:                   # the state word
             b[OFF_STATE:OFF_STATE + 4] = struct.pack("<I", data.draw(st.integers(0, 2**32 - 1)))
-        data_b = bytes(b)
+        data_b = resealed(bytes(b))   # the checksum made right: what the values' checks see
         cbuf = (ctypes.c_char * len(data_b)).from_buffer_copy(data_b)
         q = ctypes.c_void_p()
         status = fz.call("fmi2DeSerializeFMUstate", cbuf, len(data_b), ctypes.byref(q), show=how)

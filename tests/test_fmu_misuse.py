@@ -23,7 +23,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import FMU_NAMES, ROOT, TESTS, RawFMU, bits, fmi2ModelExchange, run
+from conftest import FMU_NAMES, ROOT, TESTS, RawFMU, bits, fmi2ModelExchange, resealed, run
 
 fmi2Error = 3
 SWITCHES = {0: {"controller": 1}, 8: {"controller": 3}, 14: {"controller": 2}}
@@ -346,7 +346,7 @@ def _patch(fmu: RawFMU, name: str, a_val, b_val, new_val, fmt: str) -> bytes:
     offs = [o for o in range(len(a) - len(pa) + 1) if a[o:o + len(pa)] == pa and b[o:o + len(pb)] == pb]
     assert len(offs) == 1, offs
     o = offs[0]
-    return a[:o] + struct.pack(fmt, new_val) + a[o + len(pa):]
+    return resealed(a[:o] + struct.pack(fmt, new_val) + a[o + len(pa):])
 
 
 def run_case(case: str, fmu_name: str) -> None:
@@ -515,3 +515,31 @@ def test_pointer_misuse_in_subprocess(subprocess_results, case, fmu_name):
         assert any(a.lower() in res["log"].lower() for a in alternatives), \
             f"none of {alternatives} in the logged message {res['log']!r}"
     assert res["recovered"], "fmi2Reset did not make the instance usable again"
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_every_single_byte_change_of_a_serialised_state_is_refused(name, request):
+    """A serialised state carries a checksum: each of its bytes changed (two ways) is refused with
+    a reason, the instance keeps working, and the intact bytes still restore."""
+    fmu = request.getfixturevalue("plant" if name == "PPRPlant" else "sctm")
+    with fmu.instantiate() as inst:
+        inst.ok_setup({})
+        s = inst.get_state()
+        blob = inst.serialize(s)
+        assert resealed(blob) == blob   # the test's checksum is the FMU's
+        accepted = []
+        for i in range(len(blob)):
+            for mask in (0x01, 0x80):
+                b = bytearray(blob)
+                b[i] ^= mask
+                st, p = inst.deserialize(bytes(b))
+                if st == 0:
+                    accepted.append((i, mask))
+                    inst.free_state(p)
+        log = inst.take_log()
+        assert accepted == [], f"{len(accepted)} damaged states accepted, first {accepted[:5]}"
+        assert "checksum mismatch" in log and "wrong magic, version or GUID" in log
+        st, p = inst.deserialize(blob)
+        assert st == 0 and inst.set_state(p) == 0
+        inst.ok(inst.do_step(0.0, 0.01), "fmi2DoStep after the refusals")
+        assert inst.free_state(p) == 0 and inst.free_state(s) == 0

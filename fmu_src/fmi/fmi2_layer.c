@@ -59,13 +59,14 @@ typedef struct {
 } Instance;
 
 #define SNAPSHOT_MAGIC "PPRFMUS"
-#define SNAPSHOT_VERSION 2u   /* 2: Run has outputs_stale */
+#define SNAPSHOT_VERSION 3u   /* 2: Run has outputs_stale; 3: a checksum */
 
 typedef struct {
     char magic[8];
     uint32_t version;
     uint32_t size;
     char guid[40];
+    uint64_t checksum;   /* FNV-1a of every byte with this field 0: a damaged state is refused */
     Run run;
 } Snapshot;
 
@@ -450,6 +451,18 @@ static int check_run(const Run *r, char *msg, size_t msg_len) {
     return model_check_state(&r->data, msg, msg_len);
 }
 
+/* FNV-1a over the snapshot's bytes with its checksum field taken as 0: any single changed byte
+ * changes it (each step is a bijection of the running value). */
+static uint64_t snapshot_checksum(const Snapshot *p) {
+    Snapshot copy;
+    memcpy(&copy, p, sizeof copy);
+    copy.checksum = 0;
+    const unsigned char *b = (const unsigned char *)&copy;
+    uint64_t h = 1469598103934665603ull;
+    for (size_t i = 0; i < sizeof copy; i++) h = (h ^ b[i]) * 1099511628211ull;
+    return h;
+}
+
 static int header_ok(const Snapshot *p) {
     return !(memcmp(p->magic, SNAPSHOT_MAGIC, sizeof p->magic) != 0 || p->version != SNAPSHOT_VERSION ||
              p->size != sizeof(Snapshot) || strncmp(p->guid, MODEL_GUID, sizeof p->guid) != 0);
@@ -494,7 +507,8 @@ static void fill_snapshot(Snapshot *s, const Run *run) {
     s->version = SNAPSHOT_VERSION;
     s->size = sizeof(Snapshot);
     snprintf(s->guid, sizeof s->guid, "%s", MODEL_GUID);
-    s->run = *run;
+    memcpy(&s->run, run, sizeof s->run);   /* bytes, padding included, so the checksum covers what is copied */
+    s->checksum = snapshot_checksum(s);
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
@@ -560,6 +574,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     memcpy(&tmp, serializedState, sizeof tmp);
     REQUIRE(header_ok(&tmp), "fmi2DeSerializeFMUstate: the bytes are not a state of this " MODEL_NAME
             " build (wrong magic, version or GUID)");
+    REQUIRE(tmp.checksum == snapshot_checksum(&tmp), "fmi2DeSerializeFMUstate: the serialised state is "
+            "damaged (checksum mismatch): serialise it again from a live state");
     char why[256];
     REQUIRE(check_run(&tmp.run, why, sizeof why) == 0,
             "fmi2DeSerializeFMUstate: the serialised state is corrupt: %s", why);
