@@ -11,7 +11,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .scenario import Scenario, ScenarioError, load_scenario
+from .scenario import Scenario, ScenarioError, load_scenario, valid_seed
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -24,6 +24,15 @@ class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+def _seed(text: str) -> int:
+    """--seed: the same rule as the scenario's ga.seed (``scenario.valid_seed``)."""
+    try:
+        return valid_seed(int(text), "--seed")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc) if "--seed" in str(exc) else
+                                         f"--seed {text!r} is not a whole number") from None
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sctm-cosim", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -31,7 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="search a switching sequence with the genetic algorithm")
     r.add_argument("scenario", type=Path)
     r.add_argument("--generations", type=int, help="override the scenario's generation count")
-    r.add_argument("--seed", type=int, help="override the scenario's seed")
+    r.add_argument("--seed", type=_seed, help="override the scenario's seed (0 to 2**63 - 1)")
     r.add_argument("--workers", type=int, default=None,
                    help="processes evaluating candidates (default: all cores; 1 = serial)")
     r.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<date>-<time>)")

@@ -144,6 +144,20 @@ class Obstacle:
     r: float
 
 
+MAX_SEED = 2**63 - 1
+"""The largest seed: the largest integer a TOML file (a run folder's scenario.toml) holds."""
+
+
+def valid_seed(value: object, where: str = "seed") -> int:
+    """``value`` as a seed, or ValueError naming ``where``: a whole number 0..MAX_SEED (a negative
+    seed would silently repeat its absolute value's run: Python's generator takes abs())."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+        raise ValueError(f"{where} = {value!r} is invalid: use a whole number from 0 to 2**63 - 1 "
+                         "(negative seeds would repeat another seed's run; a run folder's scenario.toml "
+                         "cannot hold more)")
+    return value
+
+
 @dataclass(frozen=True)
 class GASettings:
     """Table 2 GA settings plus reproducibility and checkpointing."""

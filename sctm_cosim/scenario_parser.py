@@ -8,7 +8,7 @@ import difflib
 import math
 from typing import Any, Callable
 
-from .scenario import (LINK_NAMES, Controller, GASettings, Link, Obstacle, Penalty, Robot, Scenario, ScenarioError,
+from .scenario import (LINK_NAMES, MAX_SEED, Controller, GASettings, Link, Obstacle, Penalty, Robot, Scenario, ScenarioError,
                        Timing, Vec3, Weights)
 
 
@@ -296,7 +296,8 @@ class ScenarioParser:
                              lambda v: 0 <= v < population, f"in 0..{population - 1}")
         generations = self.integer(t, "generations", "ga.generations", "the number of generations",
                                    lambda v: v >= 1, ">= 1")
-        seed = self.integer(t, "seed", "ga.seed", "a random seed", lambda v: v >= 0, ">= 0")
+        seed = self.integer(t, "seed", "ga.seed", "a random seed", lambda v: 0 <= v <= MAX_SEED,
+                            "from 0 to 2**63 - 1")
         every = self.integer(t, "checkpoint_every", "ga.checkpoint_every", "generations between checkpoints",
                              lambda v: v >= 1, ">= 1")
         return GASettings(population=population, crossover_rate=crossover, swap_probability=swap,

@@ -341,3 +341,42 @@ def test_corrupted_scenarios_raise_only_scenario_error(path, junk, delete):
         dotted = ".".join(str(p) if isinstance(p, str) else f"[{p}]" for p in path).replace(".[", "[")
         if delete:
             assert f": {dotted}: missing" in str(exc)
+
+
+# --------------------------------------------------------------------------- seeds: one rule everywhere
+
+@pytest.mark.parametrize("seed", [-1, -(2**63), 2**63, 2**64 - 1, 2**70])
+def test_a_seed_out_of_range_is_refused_by_the_scenario_run_ga_and_the_cli(seed: int, tmp_path: Path):
+    """Negative seeds would repeat their absolute value's run (Python's generator takes abs());
+    above 2**63 - 1 a run folder's scenario.toml cannot hold them: the scenario file (where TOML
+    can write the number), ``run_ga`` and ``--seed`` all refuse them, naming the field, before
+    anything runs."""
+    from sctm_cosim.ga import run_ga
+
+    from cli_helpers import run_cli
+
+    if -(2**63) <= seed <= 2**63 - 1:   # TOML integers are signed 64-bit
+        data = case1_dict()
+        data["ga"]["seed"] = seed
+        with pytest.raises(ScenarioError, match=r"ga\.seed.*2\*\*63 - 1"):
+            parse_scenario(data, "x.toml")
+    with pytest.raises(ValueError, match=r"seed = .* is invalid.*2\*\*63 - 1"):
+        run_ga(case1(), seed=seed)
+    r = run_cli("run", str(SCENARIOS / "case1.toml"), "--seed", str(seed), "--out", str(tmp_path / "out"),
+                cwd=tmp_path)
+    assert r.returncode == 2 and "--seed" in r.stderr and "2**63 - 1" in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("seed", [0, 2**63 - 1])
+def test_the_seeds_at_the_ends_of_the_range_are_accepted_and_written(seed: int, tmp_path: Path):
+    """The extreme seeds run, and the run folder's scenario.toml holds them (read back equal)."""
+    s = dataclasses.replace(case1(), ga=dataclasses.replace(case1().ga, seed=seed))
+    path = tmp_path / "s.toml"
+    path.write_text(s.to_toml())
+    assert load_scenario(path).ga.seed == seed
+    from sctm_cosim.ga import run_ga
+
+    from ga_helpers import small_scenario
+
+    assert run_ga(small_scenario(generations=1), seed=seed, profile="paper").seed == seed

@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 from ..backends import make_mapper
 from ..checkpoint import CheckpointData, check_checkpoint, read_checkpoint, save_checkpoint
-from ..scenario import Scenario
+from ..scenario import Scenario, valid_seed
 from ..scores import fitness_of
 from .algorithm import Algorithm, Hooks, RunConfig
 from .profiles import resolve_run
@@ -112,6 +112,8 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     profile or seed, or beyond ``generations``).  ``progress(gen, best_fitness)`` is called after
     every logbook row.  Raises ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after
     writing the checkpoint of the last complete generation."""
+    if seed is not None:
+        seed = valid_seed(seed)
     path = Path(checkpoint) if checkpoint is not None else None
     if resume and path is None:
         raise ValueError("resume=True needs the checkpoint path to resume from")
