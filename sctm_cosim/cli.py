@@ -24,6 +24,19 @@ class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+def _run_time(evaluations: int, wall: float, before: dict | None) -> dict:
+    """summary.json's time of the whole run (the generations before a resume counted by their
+    logbook wall time, the rest by this call's) and, after a resume, of the resumed part alone."""
+    total = wall + (before["wall_time_s"] if before else 0.0)
+    out = {"wall_time_s": total, "evaluations_per_second": evaluations / total if total > 0 else None,
+           "resumed": None}
+    if before is not None:
+        n = evaluations - before["evaluations"]
+        out["resumed"] = {"from_generation": before["from_generation"], "evaluations": n, "wall_time_s": wall,
+                          "evaluations_per_second": n / wall if wall > 0 else None}
+    return out
+
+
 def _seed(text: str) -> int:
     """--seed: the same rule as the scenario's ga.seed (``scenario.valid_seed``)."""
     try:
@@ -164,9 +177,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         run_dir = args.out
         if not (run_dir / "checkpoint.pkl").is_file():
             raise CLIError(f"{run_dir} has no checkpoint.pkl to resume from")
-        generations = resolve_run(scenario, args.profile, args.generations, read_checkpoint(run_dir / "checkpoint.pkl"),
-                                  run_dir / "checkpoint.pkl").target
+        stored = read_checkpoint(run_dir / "checkpoint.pkl")
+        generations = resolve_run(scenario, args.profile, args.generations, stored, run_dir / "checkpoint.pkl").target
+        before = {"from_generation": stored.generation, "evaluations": stored.evaluations,
+                  "wall_time_s": stored.wall_time}
     else:   # settings checked before the folder is made
+        before = None
         generations = resolve_run(scenario, args.profile, args.generations).target
         run_dir = _run_dir(args.out, Path("runs"), scenario.name, args.force)
     checkpoint = run_dir / "checkpoint.pkl"
@@ -193,10 +209,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         "generations": result.generations,
         "evaluations": result.evaluations,
         "failed_evaluations": result.failed,
-        "wall_time_s": wall,
-        "evaluations_per_second": result.evaluations / wall if wall > 0 else None,
         "profile": result.profile,
         "workers": workers,
+        **_run_time(result.evaluations, wall, before),
     }
     summary = _finish(run_dir, scenario, result.best_genes, rows, extra, not args.no_plots)
     _print_summary(run_dir, summary)

@@ -244,7 +244,9 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
     ``[penalty]`` guards; twin_deviation null without a twin), error, switches, genes, final_state {x..omega}, goal, final_position_error
     {x, y, theta} = |q - q_d|, final_velocity {vx, vy, omega} = |q'|, clearance {min_clearance,
     collision_free, time, link, obstacle, per_link}, min_clearance, collision_free,
-    convergence, wall_time_s, evaluations, evaluations_per_second, seed, versions, files, created.
+    convergence, wall_time_s, evaluations, evaluations_per_second, seed, versions, files, created
+    (``run`` adds resumed: null, or after a resume the resumed part's from_generation,
+    evaluations, wall_time_s, evaluations_per_second; the top-level figures are the whole run's).
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 from pathlib import Path
@@ -86,6 +87,9 @@ def test_resume_continues_to_the_uninterrupted_result(small: Path, tmp_path: Pat
     a = json.loads((whole / "summary.json").read_text())
     b = json.loads((part / "summary.json").read_text())
     assert a["fitness"] == b["fitness"]
+    assert b["evaluations"] == a["evaluations"] and b["resumed"]["from_generation"] == 1
+    assert 0 < b["resumed"]["evaluations"] < b["evaluations"]
+    assert b["wall_time_s"] > b["resumed"]["wall_time_s"] > 0
     assert (whole / "best_sequence.csv").read_text() == (part / "best_sequence.csv").read_text()
 
 
@@ -100,6 +104,13 @@ def test_resume_of_an_sctm_run_keeps_its_generations(small: Path, tmp_path: Path
     assert r.returncode == 0, r.stderr
     after = json.loads((out / "summary.json").read_text())
     assert after["fitness"] == before["fitness"] and after["generations"] == 3 and after["profile"] == "sctm"
+    # the whole run's time and rate, not the resumed call's (which had nothing left to do)
+    logged = sum(float(row["wall"]) for row in csv.DictReader((out / "logbook.csv").open()))
+    assert before["resumed"] is None
+    assert after["resumed"]["from_generation"] == 3 and after["resumed"]["evaluations"] == 0
+    assert after["evaluations"] == before["evaluations"]
+    assert after["wall_time_s"] >= logged > 0
+    assert after["evaluations_per_second"] <= after["evaluations"] / logged
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "missing"])
