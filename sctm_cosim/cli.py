@@ -112,14 +112,15 @@ def read_sequence(path: Path, count: int) -> np.ndarray:
     return genes
 
 
-def _run_dir(out: Path | None, default_base: Path, name: str, force: bool) -> Path:
-    from .results import new_run_dir
+def _run_dir(out: Path | None, default_base: Path, name: str, force: bool, inputs: tuple = ()) -> Path:
+    """The command's run folder; ``inputs``: the files it reads, which --force must not delete."""
+    from .results import RunDirError, new_run_dir
 
     try:
         if out is None:
             return new_run_dir(default_base, name)
-        return new_run_dir(out.parent, name, force=force, name=out.name)
-    except FileExistsError as exc:
+        return new_run_dir(out.parent, name, force=force, name=out.name, inputs=inputs)
+    except (FileExistsError, RunDirError) as exc:
         raise CLIError(str(exc)) from None
 
 
@@ -184,7 +185,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:   # settings checked before the folder is made
         before = None
         generations = resolve_run(scenario, args.profile, args.generations).target
-        run_dir = _run_dir(args.out, Path("runs"), scenario.name, args.force)
+        run_dir = _run_dir(args.out, Path("runs"), scenario.name, args.force, inputs=(args.scenario,))
     checkpoint = run_dir / "checkpoint.pkl"
     progress, close_progress = _progress(scenario.name, generations, args.quiet)
     workers = args.workers
@@ -259,7 +260,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise CLIError(f"--law {k}: the laws are 1 = (x, y), 2 = (y, theta), 3 = (x, theta), 0 = off")
         genes = np.full(scenario.gene_count, k, dtype=np.int64)
         laws = []
-    run_dir = _run_dir(args.out, Path("runs"), f"{scenario.name}-sim", args.force)
+    inputs = (args.scenario,) + ((args.sequence,) if args.sequence is not None else ())
+    run_dir = _run_dir(args.out, Path("runs"), f"{scenario.name}-sim", args.force, inputs=inputs)
     if genes is not None:
         summary = _finish(run_dir, scenario, genes, None, {}, True)
         _print_summary(run_dir, summary)

@@ -35,6 +35,7 @@ import importlib.metadata
 import io
 import json
 import math
+import os
 import platform
 import re
 from dataclasses import dataclass
@@ -90,7 +91,15 @@ def _safe_name(name: str) -> str:
     return cleaned or "run"
 
 
-def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str | None = None) -> Path:
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str | None = None,
+                inputs: Sequence[Path] = ()) -> Path:
     """Create and return the folder for a new run.
 
     Without ``name``: ``base/<scenario>-<YYYYmmdd-HHMMSS>``, or with ``-2``, ``-3``, ... appended
@@ -99,7 +108,9 @@ def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str |
 
     With ``name``: the folder ``base / name`` (an absolute ``name`` is used as is).  If it exists
     it is refused with RunDirExistsError unless ``force``; with ``force`` its known result
-    files (``KNOWN_FILES``) are removed so they can be replaced, and nothing else is deleted.
+    files (``KNOWN_FILES``) are removed so they can be replaced, and nothing else is deleted;
+    if one of them is one of the command's ``inputs`` (the scenario file, a sequence file), the
+    folder is refused instead (RunDirError), before anything is removed.
     """
     base = Path(base)
     if name is not None:
@@ -112,6 +123,11 @@ def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str |
                     f"run folder {folder} already exists; pass --force to replace its results "
                     "or choose another --out"
                 )
+            for known in KNOWN_FILES:
+                hit = next((p for p in inputs if _same_file(Path(p), folder / known)), None)
+                if hit is not None:
+                    raise RunDirError(f"--force would delete {hit}, an input of this command (it is the "
+                                      f"run folder's {known}): copy it out of {folder} or choose another --out")
             # summary.json first: from here on the folder reads as incomplete
             for known in (SUMMARY_FILE, *(f for f in KNOWN_FILES if f != SUMMARY_FILE)):
                 target = folder / known

@@ -190,3 +190,23 @@ def test_bad_scenario_gives_a_clear_error(bad: Path, tmp_path: Path) -> None:
     assert r.returncode == 2
     assert bad.name in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "simulate", "simulate --sequence"])
+def test_force_never_deletes_the_commands_input(small: Path, tmp_path: Path, command: str) -> None:
+    """A scenario (or sequence) file that is one of the --out folder's result files, here the
+    folder's own scenario.toml or best_sequence.csv, is the command's input: --force refuses
+    (exit 2, naming the file) and deletes nothing (issue #20 item 5)."""
+    out = tmp_path / "run"
+    assert cli("run", str(small), "--workers", "1", "--generations", "1", "--out", str(out), "--no-plots",
+               cwd=tmp_path).returncode == 0
+    scenario, sequence = out / "scenario.toml", out / "best_sequence.csv"
+    scenario.write_text("# a user's own comment\n" + scenario.read_text())
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    args = {"run": ["run", str(scenario), "--workers", "1", "--generations", "1"],
+            "simulate": ["simulate", str(scenario), "--law", "1"],
+            "simulate --sequence": ["simulate", str(small), "--sequence", str(sequence)]}[command]
+    r = cli(*args, "--out", str(out), "--force", cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "--force would delete" in r.stderr and "an input of this command" in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
