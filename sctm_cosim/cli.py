@@ -24,6 +24,14 @@ class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
+def _remove_if_empty(folder: Path) -> None:
+    """Remove the run folder this command created if nothing was written into it."""
+    try:
+        folder.rmdir()   # only succeeds on an empty folder
+    except OSError:
+        pass
+
+
 def _run_time(evaluations: int, wall: float, before: dict | None) -> dict:
     """summary.json's time of the whole run (the generations before a resume counted by their
     logbook wall time, the rest by this call's) and, after a resume, of the resumed part alone."""
@@ -167,11 +175,12 @@ def _progress(name: str, total: int, quiet: bool) -> tuple[Callable[[int, float]
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .backends import WorkerCrashed
+    from .backends import WorkerCrashed, check_backend
     from .checkpoint import read_checkpoint
     from .ga import GAInterrupted, resolve_run, run_ga
 
     scenario = load_scenario(args.scenario)
+    check_backend(args.workers if args.workers is not None else 0, args.dask_scheduler, args.dask_local)
     if args.resume:
         if args.out is None:
             raise CLIError("--resume needs --out RUN_DIR: the folder of the interrupted run")
@@ -197,10 +206,20 @@ def cmd_run(args: argparse.Namespace) -> int:
                         checkpoint=checkpoint, resume=args.resume, progress=progress, profile=args.profile)
     except (KeyboardInterrupt, GAInterrupted, WorkerCrashed) as exc:
         close_progress()
+        if not args.resume:
+            _remove_if_empty(run_dir)
         what = "interrupted" if not isinstance(exc, WorkerCrashed) else f"stopped: {exc}"
         print(f"\n{what}; the last complete generation is saved in {checkpoint} (no results were written).\n"
               f"resume with: sctm-cosim run {args.scenario} --out {run_dir} --resume", file=sys.stderr)
         return EXIT_INTERRUPTED if not isinstance(exc, WorkerCrashed) else EXIT_FAILED
+    except OSError as exc:   # the environment: an unreachable Dask scheduler, a full disk, ...
+        if not args.resume:
+            _remove_if_empty(run_dir)
+        raise CLIError(f"the run stopped: {exc}") from None
+    except BaseException:
+        if not args.resume:
+            _remove_if_empty(run_dir)   # a refused or failed start leaves no folder that blocks the next
+        raise
     finally:
         close_progress()
     wall = time.perf_counter() - start

@@ -210,3 +210,21 @@ def test_force_never_deletes_the_commands_input(small: Path, tmp_path: Path, com
     assert r.returncode == 2, r.stdout + r.stderr
     assert "--force would delete" in r.stderr and "an input of this command" in r.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+
+
+@pytest.mark.parametrize("bad", [("--workers", "-1"), ("--workers", "100000"), ("--dask-local", "0"),
+                                 ("--dask-local", "100000"), ("--seed", "-1"), ("--generations", "-5"),
+                                 ("--profile", "nope"), ("--dask-scheduler", "tcp://127.0.0.1:1")])
+def test_a_refused_run_creates_no_folder(small: Path, tmp_path: Path, bad: tuple[str, str],
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every argument is checked before the run folder exists, and a run that cannot start (an
+    unreachable Dask scheduler: one line, exit 2) removes the folder it made, so the corrected
+    command then runs without --force (issue #20 item 4)."""
+    monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "1s")
+    out = tmp_path / "run"
+    r = cli("run", str(small), "--out", str(out), "--no-plots", *bad, cwd=tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr and r.stderr.strip().splitlines()[-1].startswith("sctm-cosim run: error:")
+    assert not out.exists()
+    r = cli("run", str(small), "--workers", "1", "--generations", "1", "--out", str(out), "--no-plots", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr

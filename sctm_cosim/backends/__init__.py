@@ -18,8 +18,34 @@ from .dask_cluster import DaskMapper
 from .pool import PoolMapper
 from .serial import SerialMapper
 
-__all__ = ["DaskMapper", "Mapper", "PoolMapper", "SerialMapper", "WorkerCrashed", "as_batch", "chunk_edges",
-           "make_mapper"]
+__all__ = ["DaskMapper", "Mapper", "PoolMapper", "SerialMapper", "WorkerCrashed", "as_batch", "check_backend",
+           "chunk_edges", "make_mapper"]
+
+
+MAX_WORKERS_PER_CPU = 4
+"""More worker processes than this many per CPU only share the CPUs and multiply the memory."""
+
+
+def check_backend(workers: int = 1, dask_scheduler: str | None = None,
+                  dask_local_workers: int | None = None) -> int:
+    """``make_mapper``'s arguments checked (ValueError naming the argument and the fix), so a
+    caller can refuse them before it creates anything; returns the worker count (0 resolved)."""
+    cpus = os.cpu_count() or 1
+    if dask_scheduler is not None and dask_local_workers is not None:
+        raise ValueError("give either dask_scheduler (connect to a cluster) or dask_local_workers "
+                         "(start a local one), not both")
+    for name, n in (("workers", workers), ("dask_local_workers", dask_local_workers)):
+        if n is None:
+            continue
+        if isinstance(n, bool) or not isinstance(n, int) or n < (0 if name == "workers" else 1):
+            raise ValueError(f"{name} must be {'>= 0 (0 = one per CPU)' if name == 'workers' else '>= 1'}, "
+                             f"got {n!r}")
+        if n > MAX_WORKERS_PER_CPU * cpus:
+            raise ValueError(f"{name} = {n} is more than {MAX_WORKERS_PER_CPU} per CPU ({cpus} CPUs here): "
+                             f"use at most {MAX_WORKERS_PER_CPU * cpus}"
+                             f"{' (0 = one per CPU)' if name == 'workers' else ''}, or a Dask cluster with "
+                             "more machines")
+    return workers or cpus
 
 
 @contextmanager
@@ -33,15 +59,7 @@ def make_mapper(scenario: Scenario, workers: int = 1, dask_scheduler: str | None
     ``workers == 1`` serial evaluation and ``workers == 0`` one process per CPU (serial on a
     one-CPU machine).  A script using workers > 1 needs the ``if __name__ == "__main__":`` guard.
     """
-    if dask_scheduler is not None and dask_local_workers is not None:
-        raise ValueError("give either dask_scheduler (connect to a cluster) or dask_local_workers "
-                         "(start a local one), not both")
-    if dask_local_workers is not None and dask_local_workers < 1:
-        raise ValueError(f"dask_local_workers must be >= 1, got {dask_local_workers}")
-    if workers < 0:
-        raise ValueError(f"workers must be >= 0 (0 = one per CPU), got {workers}")
-    if workers == 0:
-        workers = os.cpu_count() or 1
+    workers = check_backend(workers, dask_scheduler, dask_local_workers)
     mapper: Mapper
     if dask_scheduler is not None or dask_local_workers is not None:
         mapper = DaskMapper(scenario, dask_scheduler, dask_local_workers)
