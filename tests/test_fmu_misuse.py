@@ -543,3 +543,14 @@ def test_every_single_byte_change_of_a_serialised_state_is_refused(name, request
         assert st == 0 and inst.set_state(p) == 0
         inst.ok(inst.do_step(0.0, 0.01), "fmi2DoStep after the refusals")
         assert inst.free_state(p) == 0 and inst.free_state(s) == 0
+
+
+@pytest.mark.parametrize("t0", [1e17, 2.0**60])
+def test_a_step_below_the_times_resolution_is_refused(sctm, t0):
+    """fmi2DoStep with t + h == t in floating point would do nothing and return fmi2OK: refused
+    with a reason, the instance still answers."""
+    with sctm.instantiate() as inst:
+        inst.ok_setup({}, start_time=t0)
+        assert inst.do_step(t0, 1.0) == 3   # fmi2Error
+        assert "below the resolution of the time" in inst.take_log()
+        assert inst.get(["x"]) == [0.5]

@@ -37,12 +37,13 @@ class Abandon(BaseException):
 
 
 class SignalGuard:
-    """SIGINT/SIGTERM handling while a run runs (main thread only); restores the old handlers.
+    """SIGINT/SIGTERM/SIGHUP handling while a run runs (main thread only); restores the old handlers.
 
     ``critical`` (a checkpoint is being written: never raise) and ``abandonable`` (inside the
     generation loop: a second signal may raise ``Abandon``) are set by the run loop."""
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGNALS = (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ())
+    """SIGHUP too: a closed terminal ends the run as SIGTERM does, checkpoint kept (#20)."""
 
     def __init__(self) -> None:
         self.received: str | None = None
