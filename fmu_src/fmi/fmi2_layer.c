@@ -623,10 +623,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     ModelData *d = &c->run.data;
     const double t = currentCommunicationPoint, h = communicationStepSize;
     REQUIRE(isfinite(h) && h > 0.0, "fmi2DoStep: communicationStepSize = %g must be finite and > 0", h);
-    REQUIRE(t + h > t, "fmi2DoStep: t + h == t in floating point (t = %.17g, h = %g): the step is below the "
-            "resolution of the time and would do nothing; take a larger step", t, h);
     REQUIRE(isfinite(t) && fabs(t - d->time) <= PPR_TIME_EPS * fmax(1.0, fabs(t)),
             "fmi2DoStep: currentCommunicationPoint = %.17g, but the FMU is at t = %.17g", t, d->time);
+    REQUIRE(t + h > t, "fmi2DoStep: t + h == t in floating point (t = %.17g, h = %g): the step is below the "
+            "resolution of the time and would do nothing; take a larger step", t, h);
     REQUIRE(!c->run.stop_defined || t + h <= c->run.stop_time + PPR_TIME_EPS * fmax(1.0, fabs(t)),
             "fmi2DoStep: t + h = %.17g is past the stopTime %.17g given to fmi2SetupExperiment",
             t + h, c->run.stop_time);
