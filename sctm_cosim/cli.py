@@ -106,9 +106,12 @@ def read_sequence(path: Path, count: int) -> np.ndarray:
     except OSError as exc:
         raise CLIError(f"cannot read the sequence file {path}: {exc.strerror}") from None
     lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    index = None
     if lines and "law" in lines[0].split(","):
         rows = list(csv.DictReader(lines))
         values = [row.get("law", "") for row in rows]
+        if "gene" in lines[0].split(","):
+            index = [row.get("gene", "") for row in rows]
     else:
         values = lines
     try:
@@ -117,6 +120,12 @@ def read_sequence(path: Path, count: int) -> np.ndarray:
         raise CLIError(f"{path}: every law must be a whole number 0..3") from None
     if genes.size != count:
         raise CLIError(f"{path}: {genes.size} genes, but the scenario has {count}")
+    if index is not None:   # a `gene` column says where each law goes: it must be 0, 1, ..., in order
+        expected = [str(i) for i in range(count)]
+        bad = next((k for k, (got, want) in enumerate(zip(index, expected)) if got.strip() != want), None)
+        if bad is not None:
+            raise CLIError(f"{path}: row {bad + 1} has gene {index[bad]!r}, expected {bad}: the rows must "
+                           "be in gene order 0, 1, 2, ... (a re-sorted file would change the sequence)")
     return genes
 
 

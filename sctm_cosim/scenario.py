@@ -263,7 +263,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(source, "", f"cannot read file: {exc.strerror or exc}") from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(raw.decode("utf-8-sig"))   # a byte-order mark (some editors write one) is fine
     except UnicodeDecodeError as exc:
         raise ScenarioError(source, "", f"not UTF-8 text ({exc.reason}); TOML must be UTF-8") from None
     except tomllib.TOMLDecodeError as exc:

@@ -46,6 +46,12 @@ def _type_name(value: Any) -> str:
 Check = Callable[[float], bool]
 
 
+MAX_GENES = 1_000_000
+"""The most genes a chromosome may have (the shipped scenarios have 1000)."""
+MIN_GENE_DURATION = 1e-6
+"""The shortest gene [s]: the FMU takes at least this as a sample period; a shorter switch interval
+is below what its time tolerance (1e-9 s) separates reliably."""
+
 GUARDS = (
     ("det_guard", "the |det(Mc)| below which a law's use is fragile", lambda v: v >= 0, ">= 0 (0 = off)"),
     ("swing_guard", "the force swing in N within a sample period that makes a law's use fragile",
@@ -161,7 +167,13 @@ class ScenarioParser:
         timing = self.timing(data)
         genes = self.table(data, "genes", "genes", ("count",))
         gene_count = self.integer(genes, "count", "genes.count", "the number of genes per chromosome",
-                                  lambda v: v >= 1, ">= 1")
+                                  lambda v: 1 <= v <= MAX_GENES,
+                                  f"from 1 to {MAX_GENES:,} (a population of such chromosomes must fit in memory)")
+        if timing.t_end / gene_count < MIN_GENE_DURATION:
+            raise self.fail_value("genes.count", gene_count,
+                                  f"gives genes of {timing.t_end / gene_count:.3g} s, below {MIN_GENE_DURATION:g} s: "
+                                  f"use at most {int(timing.t_end / MIN_GENE_DURATION):,} genes for "
+                                  f"t_end = {timing.t_end:g} s")
         weights = self.weights(data, timing.n_samples)
         penalty = self.penalty(data)
         links = self.links(data)

@@ -228,3 +228,20 @@ def test_a_refused_run_creates_no_folder(small: Path, tmp_path: Path, bad: tuple
     assert not out.exists()
     r = cli("run", str(small), "--workers", "1", "--generations", "1", "--out", str(out), "--no-plots", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+
+
+def test_a_re_sorted_sequence_file_is_refused(small: Path, tmp_path: Path) -> None:
+    """best_sequence.csv's `gene` column says where each law goes: rows out of gene order are
+    refused (exit 2, naming the row) instead of silently giving another sequence (issue #20 item 11)."""
+    out = tmp_path / "run"
+    assert cli("run", str(small), "--workers", "1", "--generations", "1", "--out", str(out), "--no-plots",
+               cwd=tmp_path).returncode == 0
+    lines = (out / "best_sequence.csv").read_text().splitlines()
+    swapped = tmp_path / "swapped.csv"
+    swapped.write_text("\n".join([lines[0], lines[2], lines[1], *lines[3:]]) + "\n")
+    r = cli("simulate", str(small), "--sequence", str(swapped), "--out", str(tmp_path / "sim"), cwd=tmp_path)
+    assert r.returncode == 2 and "row 1 has gene '1', expected 0" in r.stderr, r.stderr
+    assert not (tmp_path / "sim").exists()
+    r = cli("simulate", str(small), "--sequence", str(out / "best_sequence.csv"), "--out", str(tmp_path / "sim"),
+            cwd=tmp_path)
+    assert r.returncode == 0, r.stderr

@@ -380,3 +380,24 @@ def test_the_seeds_at_the_ends_of_the_range_are_accepted_and_written(seed: int, 
     from ga_helpers import small_scenario
 
     assert run_ga(small_scenario(generations=1), seed=seed, profile="paper").seed == seed
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path: Path):
+    """Some editors start a UTF-8 file with a byte-order mark; TOML alone calls it an invalid
+    statement (issue #20 item 11)."""
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + (SCENARIOS / "case1.toml").read_bytes())
+    assert load_scenario(path) == case1()
+
+
+@pytest.mark.parametrize("count, t_end, words", [
+    (2**70, 32.0, "from 1 to 1,000,000"), (1_000_001, 32.0, "from 1 to 1,000,000"),
+    (0, 32.0, "from 1 to"), (1_000_000, 0.5, "below 1e-06 s: use at most 500,000 genes")])
+def test_a_gene_count_that_cannot_run_names_the_field(count: int, t_end: float, words: str):
+    data = case1_dict()
+    data["genes"]["count"] = count
+    data["time"]["t_end"] = t_end
+    data["weights"]["switch_sample"] = 1
+    with pytest.raises(ScenarioError, match="genes.count") as err:
+        parse_scenario(data, "x.toml")
+    assert words in str(err.value)
