@@ -23,6 +23,8 @@ from sctm_cosim.scenario import (
     parse_scenario,
 )
 
+from sctm_cosim.scenario_parser import MIN_GENE_DURATION  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 BAD = Path(__file__).resolve().parent / "data" / "bad_scenarios"
@@ -282,7 +284,8 @@ def valid_dicts(draw) -> dict:
     period = draw(st.floats(min_value=1e-4, max_value=1.0))
     data["time"] = {"t_end": n * period, "sample_period": period,
                     "integrator_step": period / draw(st.integers(1, 10))}
-    data["genes"] = {"count": draw(st.integers(1, 5000))}
+    most = max(1, min(5000, int(n * period / MIN_GENE_DURATION * (1 - 1e-9))))   # genes of >= 1e-6 s
+    data["genes"] = {"count": draw(st.integers(1, most))}
     data["weights"] = {"switch_sample": draw(st.integers(1, n)),
                        "w": draw(st.lists(nonneg, min_size=6, max_size=6)),
                        "w_star": draw(st.lists(nonneg, min_size=6, max_size=6))}
