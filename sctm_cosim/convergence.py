@@ -217,8 +217,7 @@ def check_convergence(scenario: Scenario, genes: Sequence[int], tolerance: float
         elif not v.deviation <= tolerance:
             reasons.append(f"{v.name}: final state {v.deviation:.3g} from nominal (tolerance {tolerance:g})")
     steps = [v for v in results if v.name.startswith("h/")]
-    spread = max((_max_abs(np.subtract(a.final_state, b.final_state))
-                  for i, a in enumerate(steps) for b in steps[i + 1:]), default=0.0)
+    spread = _spread([v.final_state for v in steps])
     if not spread <= tolerance:
         reasons.append(f"step variants: final states {spread:.3g} apart (tolerance {tolerance:g})")
     free_flags = {v.collision_free for v in results}
@@ -252,7 +251,7 @@ class FinalStateCheck:
             collisions.add(e.collisions)
             if name.startswith("h/"):
                 steps.append(finals[-1])
-        spread = max((_max_abs(a - b) for i, a in enumerate(steps) for b in steps[i + 1:]), default=0.0)
+        spread = _spread(steps)
         return (len(collisions) == 1 and spread <= self.tolerance
                 and all(_max_abs(f - finals[0]) <= self.tolerance for f in finals))
 
@@ -265,6 +264,11 @@ class FinalStateCheck:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _spread(finals: Sequence[Sequence[float]]) -> float:
+    """The largest max-norm distance between any two of the final states (0 for fewer than two)."""
+    return max((_max_abs(np.subtract(a, b)) for i, a in enumerate(finals) for b in finals[i + 1:]), default=0.0)
 
 
 def _max_abs(values) -> float:

@@ -75,9 +75,10 @@ void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
     closed_loop(ctx, z, F, dz + PPR_N);
     for (int i = 0; i < PPR_N; i++) dz[i] = z[PPR_N + i];
     SCTMCost *c = ctx->cost;
-    if (ctx->law == 0) return;
+    const SCTMSettings *s = ctx->set;
+    if (ctx->law == 0 || !(s->det_guard > 0.0 || s->swing_guard > 0.0)) return;   /* nothing to watch */
     if (c->watch_law != ctx->law) {   /* a law switch closes the interval and starts a new one */
-        c->fragile_pending |= watch_fragile(ctx->set, c);
+        c->fragile_pending |= watch_fragile(s, c);
         watch_reset(c, ctx->law);
     }
     const double d = fabs(ctx->info.det);
