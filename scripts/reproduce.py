@@ -117,14 +117,17 @@ def table(rows: list[dict]) -> list[str]:
 
 
 def figures_for(case: str, profile: str, rows: list[dict]) -> list[str]:
-    """The X-Y plane and the states of the median-fitness seed."""
-    ranked = sorted(rows, key=lambda r: r["fitness"])
+    """The X-Y plane and the states of the median-fitness seed among the converged ones (all
+    seeds if none converged: the caption says so), so a figure shows a step-converged result."""
+    converged = [r for r in rows if r["converged"]]
+    ranked = sorted(converged or rows, key=lambda r: r["fitness"])
     med = ranked[len(ranked) // 2]
     data = read_run(med["dir"])
     clr = clearance(data.trajectory.time, data.trajectory.states, data.scenario)
     xy = plot_xy(data.trajectory, data.scenario, FIGS / f"{case}_{profile}_xy.png", clr)
     st = plot_states(data.trajectory, data.scenario, FIGS / f"{case}_{profile}_states.png")
-    return [f"Median seed ({med['seed']}) of `{profile}`:", "",
+    which = "converged seeds" if converged else "seeds (none converged: the figures live on integration error)"
+    return [f"Median of the {which}, seed {med['seed']}, of `{profile}`:", "",
             f"![{case} {profile} X-Y plane](figures/{xy.name})", f"![{case} {profile} states](figures/{st.name})", ""]
 
 

@@ -48,10 +48,13 @@ def _run_time(evaluations: int, wall: float, before: dict | None) -> dict:
 def _seed(text: str) -> int:
     """--seed: the same rule as the scenario's ga.seed (``scenario.valid_seed``)."""
     try:
-        return valid_seed(int(text), "--seed")
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed {text!r} is not a whole number") from None
+    try:
+        return valid_seed(value, "--seed")
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc) if "--seed" in str(exc) else
-                                         f"--seed {text!r} is not a whole number") from None
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _parser() -> argparse.ArgumentParser:
