@@ -21,9 +21,10 @@ and the file does not depend on DEAP's or numpy's pickling internals.
 The scenario fingerprint is the sha256 of ``scenario.to_toml()`` of the scenario with the
 GA's ``generations``, ``seed`` and ``checkpoint_every`` set to fixed values: those three
 do not change what a generation of the "paper" profile computes, so such a run can be
-extended (more generations) or checkpointed at another interval; an "sctm" run's budget
-is its generations, stored in ``settings["target_generations"]`` and checked by
-``run_ga`` on resume.  The seed is checked on its own so the message can say so.  The scenario's TOML is stored too, so a refusal names the fields that differ.
+extended (more generations) or checkpointed at another interval.  Every run stores the
+generations it was started with in ``settings["target_generations"]``: a resume without
+generations runs to them (so the resume command a run prints needs none), and an "sctm"
+run, whose budget is its generations, refuses others.  The seed is checked on its own so the message can say so.  The scenario's TOML is stored too, so a refusal names the fields that differ.
 
 Files are written atomically: a temporary file in the same directory, flushed and
 fsync'ed, then ``os.replace`` over the target (and the directory fsync'ed), so a crash

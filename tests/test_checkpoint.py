@@ -76,7 +76,7 @@ def test_resume_in_steps_and_with_other_backends(small: Scenario, ckpt: Path, un
     same_result(run_ga(small, generations=6, checkpoint=ckpt, resume=True, seed=5), uninterrupted)
 
 
-def test_checkpoint_every_and_extending_by_editing_the_scenario(tmp_path: Path, uninterrupted: GAResult):
+def test_checkpoint_every_and_extending_a_run(tmp_path: Path, uninterrupted: GAResult):
     s = small_scenario(mutation_rate=0.02, checkpoint_every=4, generations=6)
     path = tmp_path / "c.pkl"
     seen = []
@@ -87,9 +87,11 @@ def test_checkpoint_every_and_extending_by_editing_the_scenario(tmp_path: Path, 
     run_ga(s, seed=5, generations=5, checkpoint=path, progress=progress)
     assert seen == [0, 0, 0, 0, 4, 4]            # written at generations 0 and 4 ...
     assert read_checkpoint(path).generation == 5  # ... and at the end
-    # generations and checkpoint_every are not part of the fingerprint: extend the run
+    # generations and checkpoint_every are not part of the fingerprint; a resume runs to the
+    # generations the run started with (5: nothing left) unless it is given others
     longer = small_scenario(mutation_rate=0.02, checkpoint_every=2, generations=6)
-    same_result(run_ga(longer, checkpoint=path, resume=True), uninterrupted)
+    assert run_ga(longer, checkpoint=path, resume=True).generations == 5
+    same_result(run_ga(longer, checkpoint=path, resume=True, generations=6), uninterrupted)
 
 
 def test_checkpoint_contents(small: Scenario, ckpt: Path):

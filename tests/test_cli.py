@@ -73,16 +73,17 @@ def test_existing_folder_is_refused_without_force(small: Path, tmp_path: Path) -
 
 
 def test_resume_continues_to_the_uninterrupted_result(small: Path, tmp_path: Path) -> None:
-    """A shorter run extended by --resume: a feature of the generation-based profiles (an
-    "sctm" run's budget is fixed by its generations, so it cannot be extended).  The resume
-    names no profile: it comes from the checkpoint."""
+    """A shorter run extended by --resume --generations: a feature of the generation-based
+    profiles (an "sctm" run's budget is fixed by its generations, so it cannot be extended).
+    The resume names no profile: it comes from the checkpoint."""
     paper = ("--profile", "paper")
     whole, part = tmp_path / "whole", tmp_path / "part"
     assert cli("run", str(small), "--workers", "1", *paper, "--out", str(whole), "--no-plots", cwd=tmp_path).returncode == 0
     r = cli("run", str(small), "--workers", "1", *paper, "--out", str(part), "--generations", "1", "--no-plots",
             cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    r = cli("run", str(small), "--workers", "1", "--out", str(part), "--resume", "--no-plots", cwd=tmp_path)
+    r = cli("run", str(small), "--workers", "1", "--out", str(part), "--resume", "--generations", "3", "--no-plots",
+            cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     a = json.loads((whole / "summary.json").read_text())
     b = json.loads((part / "summary.json").read_text())
@@ -91,6 +92,62 @@ def test_resume_continues_to_the_uninterrupted_result(small: Path, tmp_path: Pat
     assert 0 < b["resumed"]["evaluations"] < b["evaluations"]
     assert b["wall_time_s"] > b["resumed"]["wall_time_s"] > 0
     assert (whole / "best_sequence.csv").read_text() == (part / "best_sequence.csv").read_text()
+
+
+@pytest.mark.parametrize("profile", ["paper", "quick"])
+def test_resume_without_generations_keeps_those_the_run_started_with(small: Path, tmp_path: Path,
+                                                                       profile: str) -> None:
+    """The resume command a run prints names neither --profile nor --generations: a `paper` or
+    `quick` run of 2 generations (the scenario says 3) resumes from its last checkpoint as the
+    2-generation run it was, the same result as a fresh one, and the summary says so."""
+    out, fresh = tmp_path / "run", tmp_path / "fresh"
+    args = ("--workers", "1", "--profile", profile, "--generations", "2", "--no-plots")
+    assert cli("run", str(small), *args, "--out", str(out), cwd=tmp_path).returncode == 0
+    assert cli("run", str(small), *args, "--out", str(fresh), cwd=tmp_path).returncode == 0
+    r = cli("run", str(small), "--out", str(out), "--resume", "--no-plots", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (out, fresh))
+    assert a["generations"] == b["generations"] and a["profile"] == profile
+    assert a["fitness"] == b["fitness"] and a["evaluations"] == b["evaluations"]
+    assert (out / "best_sequence.csv").read_text() == (fresh / "best_sequence.csv").read_text()
+
+
+def test_the_printed_resume_command_gives_the_uninterrupted_result(small: Path, tmp_path: Path) -> None:
+    """A `paper` run of 150 generations with --seed 9, stopped by SIGINT once it has a
+    checkpoint, prints a resume command; run exactly as printed it ends as the uninterrupted
+    run with the same settings (generations, profile and seed all come from the checkpoint)."""
+    import os
+    import shlex
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from cli_helpers import ROOT as CHECKOUT
+
+    out, whole = tmp_path / "run", tmp_path / "whole"
+    args = ["--workers", "1", "--profile", "paper", "--generations", "150", "--seed", "9", "--no-plots", "--quiet"]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(CHECKOUT), os.environ.get("PYTHONPATH")])))
+    p = subprocess.Popen([sys.executable, "-m", "sctm_cosim.cli", "run", str(small), *args, "--out", str(out)],
+                         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "checkpoint.pkl").is_file() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, f"the run was not interrupted (exit {p.returncode}): {err}"
+    printed = [line for line in err.splitlines() if line.startswith("resume with: ")]
+    assert len(printed) == 1, err
+    command = shlex.split(printed[0][len("resume with: "):])
+    assert command[:2] == ["sctm-cosim", "run"] and "--resume" in command
+    r = cli(*command[1:], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert cli("run", str(small), *args, "--out", str(whole), cwd=tmp_path).returncode == 0
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
+    assert a["resumed"] is not None and 0 < a["resumed"]["from_generation"] < 150
+    assert (a["generations"], a["profile"], a["seed"], a["fitness"], a["evaluations"]) == \
+        (b["generations"], b["profile"], b["seed"], b["fitness"], b["evaluations"])
+    assert (out / "best_sequence.csv").read_text() == (whole / "best_sequence.csv").read_text()
 
 
 def test_resume_of_an_sctm_run_keeps_its_generations(small: Path, tmp_path: Path) -> None:

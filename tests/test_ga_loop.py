@@ -67,7 +67,7 @@ def test_resolve_run_takes_generations_from_the_profile_the_scenario_or_the_call
     assert resolve_run(small, "paper", 7).target == 7
     sctm = resolve_run(small, "sctm", 10)
     assert (sctm.target, sctm.last_ga, sctm.stored_target) == (10, 9, 10)   # 12 + 9 * 8 <= 6/7 of 120
-    assert resolve_run(small, "paper", 10).stored_target is None
+    assert resolve_run(small, "paper", 10).stored_target == 10   # every run's, for the resume
     with pytest.raises(ValueError, match="unknown GA profile 'fast'"):
         resolve_run(small, "fast")
     with pytest.raises(ValueError, match="generations must be >= 0"):

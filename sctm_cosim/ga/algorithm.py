@@ -40,9 +40,9 @@ class RunConfig:
     """The last generation of the GA itself (less than ``target`` if a final phase follows)."""
 
     @property
-    def stored_target(self) -> int | None:
-        """What a checkpoint stores of ``target``: only a fixed-budget algorithm's."""
-        return self.target if self.algorithm.fixed_budget else None
+    def stored_target(self) -> int:
+        """What a checkpoint stores of ``target``: a resume without generations runs to it."""
+        return self.target
 
 
 @dataclass(frozen=True)

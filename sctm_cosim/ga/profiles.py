@@ -66,16 +66,18 @@ def resolve_run(scenario: Scenario, profile: str | None = None, generations: int
                 stored: CheckpointData | None = None, path: Path | None = None) -> RunConfig:
     """A run's configuration: the profile (default: the checkpoint's when resuming from
     ``stored``, else DEFAULT_PROFILE), its settings over the scenario's, and the generations
-    (default: a fixed-budget checkpoint's, else the profile's or scenario's).  Raises ValueError
-    for impossible settings and CheckpointError for generations the checkpoint's budget forbids."""
+    (default: the checkpoint's target, else the profile's or scenario's; a fixed-budget run
+    cannot change them, another can be extended).  Raises ValueError for impossible settings
+    and CheckpointError for generations the checkpoint's budget forbids."""
     name = profile if profile is not None else stored.profile if stored is not None else DEFAULT_PROFILE
     prof = profile_named(name)
     settings = prof.apply(scenario.ga)
     algorithm = prof.algorithm
-    stored_target = stored.settings.get("target_generations") if stored is not None and algorithm.fixed_budget \
-        else None
+    stored_target = stored.settings.get("target_generations") if stored is not None else None
     target = int(generations) if generations is not None else \
         stored_target if stored_target is not None else settings.generations
+    if not algorithm.fixed_budget:
+        stored_target = None   # only a fixed budget forbids other generations
     if target < 0:
         raise ValueError(f"generations must be >= 0, got {generations}")
     if settings.elite >= settings.population:

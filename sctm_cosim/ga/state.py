@@ -109,7 +109,8 @@ class Snapshot:
 
 def identity(scenario: Scenario, profile: str, settings: GASettings, target: int | None) -> dict[str, Any]:
     """The checkpoint fields that name the run's scenario and settings; ``target``: the
-    generations a fixed-budget run was started with (resuming needs the same)."""
+    generations the run was started with (a resume without generations runs to them; a
+    fixed-budget run's resume needs the same)."""
     toml = normalised_toml(scenario)
     return dict(
         fingerprint=fingerprint_of(toml),
