@@ -31,6 +31,7 @@ class SCTMSettings(ctypes.Structure):
         ("check_link", ctypes.c_int * 3),
         ("arm_length", ctypes.c_double),
         ("det_guard", ctypes.c_double), ("swing_guard", ctypes.c_double),
+        ("dls_lambda", ctypes.c_double * 3), ("dls_sigma", ctypes.c_double), ("smooth_limit", ctypes.c_int),
     ]
 
 
@@ -71,6 +72,9 @@ class NativeEvaluator:
             st.check_link[i] = int(link.checked)
         st.arm_length = s.links[2].length
         st.det_guard, st.swing_guard = s.penalty.det_guard, s.penalty.swing_guard
+        st.dls_lambda[:] = list(s.controller.dls_lambda)
+        st.dls_sigma = s.controller.dls_sigma
+        st.smooth_limit = int(s.controller.smooth_limit)
         self._settings = st
         self._z0 = (ctypes.c_double * 6)(*s.q0, *s.qd0)
         self._w = (ctypes.c_double * 6)(*s.weights.w)

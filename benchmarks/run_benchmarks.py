@@ -119,36 +119,49 @@ def check_agreement(scenario: Scenario, genes: list[np.ndarray]) -> dict:
     return {"candidates": len(genes), "simulate_fmu_rel_diff": worst_sim}
 
 
+ROBUSTNESS = {"det_guard": 0.22, "swing_guard": 50.0, "twin_eps": 1e-6}
+"""The robustness measures measured in docs/FIDELITY.md, where a scenario sets none."""
+
+
 def with_robustness(scenario: Scenario) -> Scenario:
-    """``scenario`` with its robustness measures, or case2.toml's where it has none."""
+    """``scenario`` with its robustness measures, or ROBUSTNESS where it has none."""
     if scenario.penalty.twin_eps > 0:
         return scenario
-    shipped = load_scenario(ROOT / "scenarios" / "case2.toml").penalty
-    return scenario.with_overrides(penalty=dataclasses.replace(
-        scenario.penalty, det_guard=shipped.det_guard, swing_guard=shipped.swing_guard, twin_eps=shipped.twin_eps))
+    return scenario.with_overrides(penalty=dataclasses.replace(scenario.penalty, **ROBUSTNESS))
+
+
+def _met(ok: bool) -> str:
+    return "" if ok else ": not met"
+
+
+def with_exact_law(scenario: Scenario) -> Scenario:
+    """``scenario`` with the exact law of eq. (6) and the clip instead of the smooth loop."""
+    return scenario.with_overrides(controller=dataclasses.replace(scenario.controller, dls_lambda=(0.0, 0.0, 0.0),
+                                                                  smooth_limit=False))
 
 
 def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -> dict:
     """Per-candidate time of each path on ``scenario`` without its robustness measures (the native
     driver has none), and of the Evaluator with them (as ``scenario`` sets them, else as
-    scenarios/case2.toml does): what they cost the search."""
+    ROBUSTNESS) and with the exact law and the clip: what each costs."""
     robust, scenario = with_robustness(scenario), scenario.without_robustness()
+    exact = Evaluator(with_exact_law(scenario))
     nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
         SimulateFMU(scenario)
     evr = Evaluator(robust)
     plain = SimulateFMU(scenario, prepared=False)
-    res: dict[str, list[float]] = {"native": [], "evaluator": [], "evaluator_robust": [],
+    res: dict[str, list[float]] = {"native": [], "evaluator": [], "evaluator_exact": [], "evaluator_robust": [],
                                    "evaluator_python_master": [], "simulate_fmu": [], "simulate_fmu_file": []}
     for _ in range(rounds):   # interleaved: every round measures every method
         res["native"].append(time_per_eval(nat.evaluate, genes))
         res["evaluator"].append(time_per_eval(ev.evaluate, genes))
+        res["evaluator_exact"].append(time_per_eval(exact.evaluate, genes))
         res["evaluator_robust"].append(time_per_eval(evr.evaluate, genes))
         res["evaluator_python_master"].append(time_per_eval(evp.evaluate, genes))
         res["simulate_fmu"].append(time_per_eval(sim.evaluate, genes[:2]))
         res["simulate_fmu_file"].append(time_per_eval(plain.evaluate, genes[:2]))
-    ev.close()
-    evr.close()
-    evp.close()
+    for e in (ev, evr, evp, exact):
+        e.close()
     return {k: statistics.median(v) for k, v in res.items()} | {"rounds": rounds}
 
 
@@ -289,7 +302,9 @@ def write_report(path: Path, info: dict) -> None:
         "|---|---|---|---|",
     ]
     names = {"native": "native limit (C, no FMI)", "evaluator": "`Evaluator.evaluate` (fmpy, C master loop)",
-             "evaluator_robust": "the same with the robustness measures of case2.toml (twin, fragile-use watch)",
+             "evaluator_exact": "the same with the exact law of eq. (6) and the clip (`dls_lambda = [0, 0, 0]`, "
+                                "`smooth_limit = false`)",
+             "evaluator_robust": "the same with the robustness measures (twin 1e-6, fragile-use watch 0.22, 50 N)",
              "evaluator_python_master": "`Evaluator(master='python')` (fmpy, Python loop)",
              "simulate_fmu": "`fmpy.simulate_fmu` + input table, FMU unzipped once",
              "simulate_fmu_file": "`fmpy.simulate_fmu('PPRSCTM.fmu', ...)` + input table, as a new user writes it"}
@@ -299,7 +314,9 @@ def write_report(path: Path, info: dict) -> None:
         "",
         f"Our path is **{nat / e['evaluator']:.2f}** of the native limit (target >= 0.4) and "
         f"**{e['simulate_fmu_file'] / e['evaluator']:.0f} times** faster than `simulate_fmu` called as a new user "
-        f"writes it, on the .fmu file (target >= 100); **{e['simulate_fmu'] / e['evaluator']:.0f} times** "
+        f"writes it, on the .fmu file (target >= 100{_met(e['simulate_fmu_file'] / e['evaluator'] >= 100)}; with the "
+        f"exact law, whose evaluation is cheaper while `simulate_fmu`'s cost is mostly its Python loop, "
+        f"{e['simulate_fmu_file'] / e['evaluator_exact']:.0f} times); **{e['simulate_fmu'] / e['evaluator']:.0f} times** "
         "faster than `simulate_fmu` given the unzipped FMU and its model description, which saves it the "
         "unzipping and the XML parsing on every call. What remains there is fmpy's Python loop: one "
         "`fmi2DoStep`, input and output exchange per 0.01 s output interval, 3200 a candidate. "
@@ -307,9 +324,11 @@ def write_report(path: Path, info: dict) -> None:
         "the first. Both use the laws in their inverse-dynamics form (README, \"Equations and choices\"), "
         "which made the native limit 1.6 times faster than forming M^-1 and Mc as eq. (6) reads.",
         "",
-        "The first rows evaluate the scenario without its `[penalty]` robustness measures, as the native "
-        "driver does; with them (what the `sctm` search evaluates: the twin at twice the step and the "
-        f"fragile-use watch, docs/FIDELITY.md) a candidate costs **{e['evaluator_robust'] / e['evaluator']:.2f} "
+        "The first rows evaluate the scenario as shipped: the smooth closed loop (damped least squares at "
+        "every state and the smooth force limit, docs/FIDELITY.md), which costs "
+        f"**{e['evaluator'] / e['evaluator_exact']:.2f} times** the exact law with the clip, and without "
+        "`[penalty]` robustness measures, as the native driver does; with them (the twin at twice the step "
+        f"and the fragile-use watch) a candidate costs **{e['evaluator_robust'] / e['evaluator']:.2f} "
         "times** as much.",
         "",
     ]

@@ -82,12 +82,38 @@ def fig3() -> tuple[Path, list[str]]:
     with Evaluator(s) as ev:
         trajs = {k: ev.simulate(np.full(s.gene_count, k)) for k in (1, 2, 3)}
     path = plot_single_laws(trajs, s, FIGS / "fig3_single_laws.png")
-    lines = ["| law | controls | x(32 s) | y(32 s) | theta(32 s) |", "|---|---|---|---|---|"]
+    lines = ["| law | controls | x(32 s) | y(32 s) | theta(32 s) | vx, vy, omega (32 s) | largest abs(F) [N] |",
+             "|---|---|---|---|---|---|---|"]
     names = {1: "x, y", 2: "y, theta", 3: "x, theta"}
     for k, tr in trajs.items():
-        x, y, th = tr.states[-1, :3]
-        lines.append(f"| {k} | {names[k]} | {x:.3g} | {y:.3g} | {th:.3g} |")
+        x, y, th, vx, vy, w = tr.states[-1]
+        lines.append(f"| {k} | {names[k]} | {x:.3g} | {y:.3g} | {th:.3g} | {vx:.3g}, {vy:.3g}, {w:.3g} | "
+                     f"{np.abs(tr.forces).max():.3g} |")
+    lines += ["", fig3_text(s, trajs)]
     return path, lines
+
+
+def fig3_text(s, trajs: dict) -> str:
+    """What each law alone did, counted from its trajectory against the goal."""
+    coords = ("x", "y", "theta")
+    goal = np.asarray(s.goal_q)
+    out = []
+    for k, tr in trajs.items():
+        controlled = {1: (0, 1), 2: (1, 2), 3: (0, 2)}[k]
+        free = ({0, 1, 2} - set(controlled)).pop()
+        err = np.abs(tr.states[-1, :3] - goal)
+        reached = [coords[i] for i in controlled if err[i] <= TOL]
+        missed = [f"{coords[i]} ends {err[i]:.2g} from it" for i in controlled if err[i] > TOL]
+        part = f"law {k} brings {' and '.join(reached) if reached else 'neither of its coordinates'} to the goal"
+        part += (" (" + ", ".join(missed) + ")") if missed else ""
+        part += (f" and leaves {coords[free]} at {tr.states[-1, free]:.3g} moving at "
+                 f"{tr.states[-1, 3 + free]:.2g}")
+        out.append(part)
+    return ("Each law alone, with psc.toml's law (docs/FIDELITY.md): " + "; ".join(out) + ". Law 2's goal "
+            "theta = 0 is its own singularity (sin theta = 0), where the damped law has little authority over "
+            "theta and the free X carriage drifts; with the exact law and the clip its force saturates there, and "
+            "law 2 held does not converge as the integrator step shrinks (docs/FIDELITY.md), so this figure "
+            "shows the damped law.")
 
 
 def fmt(x: float) -> str:
@@ -259,11 +285,7 @@ def main() -> None:
              "and h/10 and 1e-6 perturbations of the start and the parameters move its final state by at "
              "most 1e-4) and meets the targets in every variant.", "",
              "## Fig. 3: each partly stable law alone from Case 1's start", "",
-             f"![Fig. 3](figures/{fig3_path.name})", "", *fig3_lines, "",
-             "Each law brings its own two coordinates to the goal and leaves the third uncontrolled, as the "
-             "paper says. Law 2 drives theta to 0, which is its own singularity (sin theta = 0): its force "
-             "saturates at f_max and the free X carriage runs away; law 3 leaves the Y carriage drifting at "
-             "constant speed; law 1 leaves the arm at rest at about -3.07 rad.", ""]
+             f"![Fig. 3](figures/{fig3_path.name})", "", *fig3_lines, ""]
     for case in CASES:
         lines += [f"## {case}", ""]
         for prof in a.profiles:

@@ -69,6 +69,9 @@ class Controller:
     Kv: Vec3
     f_max: float
     det_min: float
+    dls_lambda: Vec3 = (0.0, 0.0, 0.0)   # per law; > 0: damped least squares at every state
+    dls_sigma: float = 0.0    # > 0: the damping fades with Mc's smaller singular value
+    smooth_limit: bool = False   # True: forces limited by F / sqrt(1 + (F / f_max)^2), not clipped
 
 
 @dataclass(frozen=True)
@@ -236,6 +239,12 @@ class Scenario:
             "links": [dataclasses.asdict(link) for link in self.links],
             "ga": dataclasses.asdict(self.ga),
         }
+        if any(self.controller.dls_lambda):
+            data["controller"]["dls_lambda"] = list(self.controller.dls_lambda)
+        if self.controller.dls_sigma:
+            data["controller"]["dls_sigma"] = self.controller.dls_sigma
+        if self.controller.smooth_limit:
+            data["controller"]["smooth_limit"] = True
         if self.obstacles:
             data["obstacles"] = [dataclasses.asdict(o) for o in self.obstacles]
         return data

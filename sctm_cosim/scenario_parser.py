@@ -188,7 +188,8 @@ class ScenarioParser:
         return Robot(**values)
 
     def controller(self, data: dict) -> Controller:
-        t = self.table(data, "controller", "controller", ("Kp", "Kv", "f_max", "det_min"))
+        t = self.table(data, "controller", "controller", ("Kp", "Kv", "f_max", "det_min", "dls_lambda",
+                                                              "dls_sigma", "smooth_limit"))
         kp = self.vector(t, "Kp", "controller.Kp", 3, "position gains for x, y, theta",
                          lambda v: v > 0, "> 0")
         kv = self.vector(t, "Kv", "controller.Kv", 3, "velocity gains for x, y, theta",
@@ -197,7 +198,25 @@ class ScenarioParser:
                             lambda v: v > 0, "> 0")
         det_min = self.number(t, "det_min", "controller.det_min",
                               "smallest usable |det| of the law's 2x2 matrix", lambda v: v > 0, "> 0")
-        return Controller(Kp=kp, Kv=kv, f_max=f_max, det_min=det_min)  # type: ignore[arg-type]
+        return Controller(Kp=kp, Kv=kv, f_max=f_max, det_min=det_min, **self.smooth_loop(t))  # type: ignore[arg-type]
+
+    def smooth_loop(self, t: dict) -> dict[str, Any]:
+        """The optional fields of the smooth closed loop (docs/FIDELITY.md); absent: the exact law."""
+        extra: dict[str, Any] = {}
+        if "dls_lambda" in t:
+            extra["dls_lambda"] = self.vector(t, "dls_lambda", "controller.dls_lambda", 3,
+                                              "the damping of laws 1, 2, 3 solved by damped least squares "
+                                              "everywhere", lambda v: 0 <= v <= 10, "in [0, 10] (0 = the exact law)")
+        if "dls_sigma" in t:
+            extra["dls_sigma"] = self.number(t, "dls_sigma", "controller.dls_sigma",
+                                             "the singular value over which the damping fades",
+                                             lambda v: 0 <= v <= 10, "in [0, 10] (0 = no fading)")
+        if "smooth_limit" in t:
+            if not isinstance(t["smooth_limit"], bool):
+                raise self.fail_value("controller.smooth_limit", t["smooth_limit"],
+                                      "must be true (limit by F / sqrt(1 + (F / f_max)^2)) or false (clip)")
+            extra["smooth_limit"] = t["smooth_limit"]
+        return extra
 
     def state(self, data: dict, key: str, what: str) -> tuple[Vec3, Vec3]:
         t = self.table(data, key, key, ("q", "qd"))

@@ -9,6 +9,7 @@ subprocess scripts of the misuse tests.
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import atexit
 import shutil
 import sys
@@ -354,6 +355,19 @@ def case1() -> Scenario:
 def case2() -> Scenario:
     """scenarios/case2.toml as shipped (starts at theta = 0, law 2's singularity)."""
     return load_scenario(ROOT / "scenarios" / "case2.toml")
+
+
+def exact_law(scenario: Scenario) -> Scenario:
+    """The scenario with the exact law of eq. (6) and the clip instead of the shipped smooth loop
+    (docs/FIDELITY.md): where schedules that live on the integrator step are found."""
+    return scenario.with_overrides(controller=dataclasses.replace(scenario.controller, dls_lambda=(0.0, 0.0, 0.0),
+                                                                  smooth_limit=False))
+
+
+@pytest.fixture(scope="session")
+def case2_exact(case2: Scenario) -> Scenario:
+    """case2 with the exact law and the clip (conftest.exact_law)."""
+    return exact_law(case2)
 
 
 SNAPSHOT_CHECKSUM_AT = 56   # bytes of a serialised state before its checksum (magic, version, size, GUID)

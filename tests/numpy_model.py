@@ -53,6 +53,10 @@ class Servo:
     goal: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     f_max: float = 50.0
     det_min: float = 0.0   # 0: the singularity guard never acts
+    dls_lambda: float | tuple[float, float, float] = 0.0   # > 0: damped least squares at every state
+    # (one value for every law, or one per law)
+    dls_sigma: float = 0.0   # > 0: lambda exp(-s^2 / (2 dls_sigma^2)), s Mc's smaller singular value
+    smooth_limit: bool = False   # F / sqrt(1 + (F / f_max)^2) instead of the clip
 
 
 def mass_matrix(r: Robot, theta: float) -> np.ndarray:
@@ -117,10 +121,17 @@ def law_force(r: Robot, s: Servo, z: np.ndarray, law: int) -> np.ndarray:
     sdd_star = Kv * (goal[3:][idx] - v[idx]) + Kp * (goal[:3][idx] - q[idx])
     N, Mc = law_matrices(r, z, law)
     rhs = sdd_star + N @ bias(r, z)
-    if abs(np.linalg.det(Mc)) >= s.det_min:
+    lam = s.dls_lambda[law - 1] if isinstance(s.dls_lambda, tuple) else s.dls_lambda
+    if lam > 0:
+        if s.dls_sigma > 0:
+            lam *= np.exp(-0.5 * np.linalg.svd(Mc, compute_uv=False).min() ** 2 / s.dls_sigma**2)
+        F = Mc.T @ np.linalg.solve(Mc @ Mc.T + lam**2 * np.eye(2), rhs)
+    elif abs(np.linalg.det(Mc)) >= s.det_min:
         F = np.linalg.solve(Mc, rhs)
     else:
         F = Mc.T @ np.linalg.solve(Mc @ Mc.T + s.det_min * np.eye(2), rhs)
+    if s.smooth_limit:
+        return F / np.sqrt(1.0 + (F / s.f_max) ** 2)
     return np.clip(F, -s.f_max, s.f_max)
 
 

@@ -81,8 +81,10 @@ def test_a_switching_schedule_without_law_2_converges(case1):
     assert all(v.diverges_at is None for v in report.variants)
 
 
-def test_law_2_alternating_with_law_3_from_the_singular_start_is_step_sensitive(case2):
-    """Case 2 starts at theta = 0 (law 2's singularity): the trajectories part within 0.03 s."""
+def test_law_2_alternating_with_law_3_from_the_singular_start_is_step_sensitive(case2_exact):
+    """Case 2 starts at theta = 0 (law 2's singularity); with the exact law and the clip the
+    trajectories part within 0.03 s."""
+    case2 = case2_exact
     report = check_convergence(case2, alternating_2_3(case2))
     assert not report.converged
     by_name = {v.name: v for v in report.variants}
@@ -96,7 +98,19 @@ def test_law_2_alternating_with_law_3_from_the_singular_start_is_step_sensitive(
     assert "NOT converged" in format_report(report)
 
 
-def test_report_json_is_plain_and_strict(case2):
+def test_the_smooth_loop_makes_law_2_from_its_singularity_step_converged(case2, case2_exact):
+    """Law 2 held from Case 2's start, theta = 0: with the exact law and the clip the step
+    variants end metres apart; on the shipped smooth loop within a tenth of the tolerance."""
+    genes = np.full(case2.gene_count, 2, dtype=np.int64)
+    exact = check_convergence(case2_exact, genes)
+    smooth = check_convergence(case2, genes)
+    step = lambda r: max(v.deviation for v in r.variants if v.name.startswith("h/"))  # noqa: E731
+    assert step(exact) > 1.0 and exact.step_spread > 1.0
+    assert step(smooth) < TOLERANCE and smooth.step_spread < TOLERANCE
+
+
+def test_report_json_is_plain_and_strict(case2_exact):
+    case2 = case2_exact
     report = check_convergence(case2, alternating_2_3(case2))
     data = report.to_json()
     text = json.dumps(data, allow_nan=False)
@@ -151,7 +165,8 @@ def test_check_on_a_converged_folder(case1, tmp_path, capsys):
     read_run(folder)                                                  # still a complete run folder
 
 
-def test_check_on_a_step_sensitive_folder_exits_3(case2, tmp_path, capsys):
+def test_check_on_a_step_sensitive_folder_exits_3(case2_exact, tmp_path, capsys):
+    case2 = case2_exact
     folder = _folder(tmp_path, case2, alternating_2_3(case2), "alt23", convergence=False)
     assert cli.main(["check", str(folder), "--json"]) == cli.EXIT_NOT_CONVERGED == 3
     printed = json.loads(capsys.readouterr().out)

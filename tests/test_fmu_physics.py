@@ -269,6 +269,39 @@ def test_singularity_guard_uses_damped_least_squares(sctm, law):
     assert np.abs(np.array(rows[0][6:8]) - plain).max() > 1e-3
 
 
+@pytest.mark.parametrize("law", [2, 3])
+def test_damped_everywhere_law_follows_numpy_through_its_singularity(sctm, law):
+    """dls_lambda > 0: each law is damped least squares at every state. Started at the
+    law's singularity (law 2 at theta = 0, law 3 at theta = pi/2) and held for 1 s, the
+    trajectory equals numpy's RK4 with that force to 1e-9 relative, fx, fy are numpy's
+    damped force, near_singular still reports |det(Mc)| < det_min, and the force is not the
+    exact law's where that one is defined."""
+    robot, servo = nm.Robot(), nm.Servo(det_min=1e-9, dls_lambda=0.1)
+    start = np.array([0.5, 0.5, 0.0 if law == 2 else np.pi / 2, 0.0, 0.0, 0.0])
+    vals = {**robot.as_dict(), **initial(start), "step_size": LAW_DT, "sample_period": LAW_DT,
+            **{f"Kp[{i + 1}]": servo.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": servo.Kv[i] for i in range(3)},
+            "f_max": servo.f_max, "det_min": servo.det_min,
+            **{f"dls_lambda[{i + 1}]": servo.dls_lambda for i in range(3)}, "controller": law}
+    n = 100
+    with sctm.instantiate() as inst:
+        rows = run(inst, vals, LAW_DT, n, record=SCTM_OUT)
+    rhs = nm.closed_loop_rhs(robot, servo, law)
+    z, zs = start.copy(), []
+    for _ in range(n):
+        z = nm.rk4(rhs, z, LAW_DT)
+        zs.append(z)
+    assert rel_err([r[:6] for r in rows], zs) < 1e-9
+    assert rows[0][SCTM_OUT.index("near_singular")]   # the first step starts at the singularity
+    for row in rows[10::10]:   # (the flag is of the whole step; the state at its end is past it)
+        z = np.array(row[:6])
+        _, Mc = nm.law_matrices(robot, z, law)
+        assert abs(np.linalg.det(Mc)) > 1e-6 and not row[SCTM_OUT.index("near_singular")]
+        F = nm.law_force(robot, servo, z, law)
+        np.testing.assert_allclose(row[6:8], F, rtol=1e-9, atol=1e-9 * (1 + np.abs(F).max()))
+        exact = nm.law_force(robot, nm.Servo(), z, law)
+        assert np.abs(F - exact).max() > 0
+
+
 def test_outputs_follow_a_controller_change_and_steps_read_or_not(sctm):
     """fx, fy, det_Mc are computed when read (not after every step or set): after steps
     nobody read, and after switching the law without a step, they are numpy's eq. (6)

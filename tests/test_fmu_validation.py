@@ -20,7 +20,8 @@ from conftest import FMU_NAMES, RawFMU, bits, fmu_file, run
 
 # Real variables whose unit depends on the active law, so none can be declared:
 # det(Mc) is in 1/kg^2 under law 1 and 1/(kg^2 m) under laws 2 and 3.
-LAW_DEPENDENT_UNIT = {"det_Mc", "det_min", "det_guard"}
+LAW_DEPENDENT_UNIT = {"det_Mc", "det_min", "det_guard", "dls_lambda[1]", "dls_lambda[2]",
+                      "dls_lambda[3]", "dls_sigma"}   # lambda, sigma: in Mc's singular values' unit
 MIXED_UNIT = {"twin_eps", "twin_deviation"}   # over x, y, theta, vx, vy, omega at once
 
 

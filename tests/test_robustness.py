@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sctm_cosim.convergence import TOLERANCE, FinalStateCheck, check_convergence, variants
-from sctm_cosim.evaluation import Evaluator
+from sctm_cosim.evaluation import Evaluator, fmu_start_values
 from sctm_cosim.ga.pick import pick_converged
 from sctm_cosim.ga.toolbox import individual
 from sctm_cosim.scenario import ScenarioError, parse_scenario
@@ -64,12 +64,12 @@ def test_actuators_off_is_never_fragile(case1):
     assert evaluate(s, held(case1, 0)).fragile == 0
 
 
-def test_law_2_through_its_singularity_is_fragile_and_law_1_is_not(case2):
-    """Case 2 starts at theta = 0, law 2's singularity: the shipped guards count law 2 held from
-    there, not law 1 held."""
-    assert case2.penalty.swing_guard > 0 or case2.penalty.det_guard > 0
-    assert evaluate(case2, held(case2, 2)).fragile > 0
-    assert evaluate(case2, held(case2, 1)).fragile == 0
+def test_law_2_through_its_singularity_is_fragile_and_law_1_is_not(case2_exact):
+    """Case 2 starts at theta = 0, law 2's singularity: guards of 0.22 and 50 N count law 2 held
+    from there (the exact law), not law 1 held."""
+    s = with_guards(case2_exact, det_guard=0.22, swing_guard=50.0)
+    assert evaluate(s, held(s, 2)).fragile > 0
+    assert evaluate(s, held(s, 1)).fragile == 0
 
 
 # ------------------------------------------------------------------ the twin
@@ -96,9 +96,10 @@ def test_the_twin_is_the_start_variant_at_twice_the_step(case1):
     assert 0.0 < twin.sensitivity < SENSITIVITY_LIMIT
 
 
-def test_the_twin_sees_a_step_sensitive_schedule(case2):
-    """Law 2 alternating with law 3 from the singular start: the check finds metres between the
-    steps, and the twin (another step grid, another start) is far off too."""
+def test_the_twin_sees_a_step_sensitive_schedule(case2_exact):
+    """Law 2 alternating with law 3 from the singular start (the exact law): the check finds
+    metres between the steps, and the twin (another step grid, another start) is far off too."""
+    case2 = case2_exact
     genes = np.array([2, 3] * (case2.gene_count // 2), dtype=np.int64)
     twin = evaluate(with_guards(case2, twin_eps=1e-6), genes)
     assert twin.sensitivity > 1e3 * SENSITIVITY_LIMIT
@@ -197,3 +198,47 @@ def test_the_pick_skips_a_better_sequence_that_does_not_converge(case2):
     assert list(picked) == list(steady) and checked == 2
     none, checked = pick_converged(case2, [a])
     assert none is None and checked == 1
+
+
+# ------------------------------------------------------------------ the damped-everywhere law
+
+@pytest.mark.parametrize("value", [[0.0, -0.1, 0.0], [10.5, 0.0, 0.0], [0.0, 0.0, math.nan], ["0.1", 0.0, 0.0],
+                                   0.1, [0.1, 0.1]])
+def test_a_bad_dls_lambda_names_the_field(case1, value):
+    data = case1.to_dict()
+    data["controller"]["dls_lambda"] = value
+    with pytest.raises(ScenarioError, match="controller.dls_lambda"):
+        parse_scenario(data, "test.toml")
+
+
+def test_dls_lambda_is_optional_round_trips_and_reaches_the_fmu(case1):
+    """Absent: 0 for every law, the exact law (and to_dict leaves it out, so older scenario
+    files and their run folders stay the same); set: kept by to_dict and passed per law as
+    dls_lambda[k]."""
+    data = case1.to_dict()
+    del data["controller"]["dls_lambda"]
+    exact = parse_scenario(data, "test.toml")
+    assert exact.controller.dls_lambda == (0.0, 0.0, 0.0) and "dls_lambda" not in exact.to_dict()["controller"]
+    data["controller"]["dls_lambda"] = [0.0, 0.1, 0.2]
+    s = parse_scenario(data, "test.toml")
+    assert s.controller.dls_lambda == (0.0, 0.1, 0.2) == parse_scenario(s.to_dict()).controller.dls_lambda
+    assert [fmu_start_values(s)[f"dls_lambda[{k}]"] for k in (1, 2, 3)] == [0.0, 0.1, 0.2]
+    assert [fmu_start_values(exact)[f"dls_lambda[{k}]"] for k in (1, 2, 3)] == [0.0, 0.0, 0.0]
+
+
+def test_the_damped_everywhere_law_changes_the_run_and_removes_the_jump(case2_exact):
+    """Law 2 held from Case 2's start (theta = 0, its singularity): the exact law's x force
+    jumps between the limits from one sample to the next, the law damped everywhere (with the
+    clip still) does not (its largest jump is under a quarter of the range), and the two
+    trajectories differ."""
+    case2 = case2_exact
+    genes = held(case2, 2)
+    damped = dataclasses.replace(case2, controller=dataclasses.replace(case2.controller, dls_lambda=(0.1, 0.1, 0.1)))
+    jumps = {}
+    for name, s in (("exact", case2), ("damped", damped)):
+        with Evaluator(s) as ev:
+            tr = ev.simulate(genes)
+        jumps[name] = (np.abs(np.diff(tr.forces[:, 0])).max(), tr.states[-1])
+    f_max = case2.controller.f_max
+    assert jumps["exact"][0] > f_max and jumps["damped"][0] < 0.5 * f_max
+    assert np.abs(jumps["exact"][1] - jumps["damped"][1]).max() > 1e-3

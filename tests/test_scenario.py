@@ -93,9 +93,9 @@ def test_case2_and_psc_differ_from_case1_only_where_the_paper_says():
     assert len(c2.obstacles) == 2
     same = dict(name=c1.name, description=c1.description, q0=c1.q0, goal_q=c1.goal_q,
                 weights=c1.weights, obstacles=c1.obstacles)
-    # and the robustness measures of the "sctm" ranking, our choice for Case 2 (docs/FIDELITY.md)
-    assert c2.penalty.twin_eps > 0 and c1.penalty.twin_eps == 0
-    assert dataclasses.replace(c2.without_robustness(), **same) == c1
+    # and the smooth loop's damping, chosen per case by measurement (docs/FIDELITY.md)
+    assert c2.controller.dls_lambda == (0.25, 0.25, 0.25) and c1.controller.dls_lambda == (0.0, 0.25, 0.25)
+    assert dataclasses.replace(c2, controller=c1.controller, **same) == c1
     assert psc.obstacles == ()
     assert dataclasses.replace(psc, name=c1.name, description=c1.description,
                                obstacles=c1.obstacles) == c1

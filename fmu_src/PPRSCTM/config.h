@@ -48,6 +48,9 @@ typedef struct {
     X(ellipse_b_##n, "ellipse_b[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, b, 0.0, NONE, "m", set.ellipse_b[i], "Inflated minor semi-axis b of the " name " ellipse, eq. (28) plus the margin d") \
     X(check_link_##n, "check_link[" #n "]", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, check, NONE, NONE, "", set.check_link[i], "Whether the " name " ellipse is penalised, eq. (31)")
 
+#define SCTM_DLS(X, i, n, law) \
+    X(dls_lambda_##n, "dls_lambda[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 10.0, "", set.dls_lambda[i], "Damping of " law " solved by damped least squares at every state, F = Mc^T (Mc Mc^T + lambda^2 I)^-1 (s*'' + N h), continuous through its singularity (0: the exact law of eq. (6), damped only where |det(Mc)| < det_min)")
+
 #define SCTM_SQ_ERR(X, i, n, what, u) \
     X(sq_err_sum_##n, "sq_err_sum[" #n "]", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, u, cost.sq_err[i], "Sum over the sample instants so far of the squared error of " what)
 
@@ -67,6 +70,9 @@ typedef struct {
     X(omega_d, "omega_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "rad/s", set.goal[5], "Goal arm angular velocity") \
     X(f_max, "f_max", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 50.0, 0.0, NONE, "N", set.f_max, "Actuator force limit per carriage: each law's force is clipped to [-f_max, f_max]") \
     X(det_min, "det_min", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1e-9, 0.0, NONE, "", set.det_min, "Singularity guard: where |det(Mc)| < det_min the law solves by damped least squares") \
+    SCTM_DLS(X, 0, 1, "law 1 (x, y)") SCTM_DLS(X, 1, 2, "law 2 (y, theta)") SCTM_DLS(X, 2, 3, "law 3 (x, theta)") \
+    X(dls_sigma, "dls_sigma", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 10.0, "", set.dls_sigma, "With dls_lambda[k] > 0: the damping fades with Mc's smaller singular value sigma as dls_lambda[k] exp(-sigma^2 / (2 dls_sigma^2)), so that the law is nearly exact away from its singularity (0: the same damping at every state)") \
+    X(smooth_limit, "smooth_limit", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, NONE, NONE, "", set.smooth_limit, "Limit each force smoothly by F / sqrt(1 + (F / f_max)^2) instead of clipping it to [-f_max, f_max] (a clip's kink costs RK4 its order where a force enters or leaves the limit)") \
     X(det_guard, "det_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", set.det_guard, "Fragile-use guard: a sample counts in fragile_samples if the active law's |det(Mc)| fell below det_guard since the previous sample (0: off)") \
     X(swing_guard, "swing_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "N", set.swing_guard, "Fragile-use guard: a sample counts in fragile_samples if a force of the active law swung over more than swing_guard since the previous sample, law switches aside (0: off)") \
     X(twin_eps, "twin_eps", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", twin_eps, "Start offset of a twin state integrated beside the state under the same schedule, in signs (+ - + - + -) over x, y, theta, vx, vy, omega, with RK4 steps of twice step_size not cut at the sample instants (0: no twin)") \

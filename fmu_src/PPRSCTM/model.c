@@ -27,6 +27,18 @@ int model_validate(const ModelData *d, char *msg, size_t msg_len) {
                  d->set.det_min);
         return -1;
     }
+    for (int k = 0; k < SCTM_N_LAWS; k++) {
+        if (!(d->set.dls_lambda[k] >= 0.0 && d->set.dls_lambda[k] <= 10.0)) {
+            snprintf(msg, msg_len, "dls_lambda[%d] = %g is invalid: use 0 (the exact law) or a damping in (0, 10]",
+                     k + 1, d->set.dls_lambda[k]);
+            return -1;
+        }
+    }
+    if (!(d->set.dls_sigma >= 0.0 && d->set.dls_sigma <= 10.0)) {
+        snprintf(msg, msg_len, "dls_sigma = %g is invalid: use 0 (no fading) or a singular value in (0, 10]",
+                 d->set.dls_sigma);
+        return -1;
+    }
     if (!(d->set.det_guard >= 0.0) || !(d->set.swing_guard >= 0.0) || !isfinite(d->set.det_guard) ||
         !isfinite(d->set.swing_guard)) {
         snprintf(msg, msg_len, "det_guard = %g, swing_guard = %g are invalid: each must be 0 (off) or a "

@@ -79,11 +79,10 @@ static inline double dense_solve(int n, double *A, double *b, double *x) {
     return det;
 }
 
-/* Damped least squares for eq. (6) where Mc (mu x mu, row-major) is near
- * singular: F = Mc^T (Mc Mc^T + lambda^2 I)^-1 rhs, lambda = det_min^(1/mu),
- * so the force stays finite. */
-static inline void psc_dls(int mu, const double *Mc, const double *rhs, double det_min, double *F) {
-    const double lambda = pow(det_min, 1.0 / mu);
+/* Damped least squares for eq. (6): F = Mc^T (Mc Mc^T + lambda^2 I)^-1 rhs
+ * (Mc mu x mu, row-major), finite and continuous in Mc at every Mc, its
+ * singularities included. */
+static inline void psc_dls(int mu, const double *Mc, const double *rhs, double lambda, double *F) {
     double A[PSC_MAX_N * PSC_MAX_N], b[PSC_MAX_N], y[PSC_MAX_N] = {0.0};
     for (int i = 0; i < mu; i++) {
         for (int j = 0; j < mu; j++) {
@@ -98,6 +97,41 @@ static inline void psc_dls(int mu, const double *Mc, const double *rhs, double d
         double s = 0.0;
         for (int i = 0; i < mu; i++) s += Mc[i * mu + j] * y[i];
         F[j] = s;
+    }
+}
+
+/* The square of the smaller singular value of Mc (mu x mu, row-major, mu <= 2),
+ * without cancellation where det(Mc) is small. */
+static inline double psc_sigma_min2(int mu, const double *Mc) {
+    if (mu == 1) return Mc[0] * Mc[0];
+    const double T = Mc[0] * Mc[0] + Mc[1] * Mc[1] + Mc[2] * Mc[2] + Mc[3] * Mc[3];
+    const double D = Mc[0] * Mc[3] - Mc[1] * Mc[2];
+    const double disc = T * T - 4.0 * D * D;
+    const double den = T + sqrt(disc > 0.0 ? disc : 0.0);
+    return den > 0.0 ? 2.0 * D * D / den : 0.0;
+}
+
+/* M^-1 of the n x n symmetric positive definite M (row-major) whose
+ * determinant is det_m: the adjugate for n <= 3 (no pivoting branches, a few
+ * dozen operations), column by column by dense_solve otherwise. */
+static inline void psc_inverse(int n, const double *M, double det_m, double *Minv) {
+    if (n == 3) {
+        const double a = M[0], b = M[1], c = M[2], d = M[4], e = M[5], f = M[8];
+        const double inv = 1.0 / det_m;
+        Minv[0] = (d * f - e * e) * inv;
+        Minv[1] = Minv[3] = (c * e - b * f) * inv;
+        Minv[2] = Minv[6] = (b * e - c * d) * inv;
+        Minv[4] = (a * f - c * c) * inv;
+        Minv[5] = Minv[7] = (b * c - a * e) * inv;
+        Minv[8] = (a * d - b * b) * inv;
+        return;
+    }
+    for (int c = 0; c < n; c++) {
+        double A[PSC_MAX_N * PSC_MAX_N], e[PSC_MAX_N] = {0.0}, col[PSC_MAX_N] = {0.0};
+        memcpy(A, M, sizeof(double) * (size_t)(n * n));
+        e[c] = 1.0;
+        dense_solve(n, A, e, col);
+        for (int i = 0; i < n; i++) Minv[i * n + c] = col[i];
     }
 }
 
@@ -116,13 +150,18 @@ static inline void psc_dls(int mu, const double *Mc, const double *rhs, double d
  * det(M) for ascending c (times the sign of c's order otherwise), so the
  * singularity test and info->det are those of eq. (6).
  * Where |det(Mc)| < det_min, eq. (6) is solved by damped least squares
- * (psc_dls) instead.  Each force is clipped to [-f_max, f_max]; after a
+ * (psc_dls, lambda = det_min^(1/mu)) instead.  With dls_lambda > 0 it is solved
+ * by damped least squares with lambda = dls_lambda at every state: the force
+ * is then a continuous function of the state through the singularity (the exact law's force changes sign through infinity
+ * there), and det_min only sets the near_singular flag.  With smooth_limit
+ * each force is limited by F / sqrt(1 + (F / f_max)^2) instead of the clip.  Each force is clipped to [-f_max, f_max]; after a
  * clip (or damped least squares) q'' is solved from M q'' = [F; 0] - h.
  * `controlled`: mu distinct indices below n <= PSC_MAX_N, in any order (the
  * order of Mc's rows, which sets the sign of det). */
 PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *M, double det_m,
-                            const double *h, const double *sdd_star, double det_min, double f_max,
-                            double *F, double *qdd, PSCInfo *info) {
+                            const double *h, const double *sdd_star, double det_min, double dls_lambda,
+                            double dls_sigma, double f_max, int smooth_limit, double *F, double *qdd,
+                            PSCInfo *info) {
     int is_controlled[PSC_MAX_N] = {0}, free_idx[PSC_MAX_N];
     int parity = 0, nf = 0;
     for (int i = 0; i < mu; i++) {
@@ -145,23 +184,23 @@ PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *
     const double det = ((parity & 1) ? -det_k : det_k) / det_m;
     /* det_k = 0: K is exactly singular (x untouched), whatever det_min is */
     const int near_singular = det_k == 0.0 || !(fabs(det) >= det_min);
-    if (near_singular) {
-        /* Rows `controlled` of M^-1, column by column, then eq. (6) by DLS. */
-        double N[PSC_MAX_N * PSC_MAX_N], Mc[PSC_MAX_N * PSC_MAX_N], rhs[PSC_MAX_N];
-        for (int c = 0; c < n; c++) {
-            double A[PSC_MAX_N * PSC_MAX_N], e[PSC_MAX_N] = {0.0}, col[PSC_MAX_N] = {0.0};
-            memcpy(A, M, sizeof(double) * (size_t)(n * n));
-            e[c] = 1.0;
-            dense_solve(n, A, e, col);
-            for (int i = 0; i < mu; i++) N[i * n + c] = col[controlled[i]];
-        }
+    const int damped = near_singular || dls_lambda > 0.0;
+    double Minv[PSC_MAX_N * PSC_MAX_N];
+    if (damped) {
+        /* eq. (6) by DLS: N = rows `controlled` of M^-1, Mc its actuated columns. */
+        double Mc[PSC_MAX_N * PSC_MAX_N], rhs[PSC_MAX_N];
+        psc_inverse(n, M, det_m, Minv);
         for (int i = 0; i < mu; i++) {
+            const double *N = Minv + controlled[i] * n;   /* M^-1 is symmetric: row = column */
             double Nh = 0.0;
-            for (int j = 0; j < n; j++) Nh += N[i * n + j] * h[j];
+            for (int j = 0; j < n; j++) Nh += N[j] * h[j];
             rhs[i] = sdd_star[i] + Nh;
-            for (int j = 0; j < mu; j++) Mc[i * mu + j] = N[i * n + j];
+            for (int j = 0; j < mu; j++) Mc[i * mu + j] = N[j];
         }
-        psc_dls(mu, Mc, rhs, det_min, F);
+        double lambda = dls_lambda > 0.0 ? dls_lambda : pow(det_min, 1.0 / mu);
+        if (dls_lambda > 0.0 && dls_sigma > 0.0 && mu <= 2)
+            lambda *= exp(-0.5 * psc_sigma_min2(mu, Mc) / (dls_sigma * dls_sigma));
+        psc_dls(mu, Mc, rhs, lambda, F);
     } else {
         for (int c = 0; c < nf; c++) qdd[free_idx[c]] = x[c];
         for (int j = 0; j < mu; j++) {
@@ -171,11 +210,21 @@ PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *
         }
     }
     int saturated = 0;
+    const double inv_f_max = smooth_limit ? 1.0 / f_max : 0.0;
     for (int j = 0; j < mu; j++) {
-        if (F[j] > f_max) { F[j] = f_max; saturated = 1; }
-        else if (F[j] < -f_max) { F[j] = -f_max; saturated = 1; }
+        saturated |= F[j] > f_max || F[j] < -f_max;
+        if (smooth_limit) { const double u = F[j] * inv_f_max; F[j] = F[j] / sqrt(1.0 + u * u); }
+        else if (F[j] > f_max) F[j] = f_max;
+        else if (F[j] < -f_max) F[j] = -f_max;
     }
-    if (near_singular || saturated) {
+    if (damped || smooth_limit) {
+        if (!damped) psc_inverse(n, M, det_m, Minv);   /* q'' = M^-1 ([F; 0] - h) with the inverse at hand */
+        for (int i = 0; i < n; i++) {
+            double a = 0.0;
+            for (int j = 0; j < n; j++) a += Minv[i * n + j] * ((j < mu ? F[j] : 0.0) - h[j]);
+            qdd[i] = a;
+        }
+    } else if (saturated) {
         double A[PSC_MAX_N * PSC_MAX_N], r[PSC_MAX_N];
         memcpy(A, M, sizeof(double) * (size_t)(n * n));
         for (int j = 0; j < n; j++) r[j] = (j < mu ? F[j] : 0.0) - h[j];

@@ -33,6 +33,13 @@ typedef struct {
      * previous sample and under one law, the active law's |det(Mc)| fell below det_guard
      * or one of its forces swung over more than swing_guard [N]. */
     double det_guard, swing_guard;
+    /* > 0: law k + 1 is solved by damped least squares with lambda dls_lambda[k] (psc_control). */
+    double dls_lambda[SCTM_N_LAWS];
+    /* > 0: the damping fades away from the singularity, lambda exp(-sigma^2 / (2 dls_sigma^2))
+     * with sigma Mc's smaller singular value (psc_control). */
+    double dls_sigma;
+    /* 1: each force is limited by F / sqrt(1 + (F / f_max)^2) instead of being clipped (psc_control). */
+    int smooth_limit;
 } SCTMSettings;
 
 /* Running sums over the sample instants k = 1, 2, ... */

@@ -5,10 +5,11 @@
 #include "psc.h"
 
 void psc_control_export(int n, int mu, const int *controlled, const double *M, double det_m,
-                        const double *h, const double *sdd_star, double det_min, double f_max,
-                        double *F, double *qdd, double *det, int flags[2]) {
+                        const double *h, const double *sdd_star, double det_min, double dls_lambda, double dls_sigma,
+                        double f_max, int smooth_limit, double *F, double *qdd, double *det, int flags[2]) {
     PSCInfo info;
-    psc_control(n, mu, controlled, M, det_m, h, sdd_star, det_min, f_max, F, qdd, &info);
+    psc_control(n, mu, controlled, M, det_m, h, sdd_star, det_min, dls_lambda, dls_sigma, f_max, smooth_limit, F, qdd,
+                &info);
     *det = info.det;
     flags[0] = info.near_singular;
     flags[1] = info.saturated;
