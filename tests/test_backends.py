@@ -316,6 +316,23 @@ def test_pool_without_the_main_guard_fails_with_a_clear_error(tmp_path: Path):
     """))
     r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert "CRASHED:" in r.stdout and "__name__" in r.stdout, (r.stdout, r.stderr[-2000:])
+    assert "exited with status" in r.stdout and "killed by" not in r.stdout, r.stdout
+
+
+def test_a_worker_killed_while_starting_is_not_blamed_on_the_script(small: Scenario):
+    """A worker killed from outside before it is ready (SIGKILL, as the out-of-memory killer
+    does): WorkerCrashed names the signal and does not send the user to the __main__ guard,
+    which is only the advice when a worker exits on an error of its own."""
+
+    class KilledWhileStarting(PoolMapper):
+        def _await_ready(self) -> None:
+            os.kill(self._procs[0][0].pid, signal.SIGKILL)
+            super()._await_ready()
+
+    with pytest.raises(WorkerCrashed) as err:
+        KilledWhileStarting(small, workers=2)
+    assert "killed by SIGKILL while starting" in str(err.value)
+    assert "__name__" not in str(err.value)
 
 
 def test_make_mapper_arguments(small: Scenario):

@@ -12,6 +12,7 @@ import itertools
 import multiprocessing
 import os
 import pickle
+import signal
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -119,12 +120,28 @@ class PoolMapper:
                 continue
             if msg is not None and msg[0] == "raise":
                 raise msg[1]   # the worker's Evaluator could not be built: the scenario's error
-            what = "died while starting" if ready else \
-                f"did not start within WORKER_START_TIMEOUT = {WORKER_START_TIMEOUT:g} s"
-            raise WorkerCrashed(f"an evaluation worker process ({self._context.get_start_method()}) {what}; its "
-                                "error, if any, is printed above. A script that uses workers > 1 must guard its "
-                                "top-level code with `if __name__ == \"__main__\":`, and sctm_cosim (with its "
-                                "FMUs) must be importable in a fresh interpreter.")
+            raise WorkerCrashed(self._start_failure(p, bool(ready)))
+
+    def _start_failure(self, p: Any, answered: bool) -> str:
+        """Why a worker did not start, saying only what is known: killed from outside (a
+        signal), exited on an error of its own (then the script or the install is the likely
+        cause), or silent past WORKER_START_TIMEOUT."""
+        p.join(1.0)
+        code = p.exitcode
+        head = f"an evaluation worker process ({self._context.get_start_method()})"
+        if code is not None and code < 0:
+            try:
+                name = signal.Signals(-code).name
+            except ValueError:
+                name = f"signal {-code}"
+            return (f"{head} was killed by {name} while starting: something outside this process stopped "
+                    "it (a kill, the out-of-memory killer); nothing says the script is at fault. Start the run "
+                    "again (or resume it).")
+        what = f"exited with status {code} while starting" if answered or code is not None else \
+            f"did not start within WORKER_START_TIMEOUT = {WORKER_START_TIMEOUT:g} s"
+        return (f"{head} {what}; its error, if any, is printed above. A script that uses workers > 1 must "
+                "guard its top-level code with `if __name__ == \"__main__\":`, and sctm_cosim (with its FMUs) "
+                "must be importable in a fresh interpreter.")
 
     def _shut(self, timeout: float) -> None:
         """Close the pipes (each worker leaves after the chunk it is on) and stop the workers."""
