@@ -467,6 +467,12 @@ def read_run(run_dir: str | Path) -> RunData:
         data = np.array([[float(v) for v in r] for r in rows], dtype=float).reshape(-1, len(header))
     except ValueError as exc:
         raise RunDirError(f"{run_dir / TRAJECTORY_FILE}: bad row ({exc})") from None
+    bad = np.argwhere(~np.isfinite(data))
+    if len(bad):   # the FMU never outputs NaN or inf: the file was edited or damaged
+        row, col = bad[0]
+        raise RunDirError(f"{run_dir / TRAJECTORY_FILE}: row {row + 1} has {data[row, col]} in column "
+                          f"{header[col]} ({len(bad)} non-finite value(s) in {len(set(bad[:, 0]))} row(s)): the "
+                          "file is damaged; `sctm-cosim simulate` its best_sequence.csv again for a new one")
     trajectory = Trajectory(
         time=data[:, 0].copy(),
         states=data[:, 1:7].copy(),

@@ -261,6 +261,24 @@ def test_missing_folder_and_missing_file(tmp_path, run_inputs):
         read_run(folder)
 
 
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "NaN"])
+def test_a_non_finite_trajectory_value_is_refused_naming_row_and_column(tmp_path, run_inputs, value):
+    """A damaged trajectory.csv (NaN or inf where the FMU never writes one) is refused with
+    its row and column, so `plot` does not draw it silently."""
+    folder, _ = write(tmp_path, run_inputs)
+    path = folder / "trajectory.csv"
+    lines = path.read_text().splitlines()
+    cells = lines[3].split(",")
+    cells[2] = value          # row 3 of the data, column y
+    lines[3] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(RunDirError, match=r"trajectory\.csv: row 3 has .* in column y .*damaged"):
+        read_run(folder)
+    if value == "nan":   # and `plot` refuses it as bad input
+        from sctm_cosim import cli
+        assert cli.main(["plot", str(folder)]) == cli.EXIT_BAD_INPUT
+
+
 def test_corrupt_summary_reported(tmp_path, run_inputs):
     folder, _ = write(tmp_path, run_inputs)
     (folder / "summary.json").write_text("{not json")
