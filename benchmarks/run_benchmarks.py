@@ -134,18 +134,12 @@ def _met(ok: bool) -> str:
     return "" if ok else ": not met"
 
 
-def with_exact_law(scenario: Scenario) -> Scenario:
-    """``scenario`` with the exact law of eq. (6) and the clip instead of the smooth loop."""
-    return scenario.with_overrides(controller=dataclasses.replace(scenario.controller, dls_lambda=(0.0, 0.0, 0.0),
-                                                                  smooth_limit=False))
-
-
 def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -> dict:
     """Per-candidate time of each path on ``scenario`` without its robustness measures (the native
     driver has none), and of the Evaluator with them (as ``scenario`` sets them, else as
     ROBUSTNESS) and with the exact law and the clip: what each costs."""
     robust, scenario = with_robustness(scenario), scenario.without_robustness()
-    exact = Evaluator(with_exact_law(scenario))
+    exact = Evaluator(scenario.with_exact_law())
     nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
         SimulateFMU(scenario)
     evr = Evaluator(robust)

@@ -79,17 +79,25 @@ def row(run_dir: Path) -> dict:
 
 def fig3() -> tuple[Path, list[str]]:
     s = load_scenario(ROOT / "scenarios" / "psc.toml")
+    held = {k: np.full(s.gene_count, k) for k in (1, 2, 3)}
     with Evaluator(s) as ev:
-        trajs = {k: ev.simulate(np.full(s.gene_count, k)) for k in (1, 2, 3)}
+        runs = {k: (ev.evaluate(g), ev.simulate(g)) for k, g in held.items()}
+    trajs = {k: tr for k, (_, tr) in runs.items()}
     path = plot_single_laws(trajs, s, FIGS / "fig3_single_laws.png")
-    lines = ["| law | controls | x(32 s) | y(32 s) | theta(32 s) | vx, vy, omega (32 s) | largest abs(F) [N] |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| law | controls | x(32 s) | y(32 s) | theta(32 s) | vx, vy, omega (32 s) | largest abs(F) [N] "
+             "| h/5, h/10 off by | start, params off by | converged |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     names = {1: "x, y", 2: "y, theta", 3: "x, theta"}
     for k, tr in trajs.items():
         x, y, th, vx, vy, w = tr.states[-1]
+        rep = check_convergence(s, held[k], nominal=runs[k])
+        step = max(v.deviation for v in rep.variants if v.name.startswith("h/"))
+        pert = max(v.deviation for v in rep.variants if v.name.startswith(("start", "params")))
         lines.append(f"| {k} | {names[k]} | {x:.3g} | {y:.3g} | {th:.3g} | {vx:.3g}, {vy:.3g}, {w:.3g} | "
-                     f"{np.abs(tr.forces).max():.3g} |")
-    lines += ["", fig3_text(s, trajs)]
+                     f"{np.abs(tr.forces).max():.3g} | {step:.2g} | {pert:.2g} | {'yes' if rep.converged else 'NO'} |")
+    lines += ["", fig3_text(s, trajs) + " The figure's numbers hold at h/5 and h/10 to the column's distance; "
+              "a law the check calls not converged moves that much under a 1e-6 perturbation of the start or "
+              "the parameters (its free coordinate drifts)."]
     return path, lines
 
 

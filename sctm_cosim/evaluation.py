@@ -68,7 +68,7 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
     v: dict[str, float | int | bool] = {
         "m_x": r.m_x, "m_y": r.m_y, "m": r.m, "l_g": r.l_g, "I": r.I,
         "d_x": r.d_x, "d_y": r.d_y, "d_theta": r.d_theta,
-        "f_max": c.f_max, "det_min": c.det_min, 
+        "f_max": c.f_max, "det_min": c.det_min,
         "smooth_limit": c.smooth_limit, "dls_sigma": c.dls_sigma,
         "det_guard": s.penalty.det_guard, "swing_guard": s.penalty.swing_guard,
         "twin_eps": s.penalty.twin_eps,

@@ -214,6 +214,12 @@ class Scenario:
         return self.with_overrides(penalty=dataclasses.replace(self.penalty, det_guard=0.0, swing_guard=0.0,
                                                                twin_eps=0.0))
 
+    def with_exact_law(self) -> "Scenario":
+        """This scenario with the exact law of eq. (6) and the clip instead of the smooth closed
+        loop (no dls_lambda, no smooth_limit; docs/FIDELITY.md)."""
+        return self.with_overrides(controller=dataclasses.replace(self.controller, dls_lambda=(0.0, 0.0, 0.0),
+                                                                  dls_sigma=0.0, smooth_limit=False))
+
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a plain dictionary in the TOML layout (inverse of parse_scenario)."""
         data: dict[str, Any] = {

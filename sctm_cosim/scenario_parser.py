@@ -212,10 +212,9 @@ class ScenarioParser:
                                              "the singular value over which the damping fades",
                                              lambda v: 0 <= v <= 10, "in [0, 10] (0 = no fading)")
         if "smooth_limit" in t:
-            if not isinstance(t["smooth_limit"], bool):
-                raise self.fail_value("controller.smooth_limit", t["smooth_limit"],
-                                      "must be true (limit by F / sqrt(1 + (F / f_max)^2)) or false (clip)")
-            extra["smooth_limit"] = t["smooth_limit"]
+            extra["smooth_limit"] = self.boolean(t, "smooth_limit", "controller.smooth_limit",
+                                                 "whether forces are limited by F / sqrt(1 + (F / f_max)^2) "
+                                                 "instead of clipped")
         return extra
 
     def state(self, data: dict, key: str, what: str) -> tuple[Vec3, Vec3]:

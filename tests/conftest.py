@@ -9,7 +9,6 @@ subprocess scripts of the misuse tests.
 from __future__ import annotations
 
 import ctypes
-import dataclasses
 import atexit
 import shutil
 import sys
@@ -357,17 +356,11 @@ def case2() -> Scenario:
     return load_scenario(ROOT / "scenarios" / "case2.toml")
 
 
-def exact_law(scenario: Scenario) -> Scenario:
-    """The scenario with the exact law of eq. (6) and the clip instead of the shipped smooth loop
-    (docs/FIDELITY.md): where schedules that live on the integrator step are found."""
-    return scenario.with_overrides(controller=dataclasses.replace(scenario.controller, dls_lambda=(0.0, 0.0, 0.0),
-                                                                  smooth_limit=False))
-
-
 @pytest.fixture(scope="session")
 def case2_exact(case2: Scenario) -> Scenario:
-    """case2 with the exact law and the clip (conftest.exact_law)."""
-    return exact_law(case2)
+    """case2 with the exact law and the clip (Scenario.with_exact_law): where schedules that live
+    on the integrator step are found."""
+    return case2.with_exact_law()
 
 
 SNAPSHOT_CHECKSUM_AT = 56   # bytes of a serialised state before its checksum (magic, version, size, GUID)

@@ -58,6 +58,15 @@ class Servo:
     dls_sigma: float = 0.0   # > 0: lambda exp(-s^2 / (2 dls_sigma^2)), s Mc's smaller singular value
     smooth_limit: bool = False   # F / sqrt(1 + (F / f_max)^2) instead of the clip
 
+    def fmu_values(self) -> dict[str, float | bool]:
+        """These settings as PPRSCTM start values (det_min 0 left out: the FMU's default 1e-9)."""
+        lam = self.dls_lambda if isinstance(self.dls_lambda, tuple) else (self.dls_lambda,) * 3
+        return {**{f"Kp[{i + 1}]": self.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": self.Kv[i] for i in range(3)},
+                **{f"dls_lambda[{i + 1}]": lam[i] for i in range(3)}, "f_max": self.f_max,
+                "dls_sigma": self.dls_sigma, "smooth_limit": self.smooth_limit,
+                **dict(zip(("x_d", "y_d", "theta_d", "vx_d", "vy_d", "omega_d"), self.goal)),
+                **({"det_min": self.det_min} if self.det_min > 0 else {})}
+
 
 def mass_matrix(r: Robot, theta: float) -> np.ndarray:
     a = r.m * r.l_g

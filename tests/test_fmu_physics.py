@@ -166,8 +166,7 @@ def law_runs(sctm):
     """Per law: (FMU rows, numpy states) of 20 s from Case 1's start."""
     robot, servo = nm.Robot(), nm.Servo()
     vals = {**robot.as_dict(), **initial(CASE1_START), "step_size": LAW_DT, "sample_period": LAW_DT,
-            **{f"Kp[{i + 1}]": servo.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": servo.Kv[i] for i in range(3)},
-            "f_max": servo.f_max}
+            **servo.fmu_values()}
     out = {}
     for law in (1, 2, 3):
         with sctm.instantiate() as inst:
@@ -238,6 +237,22 @@ def test_law2_approaches_its_singularity(law_runs):
     assert any(r[SCTM_OUT.index("saturated")] for r in rows)
 
 
+def held_law(sctm, robot: nm.Robot, servo: nm.Servo, law: int, start, n: int = 100) -> list:
+    """The FMU's rows (SCTM_OUT) of ``law`` held for n steps from ``start``, after checking that
+    its trajectory equals numpy's RK4 of the same law to 1e-9 relative."""
+    vals = {**robot.as_dict(), **initial(start), "step_size": LAW_DT, "sample_period": LAW_DT,
+            **servo.fmu_values(), "controller": law}
+    with sctm.instantiate() as inst:
+        rows = run(inst, vals, LAW_DT, n, record=SCTM_OUT)
+    rhs = nm.closed_loop_rhs(robot, servo, law)
+    z, zs = np.array(start, dtype=float), []
+    for _ in range(n):
+        z = nm.rk4(rhs, z, LAW_DT)
+        zs.append(z)
+    assert rel_err([r[:6] for r in rows], zs) < 1e-9
+    return rows
+
+
 @pytest.mark.parametrize("law", [1, 2, 3])
 def test_singularity_guard_uses_damped_least_squares(sctm, law):
     """With det_min above every |det(Mc)| met, each law is solved by damped least
@@ -245,18 +260,7 @@ def test_singularity_guard_uses_damped_least_squares(sctm, law):
     are numpy's damped force at the reported state, and the 1 s trajectory equals
     numpy's RK4 with that force to 1e-9 relative."""
     robot, servo = nm.Robot(), nm.Servo(det_min=5.0)
-    vals = {**robot.as_dict(), **initial(CASE1_START), "step_size": LAW_DT, "sample_period": LAW_DT,
-            **{f"Kp[{i + 1}]": servo.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": servo.Kv[i] for i in range(3)},
-            "f_max": servo.f_max, "det_min": servo.det_min, "controller": law}
-    n = 100
-    with sctm.instantiate() as inst:
-        rows = run(inst, vals, LAW_DT, n, record=SCTM_OUT)
-    rhs = nm.closed_loop_rhs(robot, servo, law)
-    z, zs = CASE1_START.copy(), []
-    for _ in range(n):
-        z = nm.rk4(rhs, z, LAW_DT)
-        zs.append(z)
-    assert rel_err([r[:6] for r in rows], zs) < 1e-9
+    rows = held_law(sctm, robot, servo, law, CASE1_START)
     assert all(r[SCTM_OUT.index("near_singular")] for r in rows)
     for row in rows[::10]:
         z = np.array(row[:6])
@@ -278,19 +282,7 @@ def test_damped_everywhere_law_follows_numpy_through_its_singularity(sctm, law):
     exact law's where that one is defined."""
     robot, servo = nm.Robot(), nm.Servo(det_min=1e-9, dls_lambda=0.1)
     start = np.array([0.5, 0.5, 0.0 if law == 2 else np.pi / 2, 0.0, 0.0, 0.0])
-    vals = {**robot.as_dict(), **initial(start), "step_size": LAW_DT, "sample_period": LAW_DT,
-            **{f"Kp[{i + 1}]": servo.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": servo.Kv[i] for i in range(3)},
-            "f_max": servo.f_max, "det_min": servo.det_min,
-            **{f"dls_lambda[{i + 1}]": servo.dls_lambda for i in range(3)}, "controller": law}
-    n = 100
-    with sctm.instantiate() as inst:
-        rows = run(inst, vals, LAW_DT, n, record=SCTM_OUT)
-    rhs = nm.closed_loop_rhs(robot, servo, law)
-    z, zs = start.copy(), []
-    for _ in range(n):
-        z = nm.rk4(rhs, z, LAW_DT)
-        zs.append(z)
-    assert rel_err([r[:6] for r in rows], zs) < 1e-9
+    rows = held_law(sctm, robot, servo, law, start)
     assert rows[0][SCTM_OUT.index("near_singular")]   # the first step starts at the singularity
     for row in rows[10::10]:   # (the flag is of the whole step; the state at its end is past it)
         z = np.array(row[:6])

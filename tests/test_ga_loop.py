@@ -66,8 +66,10 @@ def test_resolve_run_takes_generations_from_the_profile_the_scenario_or_the_call
     assert resolve_run(small, "paper").target == small.ga.generations
     assert resolve_run(small, "paper", 7).target == 7
     sctm = resolve_run(small, "sctm", 10)
-    assert (sctm.target, sctm.last_ga, sctm.stored_target) == (10, 9, 10)   # 12 + 9 * 8 <= 6/7 of 120
-    assert resolve_run(small, "paper", 10).stored_target == 10   # every run's, for the resume
+    assert (sctm.target, sctm.last_ga) == (10, 9)   # 12 + 9 * 8 <= 6/7 of 120
+    from sctm_cosim.ga.state import identity
+    paper = resolve_run(small, "paper", 10)   # every run's checkpoint holds its target, for the resume
+    assert identity(small, "paper", paper.settings, paper.target)["settings"]["target_generations"] == 10
     with pytest.raises(ValueError, match="unknown GA profile 'fast'"):
         resolve_run(small, "fast")
     with pytest.raises(ValueError, match="generations must be >= 0"):

@@ -19,7 +19,6 @@ from sctm_cosim.ga import (LOGBOOK_HEADER, PROFILES, GAResult, run_ga,
                            selection_score)
 from sctm_cosim.ga import refinement as refinement_module
 from sctm_cosim.scenario import Scenario, load_scenario
-from conftest import exact_law
 
 ROOT = Path(__file__).resolve().parents[1]
 from ga_helpers import rows, same_result  # noqa: E402
@@ -54,7 +53,7 @@ def reference(small: Scenario) -> GAResult:
 def test_sctm_beats_paper_at_the_same_budget(small: Scenario):
     """Over 5 seeds: median and >= 3 wins on the selection score (eq. 30 + 1e7 per penalised
     sample, i.e. colliding sequences lose against collision-free ones), more collision-free
-    results, and a lower median eq. (30) fitness. On the exact law (conftest.exact_law), where
+    results, and a lower median eq. (30) fitness. On the exact law (Scenario.with_exact_law), where
     these margins were measured: on Case 1's damped law neither finds a detour at this budget on
     most seeds, and "sctm" wins the selection score but not the median eq. (30).
 
@@ -63,7 +62,7 @@ def test_sctm_beats_paper_at_the_same_budget(small: Scenario):
     best sequences mostly collide (30-55 penalised samples).  Without the robustness measures,
     which "sctm" trades eq. (30) for and "paper" ignores (test_robustness.py tests them).
     """
-    small = exact_law(small.without_robustness())
+    small = small.without_robustness().with_exact_law()
     sctm = [run_ga(small, seed=s, profile="sctm") for s in SEEDS]
     paper = [run_ga(small, seed=s, profile="paper", generations=12) for s in SEEDS]
     assert all(a.evaluations <= 200 < b.evaluations for a, b in zip(sctm, paper))

@@ -24,13 +24,8 @@ SMOOTH = nm.Servo(dls_lambda=0.1, smooth_limit=True)
 
 
 def setup_values(servo: nm.Servo, start, law: int, **extra) -> dict:
-    robot = nm.Robot()
-    return {**robot.as_dict(), **dict(zip(["x0", "y0", "theta0", "vx0", "vy0", "omega0"], map(float, start))),
-            "step_size": DT, "sample_period": DT,
-            **{f"Kp[{i + 1}]": servo.Kp[i] for i in range(3)}, **{f"Kv[{i + 1}]": servo.Kv[i] for i in range(3)},
-            "f_max": servo.f_max, **{f"dls_lambda[{i + 1}]": servo.dls_lambda for i in range(3)},
-            "smooth_limit": servo.smooth_limit, "dls_sigma": servo.dls_sigma,
-            "controller": law, **extra}
+    return {**nm.Robot().as_dict(), **dict(zip(["x0", "y0", "theta0", "vx0", "vy0", "omega0"], map(float, start))),
+            "step_size": DT, "sample_period": DT, **servo.fmu_values(), "controller": law, **extra}
 
 
 def numpy_rk4(servo: nm.Servo, start, law: int, h: float, n_samples: int) -> np.ndarray:

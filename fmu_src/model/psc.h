@@ -151,11 +151,14 @@ static inline void psc_inverse(int n, const double *M, double det_m, double *Min
  * singularity test and info->det are those of eq. (6).
  * Where |det(Mc)| < det_min, eq. (6) is solved by damped least squares
  * (psc_dls, lambda = det_min^(1/mu)) instead.  With dls_lambda > 0 it is solved
- * by damped least squares with lambda = dls_lambda at every state: the force
- * is then a continuous function of the state through the singularity (the exact law's force changes sign through infinity
- * there), and det_min only sets the near_singular flag.  With smooth_limit
- * each force is limited by F / sqrt(1 + (F / f_max)^2) instead of the clip.  Each force is clipped to [-f_max, f_max]; after a
- * clip (or damped least squares) q'' is solved from M q'' = [F; 0] - h.
+ * by damped least squares at every state, with lambda = dls_lambda, or with
+ * dls_sigma > 0 (and mu <= 2) lambda = dls_lambda exp(-s^2 / (2 dls_sigma^2)),
+ * s Mc's smaller singular value: the force is then a continuous function of the
+ * state through the singularity (the exact law's changes sign through infinity
+ * there), and det_min only sets the near_singular flag.  Each force is then
+ * clipped to [-f_max, f_max], or with smooth_limit limited to
+ * F / sqrt(1 + (F / f_max)^2); after a clip, the limit or damped least squares
+ * q'' is solved from M q'' = [F; 0] - h.
  * `controlled`: mu distinct indices below n <= PSC_MAX_N, in any order (the
  * order of Mc's rows, which sets the sign of det). */
 PSC_INLINE void psc_control(int n, int mu, const int *controlled, const double *M, double det_m,

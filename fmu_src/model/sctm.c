@@ -23,10 +23,8 @@ PSC_INLINE void apply_law(const PSCLaw *law, SCTMContext *ctx, const double z[PP
         /* eq. (7) with a set-point: s''_d = 0 */
         sdd[i] = s->Kv[j] * (s->goal[PPR_N + j] - z[PPR_N + j]) + s->Kp[j] * (s->goal[j] - z[j]);
     }
-    psc_control(law->n, law->m_u, law->controlled, M, det_m, h, sdd, s->det_min, s->dls_lambda[law - SCTM_LAWS], s->dls_sigma, s->f_max,
-                s->smooth_limit,
-                F, qdd,
-                &ctx->info);
+    psc_control(law->n, law->m_u, law->controlled, M, det_m, h, sdd, s->det_min, s->dls_lambda[law - SCTM_LAWS],
+                s->dls_sigma, s->f_max, s->smooth_limit, F, qdd, &ctx->info);
     ctx->any_saturated |= ctx->info.saturated;
     ctx->any_near_singular |= ctx->info.near_singular;
 }

@@ -39,11 +39,6 @@ class RunConfig:
     last_ga: int
     """The last generation of the GA itself (less than ``target`` if a final phase follows)."""
 
-    @property
-    def stored_target(self) -> int:
-        """What a checkpoint stores of ``target``: a resume without generations runs to it."""
-        return self.target
-
 
 @dataclass(frozen=True)
 class Hooks:

@@ -122,7 +122,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     state = _initial_state(config, scenario, stored, path, seed)
     guard = SignalGuard()
     algorithm = config.algorithm(config, scenario, state, Hooks(progress, guard.stop_requested, _lap_timer()))
-    run = _Run(algorithm, guard, path, identity(scenario, config.profile, config.settings, config.stored_target)
+    run = _Run(algorithm, guard, path, identity(scenario, config.profile, config.settings, config.target)
                if path is not None else {}, resumed=resume)
     abandoned = False
     with guard:

@@ -76,15 +76,14 @@ def resolve_run(scenario: Scenario, profile: str | None = None, generations: int
     stored_target = stored.settings.get("target_generations") if stored is not None else None
     target = int(generations) if generations is not None else \
         stored_target if stored_target is not None else settings.generations
-    if not algorithm.fixed_budget:
-        stored_target = None   # only a fixed budget forbids other generations
+    budget = stored_target if algorithm.fixed_budget else None   # only a fixed budget forbids others
     if target < 0:
         raise ValueError(f"generations must be >= 0, got {generations}")
     if settings.elite >= settings.population:
         raise ValueError(f"elite = {settings.elite} must be < population = {settings.population}")
-    if stored_target is not None and stored_target != target:
-        raise CheckpointError(path or "<checkpoint>", f"holds an '{name}' run of {stored_target} generations, "
+    if budget is not None and budget != target:
+        raise CheckpointError(path or "<checkpoint>", f"holds an '{name}' run of {budget} generations, "
                                                       f"not {target}",
-                              f"resume with generations={stored_target} (or without generations): an "
+                              f"resume with generations={budget} (or without generations): an "
                               f"'{name}' run's budget, hold schedule and refinement are fixed when it starts")
     return RunConfig(name, algorithm, settings, target, algorithm.last_ga_generation(settings, target))

@@ -107,7 +107,7 @@ class Snapshot:
         )
 
 
-def identity(scenario: Scenario, profile: str, settings: GASettings, target: int | None) -> dict[str, Any]:
+def identity(scenario: Scenario, profile: str, settings: GASettings, target: int) -> dict[str, Any]:
     """The checkpoint fields that name the run's scenario and settings; ``target``: the
     generations the run was started with (a resume without generations runs to them; a
     fixed-budget run's resume needs the same)."""
@@ -117,7 +117,7 @@ def identity(scenario: Scenario, profile: str, settings: GASettings, target: int
         scenario_toml=toml,
         scenario_name=scenario.name,
         profile=profile,
-        settings=dataclasses.asdict(settings) | ({} if target is None else {"target_generations": target}),
+        settings=dataclasses.asdict(settings) | {"target_generations": target},
     )
 
 
