@@ -416,6 +416,32 @@ def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
     return rows[0], rows[1:]
 
 
+def _read_trajectory(path: Path) -> Trajectory:
+    """trajectory.csv as written by write_run; RunDirError names a bad header, row or value."""
+    header, rows = _read_csv(path)
+    if tuple(header) != TRAJECTORY_COLUMNS:
+        raise RunDirError(f"{path}: expected columns {', '.join(TRAJECTORY_COLUMNS)}, "
+                          f"got {', '.join(header) or 'none'}")
+    try:
+        data = np.array([[float(v) for v in r] for r in rows], dtype=float).reshape(-1, len(header))
+    except ValueError as exc:
+        raise RunDirError(f"{path}: bad row ({exc})") from None
+    bad = np.argwhere(~np.isfinite(data))
+    if len(bad):   # the FMU never outputs NaN or inf: the file was edited or damaged
+        row, col = bad[0]
+        raise RunDirError(f"{path}: row {row + 1} has {data[row, col]} in column "
+                          f"{header[col]} ({len(bad)} non-finite value(s) in {len(set(bad[:, 0]))} row(s)): the "
+                          "file is damaged; `sctm-cosim simulate` its best_sequence.csv again for a new one")
+    return Trajectory(
+        time=data[:, 0].copy(),
+        states=data[:, 1:7].copy(),
+        forces=data[:, 7:9].copy(),
+        law=data[:, 9].astype(np.int64),
+        saturated=data[:, 10] != 0,
+        sample=data[:, 11] != 0,
+    )
+
+
 def read_run(run_dir: str | Path) -> RunData:
     """Read a run folder written by write_run; RunDirError says what is missing or broken."""
     run_dir = Path(run_dir)
@@ -459,28 +485,7 @@ def read_run(run_dir: str | Path) -> RunData:
         raise RunDirError(f"{run_dir / SEQUENCE_FILE}: expected genes 0..{scenario.gene_count - 1}, "
                           f"got {len(pairs)} rows")
 
-    header, rows = _read_csv(run_dir / TRAJECTORY_FILE)
-    if tuple(header) != TRAJECTORY_COLUMNS:
-        raise RunDirError(f"{run_dir / TRAJECTORY_FILE}: expected columns {', '.join(TRAJECTORY_COLUMNS)}, "
-                          f"got {', '.join(header) or 'none'}")
-    try:
-        data = np.array([[float(v) for v in r] for r in rows], dtype=float).reshape(-1, len(header))
-    except ValueError as exc:
-        raise RunDirError(f"{run_dir / TRAJECTORY_FILE}: bad row ({exc})") from None
-    bad = np.argwhere(~np.isfinite(data))
-    if len(bad):   # the FMU never outputs NaN or inf: the file was edited or damaged
-        row, col = bad[0]
-        raise RunDirError(f"{run_dir / TRAJECTORY_FILE}: row {row + 1} has {data[row, col]} in column "
-                          f"{header[col]} ({len(bad)} non-finite value(s) in {len(set(bad[:, 0]))} row(s)): the "
-                          "file is damaged; `sctm-cosim simulate` its best_sequence.csv again for a new one")
-    trajectory = Trajectory(
-        time=data[:, 0].copy(),
-        states=data[:, 1:7].copy(),
-        forces=data[:, 7:9].copy(),
-        law=data[:, 9].astype(np.int64),
-        saturated=data[:, 10] != 0,
-        sample=data[:, 11] != 0,
-    )
+    trajectory = _read_trajectory(run_dir / TRAJECTORY_FILE)
 
     header, rows = _read_csv(run_dir / LOGBOOK_FILE)
     logbook = [dict(zip(header, (_parse_cell(v) for v in r))) for r in rows]
