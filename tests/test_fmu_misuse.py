@@ -3,10 +3,10 @@ message naming the problem, nothing crashes or hangs, and afterwards
 fmi2Reset makes the instance usable again (a rerun equals a fresh one bit
 for bit).
 
-Calls that pass NULL or foreign pointers, or restore corrupted states, run in
-a subprocess (``python -c``), so that a segfault or a hang shows up as a
-failing test instead of killing the session; those subprocesses run in
-parallel from one module fixture.
+Calls that pass NULL, foreign or dead pointers (a freed instance, garbage),
+or restore corrupted states, run in a subprocess (``python -c``), so that a
+segfault or a hang shows up as a failing test instead of killing the session;
+those subprocesses run in parallel from one module fixture.
 """
 
 from __future__ import annotations
@@ -15,10 +15,12 @@ import ctypes
 import json
 import math
 import os
+import re
 import signal
 import struct
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -274,11 +276,44 @@ def test_state_growing_to_overflow_over_several_steps(plant):
 
 
 def test_sctm_overflowing_state_gives_error_not_nan(sctm):
-    """PPRSCTM from omega0 = 1e150: h overflows inside the step; fmi2Error."""
+    """PPRSCTM with gains and a force limit in their declared ranges but far too stiff for the
+    0.01 s step (Kv h = 10): RK4 diverges until the state overflows inside a step; fmi2Error."""
+    stiff = {f"{g}[{i}]": 1e3 for g in ("Kp", "Kv") for i in (1, 2, 3)} | {"f_max": 1e6}
     with sctm.instantiate() as inst:
-        inst.ok_setup({"omega0": 1e150})
-        refused(inst, inst.do_step(0.0, 0.01), "non-finite")
+        inst.ok_setup(stiff)
+        refused(inst, inst.do_step(0.0, 1.0), "non-finite")
+        assert all(math.isfinite(v) for v in inst.get(["x", "y", "theta", "vx", "vy", "omega"]))
         assert recovers(inst, sctm)
+
+
+def _declared_ranges(fmu: RawFMU) -> list[tuple[str, float, float]]:
+    """(name, min, max) of every Real parameter with a declared range (modelDescription.xml)."""
+    return [(v.name, float(v.min) if v.min is not None else -math.inf,
+             float(v.max) if v.max is not None else math.inf)
+            for v in fmu.md.modelVariables
+            if v.type == "Real" and v.causality == "parameter" and (v.min is not None or v.max is not None)]
+
+
+def test_every_declared_range_is_enforced(fmu):
+    """Issue #20 item 2: the FMU's declared ranges are its own checks (the scenario file is checked
+    against them): just outside min or max, fmi2SetReal refuses naming the variable and its range;
+    the bounds themselves are accepted."""
+    ranges = _declared_ranges(fmu)
+    assert len(ranges) >= (15 if fmu.name == "PPRPlant" else 60), ranges
+    bounded = [r for r in ranges if math.isfinite(r[2])]
+    assert {"m_x", "I", "x0", "omega0", "step_size"} <= {n for n, _, _ in bounded}
+    with fmu.instantiate() as inst:
+        for name, lo, hi in ranges:
+            for bad in (math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf)):
+                if math.isinf(bad):
+                    continue
+                st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(name)), 1, reals(bad))
+                refused(inst, st, f"'{name}'", "outside its range")
+                assert inst.reset() == 0   # a refusal leaves the instance in Error
+            for good in (lo, hi):
+                if math.isfinite(good):
+                    assert inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(name)), 1, reals(good)) == 0, (name, good)
+                    inst.take_log()
 
 
 def test_sctm_no_nan_outputs_with_ok_at_initialisation(sctm):
@@ -351,6 +386,9 @@ def _patch(fmu: RawFMU, name: str, a_val, b_val, new_val, fmt: str) -> bytes:
 
 def run_case(case: str, fmu_name: str) -> None:
     """Runs one pointer-misuse case (in a subprocess) and prints a JSON result."""
+    if case in DEAD_CASES:
+        run_dead_case(case, fmu_name)
+        return
     fmu = RawFMU(fmu_name)
     other = RawFMU([n for n in FMU_NAMES if n != fmu_name][0])
     inst = fmu.instantiate()
@@ -476,7 +514,7 @@ def subprocess_results(tmp_path_factory):
     env["PYTHONPATH"] = os.pathsep.join([str(TESTS), str(ROOT), env.get("PYTHONPATH", "")])
     env["TMPDIR"] = str(tmp_path_factory.mktemp("misuse"))   # killed children leave their unzipped FMUs here
     results: dict[tuple[str, str], tuple] = {}
-    batches = [[k for k in CASE_IDS if k[1] == f] for f in FMU_NAMES]
+    batches = [[k for k in CASE_IDS + DEAD_CASE_IDS if k[1] == f] for f in FMU_NAMES]
 
     def launch(keys):
         return keys, subprocess.Popen(
@@ -488,16 +526,21 @@ def subprocess_results(tmp_path_factory):
         keys, p = running.pop(0)
         out, err = p.communicate(timeout=HANG_TIMEOUT * len(keys) + 60)
         current = None
+        finished = []
         for line in out.splitlines():
             msg = json.loads(line)
             if "start" in msg:
                 current = tuple(msg["start"])
             else:
                 results[current] = (0, msg, "")
+                finished.append(msg)
                 current = None
         if current is not None:   # the process died inside this case
             rc = "timeout" if p.returncode == -signal.SIGALRM else p.returncode
             results[current] = (rc, None, err)
+        else:   # it ran every case: damage that shows only later (a heap check at exit) is in its exit status
+            for msg in finished:
+                msg["exit_code"], msg["stderr"] = p.returncode, err[-2000:]
         rest = [k for k in keys if k not in results]
         if rest:
             running.append(launch(rest))
@@ -515,6 +558,318 @@ def test_pointer_misuse_in_subprocess(subprocess_results, case, fmu_name):
         assert any(a.lower() in res["log"].lower() for a in alternatives), \
             f"none of {alternatives} in the logged message {res['log']!r}"
     assert res["recovered"], "fmi2Reset did not make the instance usable again"
+
+
+# ------------------------------------------------------------------ dead instance pointers (subprocess)
+#
+# A pointer that is not a live instance of this FMU (freed, NULL, garbage, a byte copy of an
+# instance, another FMU's instance, an FMU state) must get fmi2Error from every function that
+# takes an fmi2Component, and fmi2FreeInstance must ignore it, without the FMU reading or
+# writing through it.  Each call is checked against a control: the same call on a live twin
+# in the same state, which must not be refused, so that the fmi2Error is the pointer's doing.
+
+fmi2DoStepStatus, fmi2LastSuccessfulTime, fmi2Terminated = 0, 2, 3   # fmi2StatusKind
+V = P = ctypes.c_void_p   # as in conftest: a pointer argument takes None, an array or an address
+
+_EXTRA_SIGNATURES = {   # the FMI functions conftest does not declare
+    "fmi2GetString": (ctypes.c_int, [V, P, ctypes.c_size_t, P]),
+    "fmi2SetString": (ctypes.c_int, [V, P, ctypes.c_size_t, P]),
+    "fmi2GetDirectionalDerivative": (ctypes.c_int, [V, P, ctypes.c_size_t, P, ctypes.c_size_t, P, P]),
+    "fmi2SetRealInputDerivatives": (ctypes.c_int, [V, P, ctypes.c_size_t, P, P]),
+    "fmi2GetRealOutputDerivatives": (ctypes.c_int, [V, P, ctypes.c_size_t, P, P]),
+    "fmi2CancelStep": (ctypes.c_int, [V]),
+    "fmi2GetStatus": (ctypes.c_int, [V, ctypes.c_int, P]),
+    "fmi2GetRealStatus": (ctypes.c_int, [V, ctypes.c_int, P]),
+    "fmi2GetIntegerStatus": (ctypes.c_int, [V, ctypes.c_int, P]),
+    "fmi2GetBooleanStatus": (ctypes.c_int, [V, ctypes.c_int, P]),
+    "fmi2GetStringStatus": (ctypes.c_int, [V, ctypes.c_int, P]),
+}
+
+
+def fmi_function(lib, name: str):
+    """lib's function `name` with its C signature."""
+    if name not in _EXTRA_SIGNATURES:
+        return getattr(lib, name)   # declared by conftest
+    f = lib[name]   # a new function object: conftest's shared ones stay as they are
+    f.restype, f.argtypes = _EXTRA_SIGNATURES[name]
+    return f
+
+
+def _first_var(fmu: RawFMU, kind: str, settable: bool):
+    """(vrs, values, n) of the FMU's first `kind` variable (an input or parameter if settable),
+    at its start value; an empty request (n = 0) when the FMU has none (PPRPlant: no Integer or
+    Boolean variables)."""
+    for v in fmu.md.modelVariables:
+        if v.type == kind and (v.causality != "output" or not settable):
+            start = int(v.start in ("true", "1")) if kind == "Boolean" else int(v.start or 0)
+            return vrs(v.valueReference), ints(start), 1
+    return None, None, 0
+
+
+def _int_call(kind: str, setting: bool):
+    """A call of fmi2Get/Set{kind} with the FMU's first such variable (or none)."""
+    def call(fmu, fn, p, ctx):
+        vr, val, n = _first_var(fmu, kind, settable=setting)
+        return fn(p, vr, n, val if setting or not n else ints(0))
+    return call
+
+
+# fname: (the state the call is allowed in, whether a live instance refuses it too, the call).
+# ctx: a state, its serialised bytes and a communication point of a live instance in that state.
+COMPONENT_CALLS = {
+    "fmi2SetDebugLogging": ("stepping", False, lambda fmu, fn, p, ctx: fn(p, 1, 0, None)),
+    "fmi2SetupExperiment": ("instantiated", False, lambda fmu, fn, p, ctx: fn(p, 0, 0.0, 0.0, 0, 0.0)),
+    "fmi2EnterInitializationMode": ("instantiated", False, lambda fmu, fn, p, ctx: fn(p)),
+    "fmi2ExitInitializationMode": ("initialisation", False, lambda fmu, fn, p, ctx: fn(p)),
+    "fmi2GetReal": ("stepping", False, lambda fmu, fn, p, ctx: fn(p, vrs(fmu.vr("x")), 1, reals(0.0))),
+    "fmi2GetInteger": ("stepping", False, _int_call("Integer", setting=False)),
+    "fmi2GetBoolean": ("stepping", False, _int_call("Boolean", setting=False)),
+    "fmi2GetString": ("stepping", False, lambda fmu, fn, p, ctx: fn(p, None, 0, None)),
+    "fmi2SetReal": ("instantiated", False, lambda fmu, fn, p, ctx: fn(p, vrs(fmu.vr("vx0")), 1, reals(0.0))),
+    "fmi2SetInteger": ("instantiated", False, _int_call("Integer", setting=True)),
+    "fmi2SetBoolean": ("instantiated", False, _int_call("Boolean", setting=True)),
+    "fmi2SetString": ("instantiated", False, lambda fmu, fn, p, ctx: fn(p, None, 0, None)),
+    "fmi2GetFMUstate": ("stepping", False, lambda fmu, fn, p, ctx: fn(p, ctypes.byref(ctypes.c_void_p()))),
+    "fmi2SetFMUstate": ("stepping", False, lambda fmu, fn, p, ctx: fn(p, ctx["state"])),
+    "fmi2FreeFMUstate": ("stepping", False,
+                         lambda fmu, fn, p, ctx: fn(p, ctypes.byref(ctypes.c_void_p(ctx["state"])))),
+    "fmi2SerializedFMUstateSize": ("stepping", False,
+                                   lambda fmu, fn, p, ctx: fn(p, ctx["state"], ctypes.byref(ctypes.c_size_t()))),
+    "fmi2SerializeFMUstate": ("stepping", False, lambda fmu, fn, p, ctx: fn(
+        p, ctx["state"], ctypes.create_string_buffer(len(ctx["blob"])), len(ctx["blob"]))),
+    "fmi2DeSerializeFMUstate": ("stepping", False, lambda fmu, fn, p, ctx: fn(
+        p, ctypes.create_string_buffer(ctx["blob"], len(ctx["blob"])), len(ctx["blob"]),
+        ctypes.byref(ctypes.c_void_p()))),
+    "fmi2GetDirectionalDerivative": ("stepping", True,
+                                     lambda fmu, fn, p, ctx: fn(p, None, 0, None, 0, None, None)),
+    "fmi2SetRealInputDerivatives": ("stepping", True, lambda fmu, fn, p, ctx: fn(p, None, 0, None, None)),
+    "fmi2GetRealOutputDerivatives": ("stepping", True, lambda fmu, fn, p, ctx: fn(p, None, 0, None, None)),
+    "fmi2DoStep": ("stepping", False, lambda fmu, fn, p, ctx: fn(p, ctx["t"], 0.01, 1)),
+    "fmi2CancelStep": ("stepping", True, lambda fmu, fn, p, ctx: fn(p)),
+    "fmi2GetStatus": ("stepping", False,
+                      lambda fmu, fn, p, ctx: fn(p, fmi2DoStepStatus, ctypes.byref(ctypes.c_int()))),
+    "fmi2GetRealStatus": ("stepping", False,
+                          lambda fmu, fn, p, ctx: fn(p, fmi2LastSuccessfulTime, ctypes.byref(ctypes.c_double()))),
+    "fmi2GetIntegerStatus": ("stepping", False,
+                             lambda fmu, fn, p, ctx: fn(p, fmi2DoStepStatus, ctypes.byref(ctypes.c_int()))),
+    "fmi2GetBooleanStatus": ("stepping", False,
+                             lambda fmu, fn, p, ctx: fn(p, fmi2Terminated, ctypes.byref(ctypes.c_int()))),
+    "fmi2GetStringStatus": ("stepping", False,
+                            lambda fmu, fn, p, ctx: fn(p, fmi2DoStepStatus, ctypes.byref(ctypes.c_char_p()))),
+    "fmi2Terminate": ("stepping", False, lambda fmu, fn, p, ctx: fn(p)),
+    "fmi2Reset": ("stepping", False, lambda fmu, fn, p, ctx: fn(p)),
+    "fmi2FreeInstance": ("stepping", False, lambda fmu, fn, p, ctx: fn(p)),   # last in a sweep: returns None
+}
+NO_COMPONENT = {"fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2Instantiate"}
+
+# kind: whether each function is a case of its own (else one case calls them all, in the order
+# above, fmi2FreeInstance last).  freed: fmi2FreeInstance has freed it;
+# garbage: random bytes that were never an instance; copy: a byte-for-byte copy of a live
+# instance (what a check of a magic field would accept); other_fmu: a live instance of the
+# other FMU; fmu_state: a live FMU state; null: NULL.
+DEAD_KINDS = {"freed": True, "garbage": True, "copy": False, "other_fmu": False, "fmu_state": False,
+              "null": False}
+DEAD_CASES = {f"{kind}:{fname}" for kind, each in DEAD_KINDS.items() if each for fname in COMPONENT_CALLS}
+DEAD_CASES |= {f"{kind}:every_function" for kind, each in DEAD_KINDS.items() if not each}
+DEAD_CASES |= {"free_twice", "free_twice_two_instances"}
+DEAD_CASE_IDS = [(case, f) for case in sorted(DEAD_CASES) for f in FMU_NAMES]
+
+
+def _libc_usable_size(p: int) -> int:
+    f = ctypes.CDLL(None).malloc_usable_size
+    f.restype, f.argtypes = ctypes.c_size_t, [ctypes.c_void_p]
+    return f(p)
+
+
+def prepared(fmu: RawFMU, state: str, name: str):
+    """A live instance in `state` and its ctx (an FMU state and its bytes, the time)."""
+    inst = fmu.instantiate(name)
+    t = 0.0
+    if state == "initialisation":
+        inst.ok(inst.lib.fmi2SetupExperiment(inst.c, 0, 0.0, 0.0, 0, 0.0), "setup")
+        inst.ok(inst.lib.fmi2EnterInitializationMode(inst.c), "enter")
+    elif state == "stepping":
+        inst.ok_setup()
+        inst.ok(inst.do_step(0.0, 0.01), "doStep")
+        t = 0.01
+    s = inst.get_state()
+    return inst, {"state": s, "blob": inst.serialize(s), "t": t}
+
+
+def _free_twice(fmu: RawFMU, checks: dict) -> dict:
+    """fmi2FreeInstance twice on an instance in each state; a new instance works after."""
+    statuses = {}
+    for state in ("instantiated", "initialisation", "stepping"):
+        inst, _ = prepared(fmu, state, state)
+        inst.lib.fmi2FreeInstance(inst.c)
+        statuses[f"second fmi2FreeInstance ({state})"] = inst.lib.fmi2FreeInstance(inst.c)
+        statuses[f"fmi2DoStep after it ({state})"] = inst.do_step(0.0, 0.01)
+        checks[f"nothing logged ({state})"] = inst.take_log() == ""
+    checks["a new instance runs as a fresh one"] = recovers(fmu.instantiate("after"), fmu)
+    return statuses
+
+
+def _free_twice_two_instances(fmu: RawFMU, checks: dict) -> dict:
+    """a and b live; a freed twice: b goes on stepping as if nothing happened, then is freed
+    twice too."""
+    a, _ = prepared(fmu, "stepping", "a")
+    b, ctx = prepared(fmu, "stepping", "b")
+    a.lib.fmi2FreeInstance(a.c)
+    statuses = {"second fmi2FreeInstance(a)": a.lib.fmi2FreeInstance(a.c), "fmi2DoStep(a)": a.do_step(0.01, 0.01)}
+    checks["b steps on"] = b.do_step(ctx["t"], 0.01) == 0 and b.take_log() == ""
+    checks["b runs as a fresh instance"] = recovers(b, fmu)
+    b.lib.fmi2FreeInstance(b.c)
+    statuses["second fmi2FreeInstance(b)"] = b.lib.fmi2FreeInstance(b.c)
+    checks["nothing logged"] = a.take_log() == "" and b.take_log() == ""
+    return statuses
+
+
+def run_dead_case(case: str, fmu_name: str) -> None:
+    """Runs one dead-pointer case (in a subprocess) and prints a JSON result: the statuses of the
+    calls with the dead pointer, of the controls on a live twin, and checks that must be true."""
+    fmu = RawFMU(fmu_name)
+    checks: dict[str, bool] = {}
+    controls: dict[str, int] = {}
+    if case == "free_twice":
+        print(json.dumps({"statuses": _free_twice(fmu, checks), "controls": {}, "checks": checks}), flush=True)
+        return
+    if case == "free_twice_two_instances":
+        statuses = _free_twice_two_instances(fmu, checks)
+        print(json.dumps({"statuses": statuses, "controls": {}, "checks": checks}), flush=True)
+        return
+    kind, fname = case.split(":")
+    names = list(COMPONENT_CALLS) if fname == "every_function" else [fname]
+    twin, twin_ctx = prepared(fmu, COMPONENT_CALLS[names[0]][0], "twin")   # live beside the dead pointer
+    owner, ctx = prepared(fmu, COMPONENT_CALLS[names[0]][0], "owner")     # where the dead pointer comes from
+    block = None   # a buffer the dead pointer points into: the FMU must not write it
+    if kind == "freed":
+        owner.take_log()
+        owner.lib.fmi2FreeInstance(owner.c)   # nothing is instantiated until the calls: the address stays unused
+        p = owner.c
+    elif kind == "garbage":
+        block = ctypes.create_string_buffer(np.random.default_rng(2).integers(0, 256, 4096, dtype=np.uint8).tobytes())
+    elif kind == "copy":
+        block = ctypes.create_string_buffer(ctypes.string_at(owner.c, _libc_usable_size(owner.c)))
+    elif kind == "other_fmu":
+        owner, _ = prepared(RawFMU(next(n for n in FMU_NAMES if n != fmu_name)), "stepping", "other")
+        p = owner.c
+    elif kind == "fmu_state":
+        p = ctx["state"]
+    elif kind == "null":
+        p = None
+    else:
+        raise ValueError(case)
+    if block is not None:
+        p, before = ctypes.cast(block, ctypes.c_void_p).value, block.raw
+    statuses = {n: COMPONENT_CALLS[n][2](fmu, fmi_function(fmu.lib, n), p, ctx) for n in names}
+    if block is not None:
+        checks["the block is unchanged"] = block.raw == before
+    checks["nothing logged through the dead pointer"] = owner.take_log() == ""
+    if kind != "freed":
+        checks["its owner still runs"] = recovers(owner, owner.fmu)
+    if kind == "fmu_state":
+        checks["the FMU state still restores"] = owner.set_state(ctx["state"]) == 0
+    for n in names:   # the controls: a live instance in the same state does not refuse the call
+        if n != names[0]:
+            twin, twin_ctx = prepared(fmu, COMPONENT_CALLS[n][0], "twin")
+        controls[n] = COMPONENT_CALLS[n][2](fmu, fmi_function(fmu.lib, n), twin.c, twin_ctx)
+        if n == names[0] and n != "fmi2FreeInstance":
+            checks["the twin still runs"] = recovers(twin, fmu)
+    print(json.dumps({"statuses": statuses, "controls": controls, "checks": checks}), flush=True)
+
+
+@pytest.mark.parametrize("case, fmu_name", DEAD_CASE_IDS, ids=[f"{c}-{f}" for c, f in DEAD_CASE_IDS])
+def test_dead_instance_pointer_in_subprocess(subprocess_results, case, fmu_name):
+    """fmi2Error from every call on a pointer that is not a live instance, nothing from
+    fmi2FreeInstance; the child neither crashes nor hangs, exits 0, and the live instances go on."""
+    rc, res, err = subprocess_results[(case, fmu_name)]
+    assert rc != "timeout", f"{case} on {fmu_name} hung (killed after {HANG_TIMEOUT} s)"
+    assert rc == 0, f"{case} on {fmu_name} crashed with return code {rc}: {err[-2000:]}"
+    # (no exit_code: the process died in a later case, which reports it)
+    assert res.get("exit_code", 0) == 0, f"the child exited with {res['exit_code']}: {res['stderr']}"
+    wrong = {n: st for n, st in res["statuses"].items()
+             if st != (None if n.startswith(("fmi2FreeInstance", "second fmi2FreeInstance")) else fmi2Error)}
+    assert wrong == {}, f"not refused with fmi2Error (fmi2FreeInstance: not ignored): {wrong}"
+    accepted_live = {n: st for n, st in res["controls"].items() if not COMPONENT_CALLS[n][1]}
+    assert fmi2Error not in accepted_live.values(), f"the control on a live instance was refused: {accepted_live}"
+    assert all(res["checks"].values()), res["checks"]
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_every_function_taking_an_instance_is_covered(name):
+    """The dead-pointer cases call every FMI 2.0 function the FMU exports that takes an
+    fmi2Component: the common and Co-Simulation ones (it exports no Model Exchange function)."""
+    import fmpy
+
+    header = (Path(fmpy.__file__).parent / "c-code" / "fmi2Functions.h").read_text()
+    declare = r"FMI2_Export\s+fmi2\w+TYPE\s+(fmi2\w+)\s*;"
+    me_start, cs_start = header.rindex("for Model Exchange"), header.rindex("for Co-Simulation")
+    model_exchange = set(re.findall(declare, header[me_start:cs_start]))
+    declared = set(re.findall(declare, header)) - model_exchange
+    assert len(declared) == 34 and len(model_exchange) == 10
+    assert set(COMPONENT_CALLS) == declared - NO_COMPONENT
+    lib = RawFMU(name).lib
+    assert [f for f in sorted(declared) if not hasattr(lib, f)] == []
+    assert [f for f in sorted(model_exchange) if hasattr(lib, f)] == []
+
+
+# ------------------------------------------------------------------ instances in several threads
+
+def run_threads(fmu_name: str, n_threads: int, held: int, lives: int) -> None:
+    """Subprocess driver: n_threads threads, each with `held` instances alive throughout and
+    `lives` short-lived ones one after the other (instantiate, 3 steps, free, free again, a step
+    on the freed pointer), so that the list of live instances keeps changing while the other
+    threads look their pointers up; ctypes releases the GIL in each FMI call, so the calls
+    overlap.  Every run is checked bit for bit against a single-threaded one.  Prints JSON."""
+    import threading
+
+    fmu = RawFMU(fmu_name)
+    want = reference(fmu)
+    failures: list[str] = []
+
+    def worker(k: int) -> None:
+        try:
+            kept = [fmu.instantiate(f"t{k}h{i}") for i in range(held)]
+            for i in range(lives):
+                inst = fmu.instantiate(f"t{k}l{i}")
+                if bits(run(inst, {}, 0.01, 3, schedule=schedule_for(fmu))) != want[:3]:
+                    failures.append(f"thread {k}, instance {i}: results differ")
+                c = inst.c
+                inst.free()
+                inst.lib.fmi2FreeInstance(c)
+                if inst.lib.fmi2DoStep(c, 0.03, 0.01, 1) != fmi2Error:
+                    failures.append(f"thread {k}, instance {i}: a freed instance stepped")
+            for inst in kept:
+                if bits(run(inst, {}, 0.01, 20, schedule=schedule_for(fmu))) != want:
+                    failures.append(f"thread {k}: a held instance's results differ")
+                inst.free()
+        except Exception as exc:   # noqa: BLE001 - reported to the parent
+            failures.append(f"thread {k}: {exc!r}")
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(n_threads)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    print(json.dumps({"failures": failures[:20]}), flush=True)
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_threads_instantiate_step_and_free_their_own_instances(name, tmp_path):
+    """Four threads at once, each holding 8 instances and running 200 short-lived ones: every
+    run is bit-identical to a single-threaded one, every double free is ignored, the process
+    exits 0.  A check of the lock around the list of live instances, but a weak one: Python
+    threads overlap in the FMU only now and then (with the lock taken out, about 1 run in 10
+    failed here)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS), str(ROOT), env.get("PYTHONPATH", "")])
+    env["TMPDIR"] = str(tmp_path)
+    script = (f"import sys; sys.path.insert(0, {str(TESTS)!r}); import test_fmu_misuse as m; "
+              f"m.run_threads({name!r}, 4, 8, 200)")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=str(ROOT),
+                       timeout=300, check=False)
+    assert r.returncode == 0, f"exit {r.returncode}: {r.stderr[-3000:]}"
+    assert json.loads(r.stdout.splitlines()[-1]) == {"failures": []}
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)

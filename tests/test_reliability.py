@@ -63,10 +63,12 @@ def test_evaluators_open_and_close_without_leftovers() -> None:
 
 
 def test_a_failed_candidate_is_worst_and_the_next_one_is_unaffected() -> None:
-    # An arm spinning at 1e150 rad/s: the centrifugal terms overflow within one step.
-    # The same Evaluator then gets a valid scenario's candidate through reset.
-    bad_s = short("psc", qd0=(0.0, 0.0, 1e150))
+    # Gains and a force limit within the FMU's ranges but far too stiff for the 0.01 s step: RK4
+    # diverges until the state overflows (within 0.05 s). The same Evaluator then gets a valid
+    # scenario's candidate through reset.
     s = short("psc")
+    stiff = {f"{g}[{i}]": 1e3 for g in ("Kp", "Kv") for i in (1, 2, 3)} | {"f_max": 1e6}
+    bad_s = short("psc", controller=dataclasses.replace(s.controller, Kp=(1e3,) * 3, Kv=(1e3,) * 3, f_max=1e6))
     good = np.array([1] * 10)
     with Evaluator(bad_s) as broken:
         failed = broken.evaluate(good)
@@ -76,9 +78,10 @@ def test_a_failed_candidate_is_worst_and_the_next_one_is_unaffected() -> None:
         assert broken.evaluate(good) == failed          # failing is repeatable, not sticky garbage
     bad = np.array([2] * 10)
     with Evaluator(s) as ev, Evaluator(s) as fresh:
-        ev.start_values = dict(ev.start_values, omega0=1e150)   # one failing candidate ...
+        valid = ev.start_values
+        ev.start_values = dict(valid, **stiff)   # one failing candidate ...
         failed = ev.evaluate(bad)
-        ev.start_values = dict(ev.start_values, omega0=0.0)     # ... then valid ones again
+        ev.start_values = valid                  # ... then valid ones again
         assert failed.total == FAILED_FITNESS and not failed.ok
         assert "non-finite" in failed.error and "fmi2DoStep" in failed.error
         assert all(math.isnan(x) for x in failed.final_state)

@@ -40,12 +40,12 @@ typedef struct {
 } ModelData;
 
 #define SCTM_OBSTACLE(X, i, n, x0, y0) \
-    X(obstacle_x_##n, "obstacle_x[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, x0, NONE, NONE, "m", set.obstacle_x[i], "X of obstacle centre " #n) \
-    X(obstacle_y_##n, "obstacle_y[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, y0, NONE, NONE, "m", set.obstacle_y[i], "Y of obstacle centre " #n)
+    X(obstacle_x_##n, "obstacle_x[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, x0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.obstacle_x[i], "X of obstacle centre " #n) \
+    X(obstacle_y_##n, "obstacle_y[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, y0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.obstacle_y[i], "Y of obstacle centre " #n)
 
 #define SCTM_LINK(X, i, n, name, a, b, check) \
-    X(ellipse_a_##n, "ellipse_a[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, a, 0.0, NONE, "m", set.ellipse_a[i], "Inflated major semi-axis a of the " name " ellipse, eq. (28) plus the margin d") \
-    X(ellipse_b_##n, "ellipse_b[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, b, 0.0, NONE, "m", set.ellipse_b[i], "Inflated minor semi-axis b of the " name " ellipse, eq. (28) plus the margin d") \
+    X(ellipse_a_##n, "ellipse_a[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, a, 0.0, PPR_MAX_LENGTH, "m", set.ellipse_a[i], "Inflated major semi-axis a of the " name " ellipse, eq. (28) plus the margin d") \
+    X(ellipse_b_##n, "ellipse_b[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, b, 0.0, PPR_MAX_LENGTH, "m", set.ellipse_b[i], "Inflated minor semi-axis b of the " name " ellipse, eq. (28) plus the margin d") \
     X(check_link_##n, "check_link[" #n "]", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, check, NONE, NONE, "", set.check_link[i], "Whether the " name " ellipse is penalised, eq. (31)")
 
 #define SCTM_DLS(X, i, n, law) \
@@ -56,26 +56,26 @@ typedef struct {
 
 #define MODEL_VARIABLES(X) \
     PPR_ROBOT_VARIABLES(X, set.robot) \
-    X(Kp_1, "Kp[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, NONE, "1/s2", set.Kp[0], "Position gain of x, eq. (7)") \
-    X(Kp_2, "Kp[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, NONE, "1/s2", set.Kp[1], "Position gain of y, eq. (7)") \
-    X(Kp_3, "Kp[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 15.0, 0.0, NONE, "1/s2", set.Kp[2], "Position gain of theta, eq. (7)") \
-    X(Kv_1, "Kv[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, NONE, "1/s", set.Kv[0], "Velocity gain of x, eq. (7)") \
-    X(Kv_2, "Kv[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, NONE, "1/s", set.Kv[1], "Velocity gain of y, eq. (7)") \
-    X(Kv_3, "Kv[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1.0, 0.0, NONE, "1/s", set.Kv[2], "Velocity gain of theta, eq. (7)") \
-    X(x_d, "x_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m", set.goal[0], "Goal X carriage position") \
-    X(y_d, "y_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m", set.goal[1], "Goal Y carriage position") \
-    X(theta_d, "theta_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "rad", set.goal[2], "Goal arm angle") \
-    X(vx_d, "vx_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m/s", set.goal[3], "Goal X carriage velocity") \
-    X(vy_d, "vy_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "m/s", set.goal[4], "Goal Y carriage velocity") \
-    X(omega_d, "omega_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, NONE, NONE, "rad/s", set.goal[5], "Goal arm angular velocity") \
-    X(f_max, "f_max", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 50.0, 0.0, NONE, "N", set.f_max, "Actuator force limit per carriage: each law's force is clipped to [-f_max, f_max]") \
+    X(Kp_1, "Kp[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, PPR_MAX_COEFF, "1/s2", set.Kp[0], "Position gain of x, eq. (7)") \
+    X(Kp_2, "Kp[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, PPR_MAX_COEFF, "1/s2", set.Kp[1], "Position gain of y, eq. (7)") \
+    X(Kp_3, "Kp[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 15.0, 0.0, PPR_MAX_COEFF, "1/s2", set.Kp[2], "Position gain of theta, eq. (7)") \
+    X(Kv_1, "Kv[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, PPR_MAX_COEFF, "1/s", set.Kv[0], "Velocity gain of x, eq. (7)") \
+    X(Kv_2, "Kv[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, PPR_MAX_COEFF, "1/s", set.Kv[1], "Velocity gain of y, eq. (7)") \
+    X(Kv_3, "Kv[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1.0, 0.0, PPR_MAX_COEFF, "1/s", set.Kv[2], "Velocity gain of theta, eq. (7)") \
+    X(x_d, "x_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.goal[0], "Goal X carriage position") \
+    X(y_d, "y_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.goal[1], "Goal Y carriage position") \
+    X(theta_d, "theta_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "rad", set.goal[2], "Goal arm angle") \
+    X(vx_d, "vx_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m/s", set.goal[3], "Goal X carriage velocity") \
+    X(vy_d, "vy_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m/s", set.goal[4], "Goal Y carriage velocity") \
+    X(omega_d, "omega_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "rad/s", set.goal[5], "Goal arm angular velocity") \
+    X(f_max, "f_max", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 50.0, 0.0, PPR_MAX_COEFF, "N", set.f_max, "Actuator force limit per carriage: each law's force is clipped to [-f_max, f_max]") \
     X(det_min, "det_min", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1e-9, 0.0, NONE, "", set.det_min, "Singularity guard: where |det(Mc)| < det_min the law solves by damped least squares") \
     SCTM_DLS(X, 0, 1, "law 1 (x, y)") SCTM_DLS(X, 1, 2, "law 2 (y, theta)") SCTM_DLS(X, 2, 3, "law 3 (x, theta)") \
     X(dls_sigma, "dls_sigma", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 10.0, "", set.dls_sigma, "With dls_lambda[k] > 0: the damping fades with Mc's smaller singular value sigma as dls_lambda[k] exp(-sigma^2 / (2 dls_sigma^2)), so that the law is nearly exact away from its singularity (0: the same damping at every state)") \
     X(smooth_limit, "smooth_limit", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, NONE, NONE, "", set.smooth_limit, "Limit each force smoothly by F / sqrt(1 + (F / f_max)^2) instead of clipping it to [-f_max, f_max] (a clip's kink costs RK4 its order where a force enters or leaves the limit)") \
     X(det_guard, "det_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", set.det_guard, "Fragile-use guard: a sample counts in fragile_samples if the active law's |det(Mc)| fell below det_guard since the previous sample (0: off)") \
     X(swing_guard, "swing_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "N", set.swing_guard, "Fragile-use guard: a sample counts in fragile_samples if a force of the active law swung over more than swing_guard since the previous sample, law switches aside (0: off)") \
-    X(twin_eps, "twin_eps", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", twin_eps, "Start offset of a twin state integrated beside the state under the same schedule, in signs (+ - + - + -) over x, y, theta, vx, vy, omega, with RK4 steps of twice step_size not cut at the sample instants (0: no twin)") \
+    X(twin_eps, "twin_eps", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 1e-2, "", twin_eps, "Start offset of a twin state integrated beside the state under the same schedule, in signs (+ - + - + -) over x, y, theta, vx, vy, omega, with RK4 steps of twice step_size not cut at the sample instants (0: no twin)") \
     X(sample_period, "sample_period", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.01, 0.0, NONE, "s", sample_period, "Period of the sample instants k*T at which the cost sums are accumulated (0: none)") \
     X(n_obstacles, "n_obstacles", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 0, SCTM_MAX_OBSTACLES, "", set.n_obstacles, "Number of obstacles used of obstacle_x/obstacle_y") \
     SCTM_OBSTACLE(X, 0, 1, 0.25, 0.25) SCTM_OBSTACLE(X, 1, 2, 0.0, 0.0) \
@@ -85,7 +85,7 @@ typedef struct {
     SCTM_LINK(X, 0, 1, "X carriage", 0.1707, 0.1354, 0) \
     SCTM_LINK(X, 1, 2, "Y carriage", 0.1707, 0.1707, 0) \
     SCTM_LINK(X, 2, 3, "arm", 0.34, 0.12, 1) \
-    X(arm_length, "arm_length", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.4, 0.0, NONE, "m", set.arm_length, "Arm length; its ellipse is centred at the arm's midpoint") \
+    X(arm_length, "arm_length", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.4, 0.0, PPR_MAX_LENGTH, "m", set.arm_length, "Arm length; its ellipse is centred at the arm's midpoint") \
     X(controller, "controller", VT_INTEGER, CA_INPUT, VA_DISCRETE, IN_NONE, 1, 0, SCTM_N_LAWS, "", controller, "Active law: 1 = (x, y), 2 = (y, theta), 3 = (x, theta) controlled; 0 = actuators off") \
     PPR_STATE_OUTPUTS(X) \
     X(fx, "fx", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "N", F[0], "Force on the X carriage at the current state") \

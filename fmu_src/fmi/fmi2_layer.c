@@ -2,15 +2,33 @@
  * model only through config.h (ModelData, the variable table) and the hooks
  * of model_hooks.h.  It checks the calling sequence against a state mask,
  * validates every argument, and says why it refuses through the logger.
- * All state lives in one allocated Instance: several run side by side. */
+ * All state lives in one allocated Instance: several run side by side (the
+ * process shares only the list of live instances, to refuse dead pointers). */
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
 #include "model_hooks.h"
+
+#ifdef _WIN32
+#ifndef WIN32_LEAN_AND_MEAN
+#define WIN32_LEAN_AND_MEAN
+#endif
+#ifndef NOMINMAX
+#define NOMINMAX
+#endif
+#if !defined(_WIN32_WINNT) || _WIN32_WINNT < 0x0600
+#undef _WIN32_WINNT
+#define _WIN32_WINNT 0x0600   /* SRWLOCK: Windows Vista and later */
+#endif
+#include <windows.h>
+#else
+#include <pthread.h>
+#endif
 
 enum { MODEL_VARIABLES(MODEL_VR_ENUM) N_VARIABLES };
 static const VarInfo VARIABLES[N_VARIABLES] = {MODEL_VARIABLES(MODEL_VAR_INFO)};
@@ -73,6 +91,83 @@ typedef struct {
 static void free_snapshot(Instance *c, Snapshot *s);
 
 /* ------------------------------------------------------------------ */
+/* Live instances                                                      */
+
+/* Every instance fmi2Instantiate returned and fmi2FreeInstance has not yet freed.  FMI
+ * leaves a call on a freed or foreign pointer undefined; looking the pointer up here
+ * before reading it turns that into fmi2Error (or, for fmi2FreeInstance, nothing) instead
+ * of a crash or an answer read from freed memory.  The list holds pointers only, so the
+ * instances stay independent; it is shared by the whole process, hence malloc (not one
+ * instance's allocator) and a lock, so threads may create, use and free their own
+ * instances at once; no callback runs with the lock held, so a logger or allocator that
+ * calls back into the FMU cannot deadlock.  Not covered: freeing an instance while another
+ * thread is inside a call on it (the caller's race), and a stale pointer whose address the
+ * allocator has since given to a new instance (it then names that instance). */
+static void **live_instances;
+static size_t n_instances, cap_instances;
+
+#ifdef _WIN32
+static SRWLOCK instances_lock = SRWLOCK_INIT;   /* static: no init call, no DllMain */
+static void lock_instances(void) { AcquireSRWLockExclusive(&instances_lock); }
+static void unlock_instances(void) { ReleaseSRWLockExclusive(&instances_lock); }
+#else
+static pthread_mutex_t instances_lock = PTHREAD_MUTEX_INITIALIZER;
+static void lock_instances(void) { pthread_mutex_lock(&instances_lock); }
+static void unlock_instances(void) { pthread_mutex_unlock(&instances_lock); }
+#endif
+
+/* Index of p in the list, or n_instances; the caller holds the lock.  Only compares
+ * addresses: p itself is never read. */
+static size_t find_instance(const void *p) {
+    size_t i = 0;
+    while (i < n_instances && live_instances[i] != p) i++;
+    return i;
+}
+
+/* Adds a new instance; 0 if the list cannot grow (out of memory). */
+static int register_instance(void *p) {
+    int ok = 1;
+    lock_instances();
+    if (n_instances == cap_instances) {
+        const size_t cap = cap_instances ? 2 * cap_instances : 8;
+        void **grown = (void **)realloc(live_instances, cap * sizeof *grown);
+        if (grown) {
+            live_instances = grown;
+            cap_instances = cap;
+        } else {
+            ok = 0;
+        }
+    }
+    if (ok) live_instances[n_instances++] = p;
+    unlock_instances();
+    return ok;
+}
+
+/* Removes p; 0 if it was not live (freed already, or never an instance).  The list is
+ * released with the last instance, so an unloaded library leaves no block behind. */
+static int unregister_instance(const void *p) {
+    lock_instances();
+    const size_t i = find_instance(p);
+    const int found = i < n_instances;
+    if (found) live_instances[i] = live_instances[--n_instances];
+    if (n_instances == 0) {
+        free(live_instances);
+        live_instances = NULL;
+        cap_instances = 0;
+    }
+    unlock_instances();
+    return found;
+}
+
+static int is_live_instance(const void *p) {
+    if (!p) return 0;
+    lock_instances();
+    const int found = find_instance(p) < n_instances;
+    unlock_instances();
+    return found;
+}
+
+/* ------------------------------------------------------------------ */
 /* Logging and state checks                                            */
 
 static void vlog(Instance *c, fmi2Status status, int cat, const char *fmt, va_list ap) {
@@ -119,11 +214,12 @@ static const char *state_name(State s) {
     return "?";
 }
 
-/* Opens an FMI call: a NULL instance gets fmi2Error (nobody to log to); a
- * call the state machine forbids is logged and refused. */
+/* Opens an FMI call: a pointer that is not a live instance (NULL, freed, foreign) gets
+ * fmi2Error before it is read (nobody to log to); a call the state machine forbids is
+ * logged and refused. */
 #define BEGIN(fname, allowed)                                                          \
+    if (!is_live_instance(comp)) return fmi2Error;                                     \
     Instance *c = (Instance *)comp;                                                    \
-    if (!c) return fmi2Error;                                                          \
     if (!(c->run.state & (allowed)))                                                   \
         return fail(c, fname " is not allowed in state %s", state_name(c->run.state)); \
     log_calls(c, fname)
@@ -256,12 +352,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     memcpy(c, &probe, sizeof probe);
     c->logging_on_at_start = loggingOn ? 1 : 0;
     reset_run(c);
+    if (!register_instance(c)) {
+        functions->freeMemory(c);
+        fail(&probe, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
     return c;
 }
 
+/* A pointer that is not a live instance is ignored (a second free, NULL, a foreign
+ * pointer): fmi2FreeInstance has no status to refuse with. */
 void fmi2FreeInstance(fmi2Component comp) {
+    if (!unregister_instance(comp)) return;
     Instance *c = (Instance *)comp;
-    if (!c) return;
     log_calls(c, "fmi2FreeInstance");
     while (c->n_live) free_snapshot(c, (Snapshot *)c->live[c->n_live - 1]);   /* states left unfreed */
     if (c->live) c->cb.freeMemory(c->live);

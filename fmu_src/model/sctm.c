@@ -89,20 +89,16 @@ void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
     }
 }
 
-/* Eq. (29) coefficients of an ellipse with centre (xc, yc), angle th
- * (s = sin th, c = cos th) and semi-axes a, b, evaluated at (x, y):
- * negative inside. */
+/* Eq. (29) for an ellipse with centre (xc, yc), angle th (s = sin th,
+ * c = cos th) and semi-axes a, b, evaluated at (x, y): negative inside.
+ * It is the same quadratic as the paper's A x^2 + B x y + ... + F, written in
+ * the ellipse's own frame: expanded, its terms grow with (|xc| / b)^2 and
+ * cancel, so far from the origin a point's side came out of rounding. */
 static double ellipse_value(double xc, double yc, double s, double c, double a, double b,
                             double x, double y) {
-    const double a2 = a * a, b2 = b * b;
-    const double A = c * c / a2 + s * s / b2;
-    const double B = 2.0 * c * s / a2 - 2.0 * c * s / b2;
-    const double C = c * c / b2 + s * s / a2;
-    const double D = -2.0 * (xc * c * c + yc * s * c) / a2 - 2.0 * (xc * s * s - yc * s * c) / b2;
-    const double E = -2.0 * (yc * s * s + xc * s * c) / a2 - 2.0 * (yc * c * c - xc * s * c) / b2;
-    const double F = (xc * xc * c * c + yc * yc * s * s + 2.0 * xc * yc * s * c) / a2
-                   + (yc * yc * c * c + xc * xc * s * s - 2.0 * xc * yc * s * c) / b2 - 1.0;
-    return A * x * x + B * x * y + C * y * y + D * x + E * y + F;
+    const double dx = x - xc, dy = y - yc;
+    const double u = (dx * c + dy * s) / a, v = (dy * c - dx * s) / b;
+    return u * u + v * v - 1.0;
 }
 
 int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ]) {
