@@ -12,6 +12,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .scenario import Scenario, ScenarioError, load_scenario, valid_seed
+from .scenario_parser import MAX_GENES
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -22,6 +23,25 @@ EXIT_INTERRUPTED = 130
 
 class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
+
+
+def os_error_text(exc: OSError) -> str:
+    """An operating-system error as one line: the path and the cause."""
+    cause = exc.strerror or str(exc)
+    paths = [p for p in (exc.filename, exc.filename2) if p is not None]
+    return f"{' -> '.join(map(str, paths))}: {cause}" if paths else cause
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's last flush does not fail again."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
 
 def _remove_if_empty(folder: Path) -> None:
@@ -105,9 +125,13 @@ def _parser() -> argparse.ArgumentParser:
 def read_sequence(path: Path, count: int) -> np.ndarray:
     """Genes from a CSV with a `law` column, or one law number per line."""
     try:
+        if not path.is_file():   # a device or a pipe would be read forever
+            raise CLIError(f"the sequence file {path} is not a regular file")
+        if path.stat().st_size > 64 * (MAX_GENES + 1):
+            raise CLIError(f"the sequence file {path} is far larger than {MAX_GENES:,} genes can be")
         text = path.read_text()
-    except OSError as exc:
-        raise CLIError(f"cannot read the sequence file {path}: {exc.strerror}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CLIError(f"cannot read the sequence file {path}: {getattr(exc, 'strerror', None) or exc}") from None
     lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     index = None
     if lines and "law" in lines[0].split(","):
@@ -119,7 +143,7 @@ def read_sequence(path: Path, count: int) -> np.ndarray:
         values = lines
     try:
         genes = np.array([int(v) for v in values], dtype=np.int64)
-    except ValueError:
+    except (ValueError, OverflowError):   # OverflowError: a number too large for an integer
         raise CLIError(f"{path}: every law must be a whole number 0..3") from None
     if genes.size != count:
         raise CLIError(f"{path}: {genes.size} genes, but the scenario has {count}")
@@ -186,27 +210,32 @@ def _progress(name: str, total: int, quiet: bool) -> tuple[Callable[[int, float]
     return progress, (bar.close if bar is not None else lambda: None)
 
 
+def _run_folder(args: argparse.Namespace, scenario: Scenario) -> tuple[Path, int, dict | None]:
+    """`run`'s folder, its target generation and, on --resume, what the checkpoint had reached;
+    every setting is checked before a new folder is made."""
+    from .checkpoint import read_checkpoint
+    from .ga import resolve_run
+
+    if not args.resume:
+        generations = resolve_run(scenario, args.profile, args.generations).target
+        return _run_dir(args.out, Path("runs"), scenario.name, args.force, inputs=(args.scenario,)), generations, None
+    if args.out is None:
+        raise CLIError("--resume needs --out RUN_DIR: the folder of the interrupted run")
+    if not (args.out / "checkpoint.pkl").is_file():
+        raise CLIError(f"{args.out} has no checkpoint.pkl to resume from")
+    stored = read_checkpoint(args.out / "checkpoint.pkl")
+    generations = resolve_run(scenario, args.profile, args.generations, stored, args.out / "checkpoint.pkl").target
+    return args.out, generations, {"from_generation": stored.generation, "evaluations": stored.evaluations,
+                                   "wall_time_s": stored.wall_time}
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from .backends import WorkerCrashed, check_backend
-    from .checkpoint import read_checkpoint
-    from .ga import GAInterrupted, resolve_run, run_ga
+    from .ga import GAInterrupted, run_ga
 
     scenario = load_scenario(args.scenario)
     check_backend(args.workers if args.workers is not None else 0, args.dask_scheduler, args.dask_local)
-    if args.resume:
-        if args.out is None:
-            raise CLIError("--resume needs --out RUN_DIR: the folder of the interrupted run")
-        run_dir = args.out
-        if not (run_dir / "checkpoint.pkl").is_file():
-            raise CLIError(f"{run_dir} has no checkpoint.pkl to resume from")
-        stored = read_checkpoint(run_dir / "checkpoint.pkl")
-        generations = resolve_run(scenario, args.profile, args.generations, stored, run_dir / "checkpoint.pkl").target
-        before = {"from_generation": stored.generation, "evaluations": stored.evaluations,
-                  "wall_time_s": stored.wall_time}
-    else:   # settings checked before the folder is made
-        before = None
-        generations = resolve_run(scenario, args.profile, args.generations).target
-        run_dir = _run_dir(args.out, Path("runs"), scenario.name, args.force, inputs=(args.scenario,))
+    run_dir, generations, before = _run_folder(args, scenario)
     checkpoint = run_dir / "checkpoint.pkl"
     progress, close_progress = _progress(scenario.name, generations, args.quiet)
     workers = args.workers
@@ -227,7 +256,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     except OSError as exc:   # the environment: an unreachable Dask scheduler, a full disk, ...
         if not args.resume:
             _remove_if_empty(run_dir)
-        raise CLIError(f"the run stopped: {exc}") from None
+        saved = checkpoint.is_file()
+        raise CLIError(f"the run stopped: {os_error_text(exc)}" + (
+            f"; the last complete generation is in {checkpoint}: fix the cause and resume with: "
+            f"sctm-cosim run {args.scenario} --out {run_dir} --resume" if saved else "")) from None
     except BaseException:
         if not args.resume:
             _remove_if_empty(run_dir)   # a refused or failed start leaves no folder that blocks the next
@@ -245,7 +277,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         "workers": workers,
         **_run_time(result.evaluations, wall, before),
     }
-    summary = _finish(run_dir, scenario, result.best_genes, rows, extra, not args.no_plots)
+    try:
+        summary = _finish(run_dir, scenario, result.best_genes, rows, extra, not args.no_plots)
+    except OSError as exc:   # the GA's result is in the checkpoint: say how to write it again
+        raise CLIError(f"cannot write the results: {os_error_text(exc)}; the finished run is kept in "
+                       f"{checkpoint}: fix the cause and write them with: sctm-cosim run {args.scenario} "
+                       f"--out {run_dir} --resume") from None
     _print_summary(run_dir, summary)
     return 0
 
@@ -273,8 +310,6 @@ def _print_summary(run_dir: Path, summary: dict) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .evaluation import Evaluator
-
     scenario = load_scenario(args.scenario)
     if args.sequence is not None:
         genes = read_sequence(args.sequence, scenario.gene_count)
@@ -293,8 +328,34 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         laws = []
     inputs = (args.scenario,) + ((args.sequence,) if args.sequence is not None else ())
     run_dir = _run_dir(args.out, Path("runs"), f"{scenario.name}-sim", args.force, inputs=inputs)
+    try:
+        return _simulate_into(run_dir, scenario, genes, laws)
+    except BaseException:
+        _remove_partial(run_dir)
+        raise
+
+
+def _remove_partial(run_dir: Path) -> None:
+    """Remove what a failed `simulate` wrote into its new folder (it is not complete without
+    summary.json, and would block the corrected command)."""
+    import shutil
+
+    from .results import SUMMARY_FILE
+
+    if not (run_dir / SUMMARY_FILE).exists():
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
+def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, laws: list[int]) -> int:
+    """`simulate`'s work once its folder exists: the sequence's results, or each held law's."""
+    from .evaluation import Evaluator
+    from .fmus import FMUError
+
     if genes is not None:
-        summary = _finish(run_dir, scenario, genes, None, {}, True)
+        try:
+            summary = _finish(run_dir, scenario, genes, None, {}, True)
+        except FMUError as exc:
+            raise CLIError(f"the sequence cannot be simulated: {exc}") from None
         _print_summary(run_dir, summary)
         return 0
     from .plotting import plot_single_laws
@@ -387,12 +448,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     130 interrupted)."""
     from .backends import WorkerCrashed
     from .checkpoint import CheckpointError
+    from .fmus import FMUError
 
     args = _parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
-    except (CLIError, ScenarioError, CheckpointError, FileNotFoundError, FileExistsError, ValueError) as exc:
+    except (CLIError, ScenarioError, CheckpointError, FileNotFoundError, FileExistsError, ValueError,
+            FMUError) as exc:
         print(f"sctm-cosim {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BrokenPipeError:   # stdout closed early (`sctm-cosim profiles | true`)
+        _silence_stdout()
+        print(f"sctm-cosim {args.command}: error: stdout was closed before the output was written",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:   # the environment: a read-only or full disk, a name too long, ...
+        print(f"sctm-cosim {args.command}: error: {os_error_text(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except WorkerCrashed as exc:
         print(f"sctm-cosim {args.command}: failed: {exc}", file=sys.stderr)

@@ -169,46 +169,50 @@ def _given(evaluation: Any, trajectory: Any) -> tuple[Any, Any, str | None]:
     return evaluation, trajectory if evaluation.ok else None, evaluation.error
 
 
+def _variant_result(name: str, description: str, sc: Scenario, ev: Any, tr: Any, error: str | None,
+                    base: tuple[np.ndarray, Any], goal: np.ndarray, tolerance: float) -> VariantResult:
+    """One variant's outcome, compared with the nominal ``base`` (final state, trajectory)."""
+    from .geometry import clearance
+
+    nominal_final, nominal_traj = base
+    final = np.array(ev.final_state, dtype=float) if error is None else np.full(6, math.nan)
+    if tr is not None:
+        clr = clearance(tr.time, tr.states, sc)
+        min_clr, free = float(clr.min_clearance), bool(clr.collision_free)
+    else:
+        min_clr, free = math.nan, None
+    pos = float(np.max(np.abs(final[:3] - goal[:3])))
+    vel = float(np.max(np.abs(final[3:])))
+    max_dev, diverges_at = math.nan, None
+    if tr is not None and nominal_traj is not None and tr.states.shape == nominal_traj.states.shape:
+        row_dev = np.max(np.abs(tr.states - nominal_traj.states), axis=1)
+        max_dev = float(np.max(row_dev))
+        off = np.flatnonzero(~(row_dev <= tolerance))
+        diverges_at = float(tr.time[off[0]]) if off.size else None
+    return VariantResult(
+        name=name, description=description, integrator_step=sc.timing.integrator_step,
+        total=ev.total, tracking=ev.tracking, penalty=ev.penalty, collisions=ev.collisions,
+        final_state=tuple(float(v) for v in final), position_error=pos, velocity_error=vel,
+        min_clearance=min_clr, collision_free=free,
+        meets_targets=bool(free) and pos <= TARGET and vel <= TARGET,
+        deviation=_max_abs(final - nominal_final), max_deviation=max_dev, diverges_at=diverges_at, error=error)
+
+
 def check_convergence(scenario: Scenario, genes: Sequence[int], tolerance: float = TOLERANCE,
                       step_divisors: Sequence[int] = STEP_DIVISORS, state_eps: float = STATE_EPS,
                       param_rel: float = PARAM_REL, nominal: tuple[Any, Any] | None = None) -> ConvergenceReport:
     """Re-simulate ``genes`` in every variant of ``scenario`` and judge whether the outcome converged;
     ``nominal``: the (evaluation, trajectory) of the scenario as it is, if the caller has them already."""
-    from .geometry import clearance
-
     g = np.asarray(genes).astype(np.int64).reshape(-1)
     goal = np.array([*scenario.goal_q, *scenario.goal_qd], dtype=float)
-    runs = []
+    results: list[VariantResult] = []
+    base: tuple[np.ndarray, Any] | None = None   # the nominal final state and trajectory
     for k, (name, description, sc) in enumerate(variants(scenario, step_divisors, state_eps, param_rel)):
-        evaluation, trajectory, error = _given(*nominal) if k == 0 and nominal is not None else _simulate(sc, g)
-        runs.append((name, description, sc, evaluation, trajectory, error))
-
-    nominal_traj = runs[0][4]
-    nominal_final = np.array(runs[0][3].final_state, dtype=float)
-    results = []
-    for name, description, sc, ev, tr, error in runs:
-        final = np.array(ev.final_state, dtype=float) if error is None else np.full(6, math.nan)
-        if tr is not None:
-            clr = clearance(tr.time, tr.states, sc)
-            min_clr, free = float(clr.min_clearance), bool(clr.collision_free)
-        else:
-            min_clr, free = math.nan, None
-        pos = float(np.max(np.abs(final[:3] - goal[:3])))
-        vel = float(np.max(np.abs(final[3:])))
-        dev = _max_abs(final - nominal_final)
-        max_dev, diverges_at = math.nan, None
-        if tr is not None and nominal_traj is not None and tr.states.shape == nominal_traj.states.shape:
-            row_dev = np.max(np.abs(tr.states - nominal_traj.states), axis=1)
-            max_dev = float(np.max(row_dev))
-            off = np.flatnonzero(~(row_dev <= tolerance))
-            diverges_at = float(tr.time[off[0]]) if off.size else None
-        results.append(VariantResult(
-            name=name, description=description, integrator_step=sc.timing.integrator_step,
-            total=ev.total, tracking=ev.tracking, penalty=ev.penalty, collisions=ev.collisions,
-            final_state=tuple(float(v) for v in final), position_error=pos, velocity_error=vel,
-            min_clearance=min_clr, collision_free=free,
-            meets_targets=bool(free) and pos <= TARGET and vel <= TARGET,
-            deviation=dev, max_deviation=max_dev, diverges_at=diverges_at, error=error))
+        ev, tr, error = _given(*nominal) if k == 0 and nominal is not None else _simulate(sc, g)
+        if base is None:
+            base = (np.array(ev.final_state, dtype=float), tr)
+        results.append(_variant_result(name, description, sc, ev, tr, error, base, goal, tolerance))
+        del tr   # one variant's trajectory at a time besides the nominal one: a long run's are large
 
     reasons = []
     for v in results:

@@ -93,6 +93,9 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
 
 
 _MASTER = None
+MASTER_CHUNK_STEPS = 200_000
+"""A candidate of more RK4 steps is run by the C master in pieces of at most this many (about
+0.1 s each), so that a signal is answered while it runs (``Evaluator._pieces``)."""
 
 
 def load_master():
@@ -171,6 +174,7 @@ class Evaluator:
         self._counts = (ctypes.c_int * 3)()
         self._traj_vr = f.vrs([*STATE_NAMES, "fx", "fy"])
         self._traj_out = (ctypes.c_double * 8)()
+        self._traj_view = np.ctypeslib.as_array(self._traj_out)   # the same memory, as numpy
         self._sat_vr = f.vrs(["saturated"])
         self._sat = (ctypes.c_int * 1)()
 
@@ -232,7 +236,37 @@ class Evaluator:
                           sensitivity=self._state[6] if twin > 0 else None)
 
     def _run_c(self, bounds: np.ndarray, laws: np.ndarray) -> None:
-        """The switch loop in C (native/libsctm_master), same FMI calls as _run_python."""
+        """The switch loop in C (native/libsctm_master), same FMI calls as _run_python; a long
+        candidate in pieces (``_pieces``)."""
+        pieces = self._pieces(bounds, laws)
+        if len(pieces) == 1:
+            self._master_call(bounds, laws, self._read_times, self._reads_c)
+            self._reads = [self._reads_c[i * 7:(i + 1) * 7] for i in range(len(self._read_times))]
+            return
+        reads: list = []
+        for piece, piece_laws in pieces:
+            times = [t for t in self._read_times if piece[0] < t <= piece[-1]]
+            out = (ctypes.c_double * (7 * len(times)))()
+            self._master_call(piece, piece_laws, (ctypes.c_double * len(times))(*times), out)
+            reads += [out[i * 7:(i + 1) * 7] for i in range(len(times))]
+        self._reads = reads
+
+    def _pieces(self, bounds: np.ndarray, laws: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The candidate as consecutive master calls of at most MASTER_CHUNK_STEPS RK4 steps each, so
+        the interpreter runs (and answers a signal) between them.  The cuts are sample instants,
+        where the FMU's steps land anyway: the integration is bit for bit the one of a single call."""
+        h, ts = self.scenario.timing.integrator_step, self.scenario.timing.sample_period
+        if self.t_end / h <= MASTER_CHUNK_STEPS:
+            return [(bounds, laws)]
+        every = max(1, int(MASTER_CHUNK_STEPS * h / ts))
+        cuts = np.arange(every, self.n_samples, every) * ts   # k * T, as the FMU computes them
+        merged = np.union1d(bounds, cuts)
+        merged_laws = laws[np.searchsorted(bounds, merged[:-1], side="right") - 1]
+        edges = [0, *np.searchsorted(merged, cuts).tolist(), len(merged) - 1]
+        return [(merged[a:b + 1], merged_laws[a:b]) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+    def _master_call(self, bounds: np.ndarray, laws: np.ndarray, read_times: ctypes.Array,
+                     out: ctypes.Array) -> None:
         n = len(laws)
         t = np.ascontiguousarray(bounds, dtype=np.float64)
         v = np.ascontiguousarray(laws, dtype=np.int32)
@@ -240,10 +274,9 @@ class Evaluator:
         st = self._master(
             self.fmu.component, self._fn_do_step, self._fn_set_integer, self._fn_get_real,
             self._controller_vr[0], n, t.ctypes.data, v.ctypes.data,
-            len(self._read_times), self._read_times, 7, self._sums_vr, self._reads_c, ctypes.byref(failed_at))
+            len(read_times), read_times, 7, self._sums_vr, out, ctypes.byref(failed_at))
         if st > 1:
             raise FMUError(f"FMI call at t = {failed_at.value} returned {st}: {self.fmu.log.take()}")
-        self._reads = [self._reads_c[i * 7:(i + 1) * 7] for i in range(len(self._read_times))]
 
     def _run_python(self, bounds: np.ndarray, laws: np.ndarray) -> None:
         """The switch loop in Python through fmpy's ctypes functions."""
@@ -288,11 +321,15 @@ class Evaluator:
         f = self.fmu
         comp = f.component
         self._start()
-        out = [self._read_row(0, False)]
+        rows = len(points) + 1   # filled in place: a long run's rows are not Python objects
+        values = np.empty((rows, 8))
+        law_out = np.zeros(rows, dtype=np.int64)
+        saturated = np.zeros(rows, dtype=bool)
+        saturated[0] = self._read_row(values[0])
         law_at = np.searchsorted(times, points, side="left") - 1   # law active on (t_prev, t]
         t = 0.0
         current = None
-        for t_next, sample, li in zip(points.tolist(), is_sample.tolist(), law_at.tolist()):
+        for row, (t_next, li) in enumerate(zip(points.tolist(), law_at.tolist()), start=1):
             k = int(laws[max(li, 0)])
             if k != current:
                 self._law[0] = k
@@ -300,22 +337,18 @@ class Evaluator:
                 current = k
             f.check(f.do_step_raw(comp, t, t_next - t, 1), f"fmi2DoStep at t = {t}")
             t = t_next
-            out.append(self._read_row(k, sample))
-        arr = np.array([row[0] for row in out])
-        return Trajectory(
-            time=np.r_[0.0, points],
-            states=arr[:, :6],
-            forces=arr[:, 6:8],
-            law=np.array([row[1] for row in out], dtype=np.int64),
-            sample=np.array([row[2] for row in out], dtype=bool),
-            saturated=np.array([row[3] for row in out], dtype=bool),
-        )
+            saturated[row] = self._read_row(values[row])
+            law_out[row] = k
+        return Trajectory(time=np.r_[0.0, points], states=values[:, :6], forces=values[:, 6:8], law=law_out,
+                          sample=np.r_[False, is_sample], saturated=saturated)
 
-    def _read_row(self, law: int, sample: bool) -> tuple[list[float], int, bool, bool]:
+    def _read_row(self, out: np.ndarray) -> bool:
+        """The state and forces into ``out`` (8 values); returns the saturated flag."""
         f = self.fmu
         f.check(f.get_real_raw(f.component, self._traj_vr, 8, self._traj_out), "fmi2GetReal")
         f.check(f.get_boolean_raw(f.component, self._sat_vr, 1, self._sat), "fmi2GetBoolean")
-        return list(self._traj_out), law, sample, bool(self._sat[0])
+        out[:] = self._traj_view
+        return bool(self._sat[0])
 
     def close(self) -> None:
         self.fmu.close()

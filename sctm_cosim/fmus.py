@@ -115,20 +115,26 @@ class FMUInstance:
 
     def __init__(self, path: str | Path, instance_name: str = "sctm") -> None:
         self.path = Path(path)
-        self.model_description = read_model_description(str(self.path))
-        self._unzipdir = extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix="sctm_fmu_"))
+        self._closed = True   # until it is instantiated: close() has nothing to free
+        try:
+            self.model_description = read_model_description(str(self.path))
+        except Exception as exc:   # fmpy raises zipfile's, lxml's or its own errors for a bad file
+            raise FMUError(f"{self.path} is not a usable FMU ({type(exc).__name__}: {exc}); "
+                           f"reinstall the package, or check {FMU_DIR_ENV}") from None
+        self._unzipdir = tempfile.mkdtemp(prefix="sctm_fmu_")
         self.variables = {v.name: v for v in self.model_description.modelVariables}
         self.log = LogBuffer()
-        self._fmu = FMU2Slave(
-            guid=self.model_description.guid,
-            unzipDirectory=self._unzipdir,
-            modelIdentifier=self.model_description.coSimulation.modelIdentifier,
-            instanceName=instance_name,
-        )
-        self._callbacks = self._make_callbacks()
         try:
+            extract(str(self.path), unzipdir=self._unzipdir)
+            self._fmu = FMU2Slave(
+                guid=self.model_description.guid,
+                unzipDirectory=self._unzipdir,
+                modelIdentifier=self.model_description.coSimulation.modelIdentifier,
+                instanceName=instance_name,
+            )
+            self._callbacks = self._make_callbacks()
             self._fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
-        except Exception as exc:  # fmpy raises a bare Exception
+        except Exception as exc:  # a missing binary, a full disk, a refused instantiate (a bare Exception)
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             raise FMUError(f"cannot instantiate {self.path.name}: {self.log.take() or exc}") from exc
         self.component = self._fmu.component

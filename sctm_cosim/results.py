@@ -40,13 +40,13 @@ import platform
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 import tomllib
 
-from .atomic import atomic_write_text, fsync_dir
+from .atomic import atomic_write_chunks, atomic_write_text, fsync_dir
 from .evaluation import STATE_NAMES, Evaluation, Trajectory
 from .scenario import Scenario, ScenarioError, parse_scenario
 
@@ -164,10 +164,12 @@ def _num(value: float) -> str:
     return format(float(value), ".17g")
 
 
-def _csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+def _csv_text(header: Sequence[str] | None, rows: Iterable[Sequence[Any]]) -> str:
+    """CSV text of ``rows`` under ``header`` (None: rows only, a continuation)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
+    if header is not None:
+        writer.writerow(header)
     writer.writerows(rows)
     return buffer.getvalue()
 
@@ -281,7 +283,7 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
         SEQUENCE_COLUMNS,
         ((i, _num(i * duration), _num((i + 1) * duration), int(law)) for i, law in enumerate(g)),
     ))
-    atomic_write_text(run_dir / TRAJECTORY_FILE, _trajectory_csv(trajectory))
+    atomic_write_chunks(run_dir / TRAJECTORY_FILE, _trajectory_csv(trajectory))
     atomic_write_text(run_dir / LOGBOOK_FILE, _logbook_csv(list(logbook_rows or [])))
     safe = json_safe(_summary(scenario, int(g.shape[0]), evaluation, trajectory, clearance, convergence,
                               summary_extra))
@@ -301,14 +303,17 @@ def write_convergence(run_dir: str | Path, report: dict) -> Path:
     return path
 
 
-def _trajectory_csv(tr: Trajectory) -> str:
-    rows = (
-        (_num(t), *(_num(v) for v in state), _num(force[0]), _num(force[1]),
-         int(law), int(bool(sat)), int(bool(smp)))
-        for t, state, force, law, sat, smp in zip(tr.time, tr.states, tr.forces, tr.law,
-                                                   tr.saturated, tr.sample)
-    )
-    return _csv_text(TRAJECTORY_COLUMNS, rows)
+def _trajectory_csv(tr: Trajectory, rows_per_chunk: int = 10_000) -> Iterator[bytes]:
+    """trajectory.csv in pieces of ``rows_per_chunk`` rows (a long run's file is streamed)."""
+    for start in range(0, len(tr.time), rows_per_chunk):
+        part = slice(start, start + rows_per_chunk)
+        rows = (
+            (_num(t), *(_num(v) for v in state), _num(force[0]), _num(force[1]),
+             int(law), int(bool(sat)), int(bool(smp)))
+            for t, state, force, law, sat, smp in zip(tr.time[part], tr.states[part], tr.forces[part],
+                                                       tr.law[part], tr.saturated[part], tr.sample[part])
+        )
+        yield _csv_text(TRAJECTORY_COLUMNS if start == 0 else None, rows).encode("utf-8")
 
 
 def _logbook_csv(rows: list[dict]) -> str:
@@ -418,14 +423,15 @@ def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
 
 def _read_trajectory(path: Path) -> Trajectory:
     """trajectory.csv as written by write_run; RunDirError names a bad header, row or value."""
-    header, rows = _read_csv(path)
-    if tuple(header) != TRAJECTORY_COLUMNS:
-        raise RunDirError(f"{path}: expected columns {', '.join(TRAJECTORY_COLUMNS)}, "
-                          f"got {', '.join(header) or 'none'}")
-    try:
-        data = np.array([[float(v) for v in r] for r in rows], dtype=float).reshape(-1, len(header))
-    except ValueError as exc:
-        raise RunDirError(f"{path}: bad row ({exc})") from None
+    with path.open(newline="", encoding="utf-8") as handle:
+        header = next(csv.reader([handle.readline()]), [])
+        if tuple(header) != TRAJECTORY_COLUMNS:
+            raise RunDirError(f"{path}: expected columns {', '.join(TRAJECTORY_COLUMNS)}, "
+                              f"got {', '.join(header) or 'none'}")
+        try:   # numpy's parser: a long run's rows never become Python objects
+            data = np.loadtxt(handle, delimiter=",", dtype=float, ndmin=2).reshape(-1, len(header))
+        except ValueError as exc:
+            raise RunDirError(f"{path}: bad row ({exc})") from None
     bad = np.argwhere(~np.isfinite(data))
     if len(bad):   # the FMU never outputs NaN or inf: the file was edited or damaged
         row, col = bad[0]

@@ -21,6 +21,7 @@ carriages, the bar's axis for the arm) and ``width`` across it.  ``a_hat = lengt
 from __future__ import annotations
 
 import dataclasses
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -268,10 +269,20 @@ class Scenario:
 # --------------------------------------------------------------------------- loading
 
 
+MAX_SCENARIO_BYTES = 1 << 20
+"""The largest scenario file read (1 MiB): anything bigger is not one, and is not read into memory."""
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file; raises ScenarioError naming the file on any problem."""
     source = str(path)
     try:
+        info = Path(path).stat()
+        if not stat.S_ISREG(info.st_mode):   # a device or a pipe would be read forever
+            raise ScenarioError(source, "", "not a regular file (expected a scenario .toml file)")
+        if info.st_size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(source, "", f"{info.st_size:,} bytes is not a scenario file (at most "
+                                            f"{MAX_SCENARIO_BYTES:,}; the shipped ones have about 6,000)")
         raw = Path(path).read_bytes()
     except FileNotFoundError:
         raise ScenarioError(source, "", "file not found (expected a scenario .toml file)") from None
@@ -287,7 +298,11 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def parse_scenario(data: dict, source: str = "<string>") -> Scenario:
-    """Validate a dictionary in the TOML layout and build a Scenario; ``source`` names it in errors."""
+    """Validate a dictionary in the TOML layout and build a Scenario; ``source`` names it in errors.
+    The values the FMU takes are checked by the FMU itself (``scenario_fmu.check_with_fmu``)."""
+    from .scenario_fmu import check_with_fmu
     from .scenario_parser import ScenarioParser   # it builds this module's dataclasses
 
-    return ScenarioParser(source).scenario(data)
+    scenario = ScenarioParser(source).scenario(data)
+    check_with_fmu(scenario)
+    return scenario

@@ -1,6 +1,7 @@
 """The checks of a scenario file: walks its tables section by section, refusing any unknown,
 missing, mistyped or out-of-range field with a ``ScenarioError`` that names the file, the dotted
-field and what would be accepted."""
+field and what would be accepted.  The values the FMU takes are then checked by the FMU itself
+(``scenario_fmu``), so its ranges are not repeated here."""
 
 from __future__ import annotations
 
@@ -44,14 +45,25 @@ MIN_GENE_DURATION = 1e-6
 """The shortest gene [s]: the FMU takes at least this as a sample period; a shorter switch interval
 is below what its time tolerance (1e-9 s) separates reliably."""
 
+MAX_STEPS = 10_000_000
+"""The most RK4 steps a candidate may take, t_end / integrator_step (the paper's: 3,200): a GA
+evaluates tens of thousands of candidates, and `simulate` keeps every sample of one."""
+
+MAX_SAMPLES = 1_000_000
+"""The most sample instants t_end / sample_period (the paper's: 3,200): `simulate` writes a
+trajectory row at each (about 170 bytes a row)."""
+
+MAX_WEIGHT = 1e12
+"""The largest weight of eq. (30)-(32) and zeta (the paper's largest is 1e4): eq. (30) sums
+w e^2 over up to a million samples, and a larger weight turns moderate errors into inf."""
+
 GUARDS = (
-    ("det_guard", "the |det(Mc)| below which a law's use is fragile", lambda v: v >= 0, ">= 0 (0 = off)"),
-    ("swing_guard", "the force swing in N within a sample period that makes a law's use fragile",
-     lambda v: v >= 0, ">= 0 (0 = off)"),
-    ("twin_eps", "the start offset of the twin that measures sensitivity", lambda v: 0 <= v <= 1e-2,
-     "in [0, 0.01] (0 = no twin; PPRSCTM's twin_eps range)"),
+    ("det_guard", "the |det(Mc)| below which a law's use is fragile, 0 = off"),
+    ("swing_guard", "the force swing in N within a sample period that makes a law's use fragile, 0 = off"),
+    ("twin_eps", "the start offset of the twin that measures sensitivity, 0 = no twin"),
 )
-"""The optional robustness fields of [penalty] (docs/FIDELITY.md): name, meaning, check, rule."""
+"""The optional robustness fields of [penalty] (docs/FIDELITY.md): name, meaning.  Their ranges are
+PPRSCTM's own (``scenario_fmu``)."""
 
 
 class ScenarioParser:
@@ -206,11 +218,10 @@ class ScenarioParser:
         if "dls_lambda" in t:
             extra["dls_lambda"] = self.vector(t, "dls_lambda", "controller.dls_lambda", 3,
                                               "the damping of laws 1, 2, 3 solved by damped least squares "
-                                              "everywhere", lambda v: 0 <= v <= 10, "in [0, 10] (0 = the exact law)")
+                                              "everywhere, 0 = the exact law")
         if "dls_sigma" in t:
             extra["dls_sigma"] = self.number(t, "dls_sigma", "controller.dls_sigma",
-                                             "the singular value over which the damping fades",
-                                             lambda v: 0 <= v <= 10, "in [0, 10] (0 = no fading)")
+                                             "the singular value over which the damping fades, 0 = no fading")
         if "smooth_limit" in t:
             extra["smooth_limit"] = self.boolean(t, "smooth_limit", "controller.smooth_limit",
                                                  "whether forces are limited by F / sqrt(1 + (F / f_max)^2) "
@@ -231,6 +242,11 @@ class ScenarioParser:
         step = self.number(t, "integrator_step", "time.integrator_step", "the integrator step in s",
                            lambda v: v > 0, "> 0")
         n = round(t_end / period)
+        if n > MAX_SAMPLES:
+            raise self.fail_value("time.t_end", t["t_end"],
+                                  f"gives t_end / sample_period = {n:,} sample instants, more than "
+                                  f"{MAX_SAMPLES:,} (each is a row of the trajectory): shorten t_end or "
+                                  "lengthen time.sample_period")
         if n < 1 or abs(n * period - t_end) > 1e-9 * t_end:
             raise self.fail_value("time.t_end", t["t_end"],
                                   f"must be a whole multiple of time.sample_period = {_fmt(t['sample_period'])}"
@@ -238,6 +254,11 @@ class ScenarioParser:
         if step > period * (1 + 1e-12):
             raise self.fail_value("time.integrator_step", t["integrator_step"],
                                   f"must be <= time.sample_period = {_fmt(t['sample_period'])}")
+        if t_end / step > MAX_STEPS:
+            raise self.fail_value("time.t_end", t["t_end"],
+                                  f"needs t_end / integrator_step = {t_end / step:.3g} RK4 steps for every "
+                                  f"candidate, more than {MAX_STEPS:.0e} (a run evaluates tens of thousands): "
+                                  "shorten t_end or lengthen time.integrator_step")
         return Timing(t_end=t_end, sample_period=period, integrator_step=step)
 
     def weights(self, data: dict, n_samples: int) -> Weights:
@@ -245,19 +266,17 @@ class ScenarioParser:
         switch = self.integer(t, "switch_sample", "weights.switch_sample",
                               f"first sample using w_star, 1..N with N = {n_samples}",
                               lambda v: 1 <= v <= n_samples, f"in 1..{n_samples}")
-        w = self.vector(t, "w", "weights.w", 6, "early weights for x, y, theta, vx, vy, omega",
-                        lambda v: v >= 0, ">= 0")
-        w_star = self.vector(t, "w_star", "weights.w_star", 6, "late weights for x, y, theta, vx, vy, omega",
-                             lambda v: v >= 0, ">= 0")
+        rule = (lambda v: 0 <= v <= MAX_WEIGHT), f"in [0, {MAX_WEIGHT:g}]"
+        w = self.vector(t, "w", "weights.w", 6, "early weights for x, y, theta, vx, vy, omega", *rule)
+        w_star = self.vector(t, "w_star", "weights.w_star", 6, "late weights for x, y, theta, vx, vy, omega", *rule)
         return Weights(switch_sample=switch, w=w, w_star=w_star)  # type: ignore[arg-type]
 
     def penalty(self, data: dict) -> Penalty:
         t = self.table(data, "penalty", "penalty", ("zeta", "margin", "det_guard", "swing_guard", "twin_eps"))
         zeta = self.number(t, "zeta", "penalty.zeta", "penalty per obstacle inside an ellipse per sample",
-                           lambda v: v >= 0, ">= 0")
+                           lambda v: 0 <= v <= MAX_WEIGHT, f"in [0, {MAX_WEIGHT:g}]")
         margin = self.number(t, "margin", "penalty.margin", "ellipse margin d in m", lambda v: v >= 0, ">= 0")
-        guards = {k: self.as_number(t[k], f"penalty.{k}", what, check, rule)
-                  for k, what, check, rule in GUARDS if k in t}
+        guards = {k: self.as_number(t[k], f"penalty.{k}", what) for k, what in GUARDS if k in t}
         return Penalty(zeta=zeta, margin=margin, **guards)
 
     def links(self, data: dict) -> tuple[Link, Link, Link]:

@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
-from sctm_cosim.scenario import load_scenario
-
-from cli_helpers import run_cli as cli  # noqa: E402
+from cli_helpers import run_cli as cli, write_small_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_FILES = ["scenario.toml", "summary.json", "best_sequence.csv", "trajectory.csv", "logbook.csv",
@@ -21,17 +18,7 @@ RUN_FILES = ["scenario.toml", "summary.json", "best_sequence.csv", "trajectory.c
 @pytest.fixture(scope="module")
 def small(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """case1 cut to 3.2 s, 100 genes, population 12: a run takes a second."""
-    s = load_scenario(ROOT / "scenarios" / "case1.toml")
-    s = s.with_overrides(
-        name="small",
-        timing=dataclasses.replace(s.timing, t_end=3.2),
-        gene_count=100,
-        weights=dataclasses.replace(s.weights, switch_sample=160),
-        ga=dataclasses.replace(s.ga, population=12, elite=4, generations=3, checkpoint_every=1),
-    )
-    path = tmp_path_factory.mktemp("scen") / "small.toml"
-    path.write_text(s.to_toml())
-    return path
+    return write_small_scenario(tmp_path_factory.mktemp("scen"))
 
 
 def test_run_writes_every_result_file(small: Path, tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluation, Evaluator
-from sctm_cosim.ga import LOGBOOK_HEADER, GAResult, make_toolbox
+from sctm_cosim.ga import LOGBOOK_HEADER, AllCandidatesFailed, GAResult, make_toolbox
 
 # These tests are about the paper's elitist generation (and its checkpoints and back-ends);
 # the default profile, "sctm", has tests of its own in test_ga_sctm.py.
@@ -117,15 +117,26 @@ def test_failed_candidates_get_the_worst_fitness_and_are_counted(small: Scenario
 
 
 def test_all_failed_generation_is_recorded(small: Scenario, monkeypatch):
-    def failing(self, genes):
+    """Generation 1's children all fail: the logbook row says so (min inf, avg and max nan) and
+    the elites carry the run.  All of generation 0 failing stops the run (AllCandidatesFailed)."""
+    real, calls = Evaluator.evaluate, [0]
+
+    def failing_after_generation_0(self, genes):
+        calls[0] += 1
+        if calls[0] <= 12:
+            return real(self, genes)
         return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0, (math.nan,) * 6, 0, error="boom")
 
-    monkeypatch.setattr(Evaluator, "evaluate", failing)
+    monkeypatch.setattr(Evaluator, "evaluate", failing_after_generation_0)
     result = run_ga(small, seed=1, generations=1)
-    assert result.failed == 12 + 8
-    rec = result.logbook[0]
-    assert rec["min"] == math.inf and math.isnan(rec["avg"]) and math.isnan(rec["max"])
-    assert result.best.error == "boom"
+    assert result.failed == 8
+    row = result.logbook[1]
+    assert row["failed"] == 8 and row["nevals"] == 8
+    assert result.best.error is None and math.isfinite(result.best.total)
+    monkeypatch.setattr(Evaluator, "evaluate", lambda self, genes: Evaluation(
+        FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0, (math.nan,) * 6, 0, error="boom"))
+    with pytest.raises(AllCandidatesFailed, match="every one of the 12 candidates of generation 0 failed.*boom"):
+        run_ga(small, seed=1, generations=1)
 
 
 def test_elite_zero_uses_tournaments(small: Scenario):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import math
 from pathlib import Path
@@ -144,8 +145,10 @@ def test_summary_is_strict_json_with_null_for_non_finite(tmp_path, run_inputs):
 
 def test_summary_written_last(tmp_path, run_inputs, monkeypatch):
     order = []
-    real = results.atomic_write_text
+    real, real_chunks = results.atomic_write_text, results.atomic_write_chunks
     monkeypatch.setattr(results, "atomic_write_text", lambda p, t: (order.append(Path(p).name), real(p, t)))
+    monkeypatch.setattr(results, "atomic_write_chunks",
+                        lambda p, c: (order.append(Path(p).name), real_chunks(p, c)))
     write(tmp_path, run_inputs)
     assert order[-1] == "summary.json"
     assert sorted(order) == sorted(RESULT_FILES)
@@ -154,17 +157,20 @@ def test_summary_written_last(tmp_path, run_inputs, monkeypatch):
 def test_failed_rewrite_leaves_folder_incomplete(tmp_path, run_inputs, monkeypatch):
     s, genes, evaluation, traj, logbook, gap = run_inputs
     folder, _ = write(tmp_path, run_inputs)
-    real = results.atomic_write_text
+    before = (folder / "trajectory.csv").read_bytes()
+    real = results._trajectory_csv
 
-    def boom(path, text):
-        if Path(path).name == "trajectory.csv":
-            raise OSError("disk full")
-        real(path, text)
+    def disk_full_after_one_chunk(tr, rows_per_chunk=10):   # the stream fails part-way
+        chunks = real(tr, rows_per_chunk)
+        yield next(chunks)
+        raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(results, "atomic_write_text", boom)
-    with pytest.raises(OSError):
+    monkeypatch.setattr(results, "_trajectory_csv", disk_full_after_one_chunk)
+    with pytest.raises(OSError, match="No space"):
         write_run(folder, s, genes, evaluation, traj, logbook, {}, gap)
     assert not (folder / "summary.json").exists()
+    assert (folder / "trajectory.csv").read_bytes() == before   # the old file, not a part of the new
+    assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]
     with pytest.raises(RunDirError, match="no summary.json: the run did not finish"):
         read_run(folder)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import functools
 import dataclasses
 import math
 from pathlib import Path
@@ -264,7 +265,23 @@ def test_scenario_is_frozen():
 
 # --------------------------------------------------------------------------- properties
 
-finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+@functools.lru_cache(maxsize=None)
+def _declared(name: str) -> tuple[float, float]:
+    """PPRSCTM's declared range of ``name`` (modelDescription.xml), the property's bounds."""
+    from fmpy import read_model_description
+
+    from sctm_cosim.fmus import fmu_path
+
+    v = {v.name: v for v in read_model_description(str(fmu_path("PPRSCTM"))).modelVariables}[name]
+    return float(v.min if v.min is not None else -1e6), float(v.max if v.max is not None else 1e6)
+
+
+def within(name: str, positive_only: bool = False) -> st.SearchStrategy:
+    """Floats in PPRSCTM's declared range of ``name`` (> 0 where the FMU needs it)."""
+    lo, hi = _declared(name)
+    return st.floats(min_value=max(lo, 1e-6) if positive_only else lo, max_value=hi, allow_nan=False)
+
+
 positive = st.floats(min_value=1e-6, max_value=1e6)
 nonneg = st.one_of(st.just(0.0), positive)
 prob = st.floats(min_value=0.0, max_value=1.0)
@@ -272,14 +289,15 @@ prob = st.floats(min_value=0.0, max_value=1.0)
 
 @st.composite
 def valid_dicts(draw) -> dict:
+    """Scenarios the parser and the FMU both accept: every FMU value within its declared range."""
     data = case1_dict()
-    data["robot"] = {k: draw(positive) for k in ("m_x", "m_y", "m", "l_g", "I")} | \
-                    {k: draw(nonneg) for k in ("d_x", "d_y", "d_theta")}
-    data["controller"] = {"Kp": draw(st.lists(positive, min_size=3, max_size=3)),
-                          "Kv": draw(st.lists(positive, min_size=3, max_size=3)),
-                          "f_max": draw(positive), "det_min": draw(positive)}
-    data["initial"] = {"q": draw(st.lists(finite, min_size=3, max_size=3)),
-                       "qd": draw(st.lists(finite, min_size=3, max_size=3))}
+    data["robot"] = {k: draw(within(k, True)) for k in ("m_x", "m_y", "m", "l_g", "I")} | \
+                    {k: draw(st.one_of(st.just(0.0), within(k, True))) for k in ("d_x", "d_y", "d_theta")}
+    data["controller"] = {"Kp": [draw(within(f"Kp[{i}]", True)) for i in (1, 2, 3)],
+                          "Kv": [draw(within(f"Kv[{i}]", True)) for i in (1, 2, 3)],
+                          "f_max": draw(within("f_max", True)), "det_min": draw(positive)}
+    data["initial"] = {"q": [draw(within(n)) for n in ("x0", "y0", "theta0")],
+                       "qd": [draw(within(n)) for n in ("vx0", "vy0", "omega0")]}
     n = draw(st.integers(1, 5000))
     period = draw(st.floats(min_value=1e-4, max_value=1.0))
     data["time"] = {"t_end": n * period, "sample_period": period,
@@ -289,8 +307,9 @@ def valid_dicts(draw) -> dict:
     data["weights"] = {"switch_sample": draw(st.integers(1, n)),
                        "w": draw(st.lists(nonneg, min_size=6, max_size=6)),
                        "w_star": draw(st.lists(nonneg, min_size=6, max_size=6))}
-    data["penalty"] = {"zeta": draw(nonneg), "margin": draw(nonneg)}
-    data["obstacles"] = [{"x": draw(finite), "y": draw(finite), "r": draw(positive)}
+    data["penalty"] = {"zeta": draw(nonneg), "margin": draw(st.floats(min_value=0.0, max_value=100.0))}
+    data["obstacles"] = [{"x": draw(within("obstacle_x[1]")), "y": draw(within("obstacle_y[1]")),
+                          "r": draw(positive)}
                          for _ in range(draw(st.integers(0, 3)))]
     population = draw(st.integers(2, 500))
     data["ga"] = {"population": population, "crossover_rate": draw(prob),

@@ -13,6 +13,7 @@ import multiprocessing
 import os
 import pickle
 import signal
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ import numpy as np
 
 from ..evaluation import Evaluation
 from ..scenario import Scenario
-from .pool_worker import run_worker
+from .pool_worker import IGNORED_SIGNALS, run_worker
 from .base import WorkerCrashed, as_batch, guided_edges, \
     scenario_spec
 
@@ -33,6 +34,25 @@ CHUNK_TIMEOUT = float(os.environ.get("SCTM_COSIM_CHUNK_TIMEOUT", "600"))   # s w
 CLOSE_TIMEOUT = 5.0   # seconds for the workers to end their chunk and leave cleanly, on close
 REBUILD_GRACE = 1.0   # the same, when the pool is rebuilt
 WORKER_START_TIMEOUT = 60.0   # seconds for a worker to start and build its Evaluator
+
+
+def _start_forkserver_deaf_to_stop_signals() -> None:
+    """Start the forkserver with SIGTERM and SIGHUP ignored (the disposition survives its exec, and
+    its workers inherit it).  A terminal or service manager signals the whole process group: the
+    master then stops the run and closes the pool, while the forkserver, killed, would look like
+    every worker's death (its pipe carries their exit status) and the pool could not be restarted.
+    A stop signal in the few milliseconds of the start is lost (the master ignores it too)."""
+    from multiprocessing import forkserver
+
+    if threading.current_thread() is not threading.main_thread():
+        forkserver.ensure_running()
+        return
+    old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in IGNORED_SIGNALS if sig != signal.SIGINT}
+    try:
+        forkserver.ensure_running()
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _pipe_capacity(conn: Connection) -> int:
@@ -79,6 +99,7 @@ class PoolMapper:
             # not __main__ (the default): up to Python 3.12 the server imports it with the working
             # directory first on sys.path, so a checkout's sctm_cosim would shadow the parent's
             self._context.set_forkserver_preload(["numpy", "fmpy"])
+            _start_forkserver_deaf_to_stop_signals()
         self.restarts = 0
         self.worker_packages: dict[int, str] = {}   # pid -> the sctm_cosim each worker runs
         self._keys = itertools.count()
@@ -98,7 +119,11 @@ class PoolMapper:
                 answers, child = self._context.Pipe(duplex=False)
                 p = self._context.Process(target=run_worker, args=(reader, lock, child, self.spec),
                                           name="sctm-cosim-worker", daemon=True)
-                p.start()
+                try:
+                    p.start()
+                except (EOFError, OSError) as exc:   # the forkserver was killed, or no process can start
+                    raise WorkerCrashed(f"cannot start a pool worker ({type(exc).__name__}: {exc}): the process "
+                                        "that starts them is gone or the system refuses new processes") from None
                 self._procs.append((p, answers))
                 child.close()   # the worker holds the other end: its death reads as EOF here
             reader.close()

@@ -14,6 +14,7 @@ import numpy as np
 from ..evaluation import Evaluation, Evaluator
 from .base import ScenarioSpec, cached_evaluator, close_cached_evaluators
 
+IGNORED_SIGNALS = (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ())
 ANSWER_EVERY = 1.0   # a worker with chunks still waiting answers at least this often (s)
 PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))   # the sctm_cosim a worker runs
 
@@ -32,8 +33,12 @@ def evaluate_chunk(evaluator: Evaluator, batch: np.ndarray) -> list[Evaluation]:
 def run_worker(tasks: Connection, lock: Any, answers: Connection, spec: ScenarioSpec) -> None:
     """Build the Evaluator, say ("ready", pid, package), then evaluate the chunks ``(key, batch)`` of
     the shared pipe and answer a list of ``(key, evaluations, error)`` whenever none is waiting
-    (one message a generation, not one a chunk), until the pipes close.  Ctrl-C is the GA's."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    (one message a generation, not one a chunk), until the pipes close.  Ctrl-C, SIGTERM and
+    SIGHUP are the GA's: a terminal or service manager signals the whole process group, and the
+    master finishes or abandons the generation, then closes the pipes, and each worker removes
+    its unpacked FMU on the way out (killed at once, it could not)."""
+    for sig in IGNORED_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
     try:
         try:
             evaluator = cached_evaluator(spec)

@@ -13,9 +13,9 @@ from .profiles import DEFAULT_PROFILE, PROFILES, GAProfile, resolve_run
 from .records import HALL_OF_FAME_SIZE, LOGBOOK_HEADER
 from .result import GAResult
 from .signals import GAInterrupted
-from .loop import run_ga
+from .loop import AllCandidatesFailed, run_ga
 from .toolbox import bind_rng, make_toolbox
 
-__all__ = ["Algorithm", "DEFAULT_PROFILE", "FAILED_FITNESS", "GAInterrupted", "GAProfile", "GAResult",
+__all__ = ["AllCandidatesFailed", "Algorithm", "DEFAULT_PROFILE", "FAILED_FITNESS", "GAInterrupted", "GAProfile", "GAResult",
            "HALL_OF_FAME_SIZE", "Hooks", "LOGBOOK_HEADER", "PROFILES", "RunConfig", "Step", "bind_rng",
            "fitness_of", "make_toolbox", "refine_objective", "resolve_run", "run_ga", "selection_score"]

@@ -24,6 +24,23 @@ from .signals import Abandon, GAInterrupted, SignalGuard
 from .state import RunState, Snapshot, identity, restore
 
 
+class AllCandidatesFailed(ValueError):
+    """Every candidate of the initial population failed: the scenario cannot run, and the run
+    stops after generation 0 instead of evolving failures (the CLI's exit status 2)."""
+
+
+def _check_not_all_failed(state: RunState, scenario: Scenario) -> None:
+    """Raise AllCandidatesFailed, with the FMU's reason, if all of generation 0 failed."""
+    if state.generation != 0 or state.evaluations == 0 or state.failed < state.evaluations:
+        return
+    reasons = [ind.evaluation.error for ind in state.population if ind.evaluation.error]
+    why = (f"the first failure: {reasons[0]}" if reasons else
+           "none failed in the FMU: every fitness is inf, so the weights ([weights], penalty.zeta) "
+           "turn the errors into overflow; use smaller weights")
+    raise AllCandidatesFailed(f"{scenario.source}: every one of the {state.evaluations} candidates of "
+                              f"generation 0 failed, so the scenario cannot run; {why}")
+
+
 def _lap_timer() -> Callable[[], float]:
     """``lap()``: seconds since the last call (or since this timer was made)."""
     last = [time.perf_counter()]
@@ -86,6 +103,7 @@ class _Run:
             step = algorithm.step(mapper)
             if step is None:
                 return
+            _check_not_all_failed(state, self.algorithm.scenario)
             if step.save or step.generation % every == 0:
                 self.save(step.snapshot)
             if progress is not None:
@@ -136,6 +154,8 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
                     run.loop(mapper, config.settings.checkpoint_every)
                 finally:
                     guard.abandonable = False
+        except AllCandidatesFailed:
+            raise   # nothing to resume: no checkpoint
         except Abandon:
             abandoned = True  # the current generation is dropped; run.snapshot is the last complete one
         except BaseException:

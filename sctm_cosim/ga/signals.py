@@ -1,8 +1,10 @@
 """SIGINT/SIGTERM while a run is going: finish the generation, keep its checkpoint, stop.
 
-The first signal lets the current generation finish; the run then writes the checkpoint of
-that (last complete) generation and raises ``GAInterrupted``.  A second signal abandons the
-current generation at once (``Abandon``), and the checkpoint of the one before is kept.
+The first signal lets the current generation finish if it does within ``GRACE_S``; the run then
+writes the checkpoint of that (last complete) generation and raises ``GAInterrupted``.  A
+generation that takes longer, and any generation on a second signal, is abandoned
+(``Abandon``): the checkpoint of the one before is kept, and a resume evaluates it again.  So a
+run answers a signal within about a second however long its generations are.
 """
 
 from __future__ import annotations
@@ -45,8 +47,15 @@ class SignalGuard:
     SIGNALS = (signal.SIGINT, signal.SIGTERM) + ((signal.SIGHUP,) if hasattr(signal, "SIGHUP") else ())
     """SIGHUP too: a closed terminal ends the run as SIGTERM does, checkpoint kept (#20)."""
 
+    GRACE_S = 1.0
+    """How long the first signal lets the current generation go on before abandoning it."""
+
     def __init__(self) -> None:
         self.received: str | None = None
+        self._signum: int | None = None
+        self._timer: threading.Thread | None = None
+        self._stopped = threading.Event()
+        self._lock = threading.Lock()
         self.count = 0
         self.critical = False
         self.abandonable = False
@@ -66,12 +75,32 @@ class SignalGuard:
         self.count += 1
         self.received = signal.Signals(signum).name
         if self.count == 1:
-            print(f"sctm-cosim: {self.received} received: finishing the current generation, then writing "
-                  "the checkpoint (send it again to stop sooner)", file=sys.stderr, flush=True)
+            print(f"sctm-cosim: {self.received} received: finishing the current generation if it ends within "
+                  f"{self.GRACE_S:g} s (else abandoning it), then writing the checkpoint", file=sys.stderr,
+                  flush=True)
+            self._signum = signum
+            self._timer = threading.Thread(target=self._grace, name="sctm-signal-grace", daemon=True)
+            self._timer.start()
         elif self.abandonable and not self.critical:
             raise Abandon()
 
+    def _grace(self) -> None:
+        """After GRACE_S, signal the main thread again (every 0.1 s, until the run stops) as if
+        the user had: the handler abandons the generation where that is allowed."""
+        main = threading.main_thread().ident
+        wait = self.GRACE_S
+        while not self._stopped.wait(wait):
+            with self._lock:
+                if self._stopped.is_set() or main is None or self._signum is None:
+                    return
+                signal.pthread_kill(main, self._signum)
+            wait = 0.1
+
     def __exit__(self, *exc: object) -> None:
+        with self._lock:   # no signal from the grace thread once the old handlers are back
+            self._stopped.set()
+        if self._timer is not None:
+            self._timer.join()
         for sig, handler in self._old.items():
             signal.signal(sig, handler)
         self._old.clear()

@@ -1,0 +1,83 @@
+"""A scenario checked by the FMU that will run it, before anything runs.
+
+The ranges and rules of every value the FMU takes live once, in its variable table (the declared
+min/max of modelDescription.xml) and its initialisation's checks. So a scenario is not compared
+with a copy of them: PPRSCTM is initialised with the scenario's values, and a refusal is reported
+under the scenario field that set the value.
+"""
+
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+from typing import Any
+
+from .scenario import Scenario, ScenarioError
+
+_STATE = ("x", "y", "theta")
+_NAMED = {
+    **{n: f"robot.{n}" for n in ("m_x", "m_y", "m", "l_g", "I", "d_x", "d_y", "d_theta")},
+    **{f"{c}0": f"initial.q[{i}]" for i, c in enumerate(_STATE)},
+    **{f"v{c}0" if c != "theta" else "omega0": f"initial.qd[{i}]" for i, c in enumerate(_STATE)},
+    **{f"{c}_d": f"goal.q[{i}]" for i, c in enumerate(_STATE)},
+    **{f"v{c}_d" if c != "theta" else "omega_d": f"goal.qd[{i}]" for i, c in enumerate(_STATE)},
+    **{n: f"controller.{n}" for n in ("f_max", "det_min", "dls_sigma", "smooth_limit")},
+    **{n: f"penalty.{n}" for n in ("det_guard", "swing_guard", "twin_eps")},
+    "step_size": "time.integrator_step", "sample_period": "time.sample_period",
+    "n_obstacles": "obstacles", "arm_length": "links[2].length",
+}
+_INDEXED = {
+    "Kp": "controller.Kp[{i}]", "Kv": "controller.Kv[{i}]", "dls_lambda": "controller.dls_lambda[{i}]",
+    "obstacle_x": "obstacles[{i}].x", "obstacle_y": "obstacles[{i}].y", "check_link": "links[{i}].checked",
+    "ellipse_a": "links[{i}] (its ellipse's semi-axis a = length / 2 (1 + alpha) + penalty.margin)",
+    "ellipse_b": "links[{i}] (its ellipse's semi-axis b = width / 2 (1 + beta) + penalty.margin)",
+}
+
+
+def scenario_field(variable: str) -> str | None:
+    """The scenario field that sets PPRSCTM's ``variable`` (``Kp[1]`` -> ``controller.Kp[0]``)."""
+    m = re.fullmatch(r"(\w+)\[(\d+)\]", variable)
+    if m:
+        pattern = _INDEXED.get(m.group(1))
+        return pattern.format(i=int(m.group(2)) - 1) if pattern else None
+    return _NAMED.get(variable)
+
+
+def _named_variable(message: str, values: dict[str, Any]) -> str | None:
+    """The first of the FMU's variables that its refusal names."""
+    for token in re.findall(r"[A-Za-z_]\w*(?:\[\d+\])?", message):
+        if token in values:
+            return token
+    return None
+
+
+@lru_cache(maxsize=64)
+def _refusal(fmu: str, items: tuple[tuple[str, Any], ...]) -> str | None:
+    """PPRSCTM's reason for refusing these start values, or None if it initialises with them."""
+    from .fmus import FMUError, FMUInstance
+
+    with FMUInstance(fmu, instance_name="scenario_check") as inst:
+        try:
+            inst.start(dict(items), stop_time=None)
+        except FMUError as exc:
+            return re.sub(r"^\[\w+\] ", "", str(exc).split("returned status 3: ", 1)[-1])
+    return None
+
+
+def check_with_fmu(scenario: Scenario) -> None:
+    """Raise ScenarioError, naming the field, if PPRSCTM refuses a value the scenario sets."""
+    from .evaluation import fmu_start_values
+    from .fmus import fmu_path
+
+    try:
+        values = fmu_start_values(scenario)
+    except ValueError as exc:   # more obstacles than the FMU has
+        raise ScenarioError(scenario.source, "obstacles", str(exc).split(": ", 1)[-1]) from None
+    message = _refusal(str(fmu_path("PPRSCTM")), tuple(sorted(values.items())))
+    if message is None:
+        return
+    variable = _named_variable(message, values)
+    where = scenario_field(variable) if variable else None
+    if variable is not None and where is not None and " " not in where:
+        where = f"{where} = {values[variable]!r}"
+    raise ScenarioError(scenario.source, where or "", f"PPRSCTM.fmu refuses it: {message}")
