@@ -1,6 +1,14 @@
 cmake_minimum_required(VERSION 3.18)
 project(sctm_cosim_fmus C)
 
+# The package version (pyproject.toml's, which scikit-build-core passes on) goes into each FMU's
+# generationTool; a build outside pip says "dev".
+if(DEFINED SKBUILD_PROJECT_VERSION)
+  set(SCTM_VERSION "${SKBUILD_PROJECT_VERSION}")
+else()
+  set(SCTM_VERSION "dev")
+endif()
+
 # Builds PPRPlant.fmu and PPRSCTM.fmu (binary + sources) and the native
 # driver used by the benchmarks as the no-FMI limit.
 
@@ -89,7 +97,8 @@ function(add_fmu name model_sources model_headers)
   string(STRIP "${file_names}" file_names)
   add_executable(gen_${name} "${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_model_description.c")
   target_include_directories(gen_${name} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}")
-  target_compile_definitions(gen_${name} PRIVATE "SOURCE_FILES=\"${file_names}\"")
+  target_compile_definitions(gen_${name} PRIVATE "SOURCE_FILES=\"${file_names}\""
+                             "SCTM_VERSION=\"${SCTM_VERSION}\"")
   target_compile_options(gen_${name} PRIVATE ${SCTM_WARNINGS})
   if(NOT WIN32)
     target_link_libraries(gen_${name} PRIVATE m)

@@ -14,10 +14,18 @@ A gene is a law number exactly as the FMU's ``controller`` input takes it:
 1 = (x, y), 2 = (y, theta), 3 = (x, theta).
 """
 
+from importlib.metadata import PackageNotFoundError, version as _version
+
 from .evaluation import Evaluation, Evaluator, Trajectory
 from .scenario import Scenario, ScenarioError, load_scenario
 
+try:
+    __version__ = _version("sctm-cosim")   # the one version string: pyproject.toml's
+except PackageNotFoundError:   # a checkout that was never installed
+    __version__ = "0+unknown"
+
 __all__ = [
+    "__version__",
     "Evaluation",
     "Evaluator",
     "GAResult",

@@ -11,6 +11,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .cli_output import EXIT_STATUSES, VersionAction, os_error_text, report, silence_stdout
 from .scenario import Scenario, ScenarioError, load_scenario, valid_seed
 from .scenario_parser import MAX_GENES
 
@@ -23,25 +24,6 @@ EXIT_INTERRUPTED = 130
 
 class CLIError(Exception):
     """A user error: printed as one line, exit status 2."""
-
-
-def os_error_text(exc: OSError) -> str:
-    """An operating-system error as one line: the path and the cause."""
-    cause = exc.strerror or str(exc)
-    paths = [p for p in (exc.filename, exc.filename2) if p is not None]
-    return f"{' -> '.join(map(str, paths))}: {cause}" if paths else cause
-
-
-def _silence_stdout() -> None:
-    """Point stdout at /dev/null, so that the interpreter's last flush does not fail again."""
-    import os
-
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):
-        pass
 
 
 def _remove_if_empty(folder: Path) -> None:
@@ -77,8 +59,10 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="sctm-cosim", description=__doc__)
+def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=__doc__, epilog=EXIT_STATUSES)
+    p.add_argument("--version", action=VersionAction, nargs=0,
+                   help="the versions of sctm-cosim, its libraries and its FMUs, and exit")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="search a switching sequence with the genetic algorithm")
@@ -97,6 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N workers")
     r.add_argument("--no-plots", action="store_true", help="skip the figures")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
 
     s = sub.add_parser("simulate", help="simulate one switching sequence (e.g. one law alone, Fig. 3)")
     s.add_argument("scenario", type=Path)
@@ -105,6 +90,7 @@ def _parser() -> argparse.ArgumentParser:
     src.add_argument("--sequence", type=Path, help="a CSV with a `law` column (best_sequence.csv) or one law per line")
     s.add_argument("--out", type=Path, help="output folder (default: runs/<scenario>-sim-<date>-<time>)")
     s.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
+    s.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
 
     c = sub.add_parser("check", help="re-simulate a run folder's best sequence at finer steps and under tiny "
                        "perturbations; exit 0 converged, 3 not converged, 2 bad input")
@@ -283,30 +269,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise CLIError(f"cannot write the results: {os_error_text(exc)}; the finished run is kept in "
                        f"{checkpoint}: fix the cause and write them with: sctm-cosim run {args.scenario} "
                        f"--out {run_dir} --resume") from None
-    _print_summary(run_dir, summary)
+    report(run_dir, summary, args.json)
     return 0
-
-
-def _print_summary(run_dir: Path, summary: dict) -> None:
-    fit = summary.get("fitness", {})
-    print(f"results in {run_dir}")
-    print(f"  fitness {fit.get('total')} (tracking {fit.get('tracking')}, penalty {fit.get('penalty')}), "
-          f"{summary.get('collisions')} penalised samples, {summary.get('switches')} switches")
-    pos = summary.get("final_position_error", {})
-    vel = summary.get("final_velocity", {})
-    if pos:
-        print(f"  final |q - q_d| max {max(pos.values()):.3g}, |q'| max {max(vel.values()):.3g}")
-    print(f"  exact minimum clearance {summary.get('min_clearance')} m, collision-free: "
-          f"{summary.get('collision_free')}")
-    conv = summary.get("convergence")
-    if conv:
-        verdict = "converged" if conv.get("converged") else "NOT converged"
-        print(f"  convergence check (steps h/5, h/10, start and parameters +-1e-6): {verdict} "
-              f"at tolerance {conv.get('tolerance')}; meets the targets in every variant: "
-              f"{conv.get('meets_targets')} (details: sctm-cosim check {run_dir})")
-    if summary.get("wall_time_s") is not None:
-        print(f"  wall time {summary['wall_time_s']:.1f} s, "
-              f"{summary.get('evaluations_per_second') or 0:.0f} evaluations/s")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -329,7 +293,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     inputs = (args.scenario,) + ((args.sequence,) if args.sequence is not None else ())
     run_dir = _run_dir(args.out, Path("runs"), f"{scenario.name}-sim", args.force, inputs=inputs)
     try:
-        return _simulate_into(run_dir, scenario, genes, laws)
+        return _simulate_into(run_dir, scenario, genes, laws, args.json)
     except BaseException:
         _remove_partial(run_dir)
         raise
@@ -346,7 +310,8 @@ def _remove_partial(run_dir: Path) -> None:
         shutil.rmtree(run_dir, ignore_errors=True)
 
 
-def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, laws: list[int]) -> int:
+def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, laws: list[int],
+                   as_json: bool = False) -> int:
     """`simulate`'s work once its folder exists: the sequence's results, or each held law's."""
     from .evaluation import Evaluator
     from .fmus import FMUError
@@ -356,7 +321,7 @@ def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, 
             summary = _finish(run_dir, scenario, genes, None, {}, True)
         except FMUError as exc:
             raise CLIError(f"the sequence cannot be simulated: {exc}") from None
-        _print_summary(run_dir, summary)
+        report(run_dir, summary, as_json)
         return 0
     from .plotting import plot_single_laws
     from .atomic import atomic_write_text
@@ -370,9 +335,17 @@ def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, 
         lines.append(",".join([str(k), *(repr(float(v)) for v in tr.states[-1])]))
     atomic_write_text(run_dir / "single_laws.csv", "\n".join(lines) + "\n")
     plot_single_laws(trajectories, scenario, run_dir / "single_laws.png")
-    print(f"results in {run_dir}")
+    out = sys.stderr if as_json else sys.stdout
+    print(f"results in {run_dir}", file=out)
     for line in lines[1:]:
-        print("  " + line)
+        print("  " + line, file=out)
+    if as_json:
+        import json
+
+        names = lines[0].split(",")[1:]
+        print(json.dumps({"run_dir": str(run_dir), "laws": {
+            str(k): dict(zip(names, (float(v) for v in tr.states[-1]))) for k, tr in trajectories.items()}},
+            allow_nan=False))
     return 0
 
 
@@ -443,14 +416,14 @@ COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "check": cmd_check, "plot"
             "profiles": cmd_profiles}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 1 failed, 2 bad input, 3 `check`: not converged,
-    130 interrupted)."""
+def main(argv: Sequence[str] | None = None, prog: str = "sctm-cosim") -> int:
+    """Entry point; returns the exit status (EXIT_STATUSES: 0 ok, 1 failed, 2 bad input, 3 `check`:
+    not converged, 130 interrupted)."""
     from .backends import WorkerCrashed
     from .checkpoint import CheckpointError
     from .fmus import FMUError
 
-    args = _parser().parse_args(argv)
+    args = _parser(prog).parse_args(argv)
     try:
         return COMMANDS[args.command](args)
     except (CLIError, ScenarioError, CheckpointError, FileNotFoundError, FileExistsError, ValueError,
@@ -458,7 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sctm-cosim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:   # stdout closed early (`sctm-cosim profiles | true`)
-        _silence_stdout()
+        silence_stdout()
         print(f"sctm-cosim {args.command}: error: stdout was closed before the output was written",
               file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -9,6 +9,9 @@
 
 #include "config.h"
 
+#ifndef SCTM_VERSION
+#define SCTM_VERSION "dev"   /* the package version, from CMake */
+#endif
 #ifndef SOURCE_FILES
 #error "define SOURCE_FILES as a space-separated list of the FMU's .c files"
 #endif
@@ -95,7 +98,7 @@ int main(int argc, char **argv) {
     fprintf(f, "  description=\"");
     attr_text(f, MODEL_DESCRIPTION);
     fprintf(f, "\"\n");
-    fprintf(f, "  generationTool=\"sctm-cosim gen_model_description\" variableNamingConvention=\"structured\"\n");
+    fprintf(f, "  generationTool=\"sctm-cosim " SCTM_VERSION " gen_model_description\" variableNamingConvention=\"structured\"\n");
     fprintf(f, "  numberOfEventIndicators=\"0\">\n");
     fprintf(f, "  <CoSimulation modelIdentifier=\"%s\" canHandleVariableCommunicationStepSize=\"true\"\n",
             STR(MODEL_IDENTIFIER));
