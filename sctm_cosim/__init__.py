@@ -15,6 +15,7 @@ A gene is a law number exactly as the FMU's ``controller`` input takes it:
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
+from typing import Any
 
 from .evaluation import Evaluation, Evaluator, Trajectory
 from .scenario import Scenario, ScenarioError, load_scenario
@@ -38,7 +39,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     # The GA pulls in DEAP and the back-ends; import it on first use.
     if name in ("run_ga", "GAResult", "PROFILES"):
         from . import ga

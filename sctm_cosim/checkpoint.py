@@ -86,7 +86,7 @@ class CheckpointData:
     profile: str
     seed: int
     generation: int
-    rng_state: tuple
+    rng_state: tuple[Any, ...]   # random.Random.getstate()
     population: list[tuple[bytes, dict[str, Any]]]
     hall_of_fame: list[tuple[bytes, dict[str, Any]]]
     logbook: list[dict[str, Any]]

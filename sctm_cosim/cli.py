@@ -1,19 +1,24 @@
+# PYTHON_ARGCOMPLETE_OK
 """The `sctm-cosim` command line: run, simulate, check, plot, export-fmu."""
 
 from __future__ import annotations
 
 import argparse
 import csv
+import functools
+import logging
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from .cli_output import EXIT_STATUSES, VersionAction, os_error_text, report, silence_stdout
 from .scenario import Scenario, ScenarioError, load_scenario, valid_seed
 from .scenario_parser import MAX_GENES
+
+log = logging.getLogger("sctm_cosim")
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -34,12 +39,12 @@ def _remove_if_empty(folder: Path) -> None:
         pass
 
 
-def _run_time(evaluations: int, wall: float, before: dict | None) -> dict:
+def _run_time(evaluations: int, wall: float, before: dict[str, Any] | None) -> dict[str, Any]:
     """summary.json's time of the whole run (the generations before a resume counted by their
     logbook wall time, the rest by this call's) and, after a resume, of the resumed part alone."""
     total = wall + (before["wall_time_s"] if before else 0.0)
-    out = {"wall_time_s": total, "evaluations_per_second": evaluations / total if total > 0 else None,
-           "resumed": None}
+    out: dict[str, Any] = {"wall_time_s": total,
+                           "evaluations_per_second": evaluations / total if total > 0 else None, "resumed": None}
     if before is not None:
         n = evaluations - before["evaluations"]
         out["resumed"] = {"from_generation": before["from_generation"], "evaluations": n, "wall_time_s": wall,
@@ -59,13 +64,25 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _profile_names(**_: object) -> list[str]:
+    """--profile's shell completions."""
+    from .ga import PROFILES
+
+    return list(PROFILES)
+
+
 def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__, epilog=EXIT_STATUSES)
     p.add_argument("--version", action=VersionAction, nargs=0,
                    help="the versions of sctm-cosim, its libraries and its FMUs, and exit")
     sub = p.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)   # every command's: how much it says on stderr
+    talk = common.add_mutually_exclusive_group()
+    talk.add_argument("-q", "--quiet", action="store_true", help="only errors on stderr (no progress)")
+    talk.add_argument("-v", "--verbose", action="store_true", help="also the details (pool restarts, checkpoints)")
+    add = functools.partial(sub.add_parser, parents=[common])
 
-    r = sub.add_parser("run", help="search a switching sequence with the genetic algorithm")
+    r = add("run", help="search a switching sequence with the genetic algorithm")
     r.add_argument("scenario", type=Path)
     r.add_argument("--generations", type=int, help="override the scenario's generation count")
     r.add_argument("--seed", type=_seed, help="override the scenario's seed (0 to 2**63 - 1)")
@@ -75,15 +92,15 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true", help="continue the interrupted run in --out from its checkpoint")
     r.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
     r.add_argument("--profile", default=None,
-                   help="GA profile (default: sctm; `--profile paper` for the paper's Table 2; see `sctm-cosim profiles`)")
+                   help="GA profile (default: sctm; `--profile paper` for the paper's Table 2; see `sctm-cosim profiles`)"
+                   ).completer = _profile_names  # type: ignore[attr-defined]
     g = r.add_mutually_exclusive_group()
     g.add_argument("--dask-scheduler", metavar="ADDRESS", help="evaluate on a running Dask cluster")
     g.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N workers")
     r.add_argument("--no-plots", action="store_true", help="skip the figures")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
 
-    s = sub.add_parser("simulate", help="simulate one switching sequence (e.g. one law alone, Fig. 3)")
+    s = add("simulate", help="simulate one switching sequence (e.g. one law alone, Fig. 3)")
     s.add_argument("scenario", type=Path)
     src = s.add_mutually_exclusive_group(required=True)
     src.add_argument("--law", help="a law number 1, 2, 3 (or 0 = off) held all the time; 'all' = each alone")
@@ -92,19 +109,19 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
     s.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
 
-    c = sub.add_parser("check", help="re-simulate a run folder's best sequence at finer steps and under tiny "
+    c = add("check", help="re-simulate a run folder's best sequence at finer steps and under tiny "
                        "perturbations; exit 0 converged, 3 not converged, 2 bad input")
     c.add_argument("run_dir", type=Path)
     c.add_argument("--json", action="store_true", help="print the report as JSON instead of a table")
 
-    pl = sub.add_parser("plot", help="redraw the figures of a run folder")
+    pl = add("plot", help="redraw the figures of a run folder")
     pl.add_argument("run_dir", type=Path)
 
-    e = sub.add_parser("export-fmu", help="write PPRPlant.fmu and PPRSCTM.fmu into a folder")
+    e = add("export-fmu", help="write PPRPlant.fmu and PPRSCTM.fmu into a folder")
     e.add_argument("directory", type=Path)
     e.add_argument("--force", action="store_true", help="overwrite existing .fmu files")
 
-    sub.add_parser("profiles", help="list the GA profiles")
+    add("profiles", help="list the GA profiles")
     return p
 
 
@@ -142,7 +159,7 @@ def read_sequence(path: Path, count: int) -> np.ndarray:
     return genes
 
 
-def _run_dir(out: Path | None, default_base: Path, name: str, force: bool, inputs: tuple = ()) -> Path:
+def _run_dir(out: Path | None, default_base: Path, name: str, force: bool, inputs: tuple[Path, ...] = ()) -> Path:
     """The command's run folder; ``inputs``: the files it reads, which --force must not delete."""
     from .results import RunDirError, new_run_dir
 
@@ -154,8 +171,8 @@ def _run_dir(out: Path | None, default_base: Path, name: str, force: bool, input
         raise CLIError(str(exc)) from None
 
 
-def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows, extra: dict,
-            plots: bool) -> dict:
+def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows: list[dict[str, Any]] | None,
+            extra: dict[str, Any], plots: bool) -> dict[str, Any]:
     """Simulate the sequence, check clearance exactly and convergence, write results and figures."""
     from .convergence import check_convergence
     from .evaluation import Evaluator
@@ -191,12 +208,12 @@ def _progress(name: str, total: int, quiet: bool) -> tuple[Callable[[int, float]
             bar.update(gen - bar.n)
         elif not quiet and (time.monotonic() - last_line[0] > 10.0 or gen == total):
             last_line[0] = time.monotonic()
-            print(f"{name}: generation {gen}/{total}, best fitness {best:.6g}", file=sys.stderr, flush=True)
+            log.info("%s: generation %d/%d, best fitness %.6g", name, gen, total, best)
 
     return progress, (bar.close if bar is not None else lambda: None)
 
 
-def _run_folder(args: argparse.Namespace, scenario: Scenario) -> tuple[Path, int, dict | None]:
+def _run_folder(args: argparse.Namespace, scenario: Scenario) -> tuple[Path, int, dict[str, Any] | None]:
     """`run`'s folder, its target generation and, on --resume, what the checkpoint had reached;
     every setting is checked before a new folder is made."""
     from .checkpoint import read_checkpoint
@@ -416,6 +433,22 @@ COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "check": cmd_check, "plot"
             "profiles": cmd_profiles}
 
 
+def _configure_logging(quiet: bool, verbose: bool) -> None:
+    """The package's log on stderr: warnings and progress by default, errors only with --quiet,
+    everything with --verbose (library code logs, it never prints)."""
+    logger = logging.getLogger("sctm_cosim")
+    for handler in list(logger.handlers):
+        if getattr(handler, "sctm_cli", False):
+            logger.removeHandler(handler)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.sctm_cli = True  # type: ignore[attr-defined]
+    handler.setFormatter(logging.Formatter("sctm-cosim: %(message)s" if not verbose else
+                                           "sctm-cosim [%(name)s] %(message)s"))
+    logger.addHandler(handler)
+    logger.setLevel(logging.ERROR if quiet else logging.DEBUG if verbose else logging.INFO)
+    logger.propagate = False
+
+
 def main(argv: Sequence[str] | None = None, prog: str = "sctm-cosim") -> int:
     """Entry point; returns the exit status (EXIT_STATUSES: 0 ok, 1 failed, 2 bad input, 3 `check`:
     not converged, 130 interrupted)."""
@@ -423,7 +456,12 @@ def main(argv: Sequence[str] | None = None, prog: str = "sctm-cosim") -> int:
     from .checkpoint import CheckpointError
     from .fmus import FMUError
 
-    args = _parser(prog).parse_args(argv)
+    parser = _parser(prog)
+    import argcomplete   # shell completion: answers and exits when the shell asks, else nothing
+
+    argcomplete.autocomplete(parser)
+    args = parser.parse_args(argv)
+    _configure_logging(args.quiet, args.verbose)
     try:
         return COMMANDS[args.command](args)
     except (CLIError, ScenarioError, CheckpointError, FileNotFoundError, FileExistsError, ValueError,

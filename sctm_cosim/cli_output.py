@@ -41,7 +41,10 @@ def version_text() -> str:
 
 
 class VersionAction(argparse.Action):
-    def __call__(self, parser, namespace, values, option_string=None):  # noqa: ANN001 (argparse's signature)
+    """`--version`: print version_text() and exit 0."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
         print(version_text())
         parser.exit(0)
 
@@ -65,7 +68,7 @@ def silence_stdout() -> None:
         pass
 
 
-def report(run_dir: Path, summary: dict, as_json: bool) -> None:
+def report(run_dir: Path, summary: dict[str, Any], as_json: bool) -> None:
     """A command's result: the summary's lines on stdout, or with --json the summary as one JSON
     object on stdout and the lines on stderr (scripts read the object, people the lines)."""
     import json
@@ -77,7 +80,7 @@ def report(run_dir: Path, summary: dict, as_json: bool) -> None:
         print(json.dumps(json_safe({"run_dir": str(run_dir), **summary}), allow_nan=False))
 
 
-def print_summary(run_dir: Path, summary: dict, out: Any = None) -> None:
+def print_summary(run_dir: Path, summary: dict[str, Any], out: Any = None) -> None:
     print = functools.partial(builtins.print, file=out or sys.stdout)  # noqa: A001 - every line to ``out``
     fit = summary.get("fitness", {})
     print(f"results in {run_dir}")

@@ -34,11 +34,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from .scenario import Scenario
+
+if TYPE_CHECKING:   # imported where used: the FMU side is loaded only to simulate
+    from .evaluation import Evaluation, Genes, Trajectory
 
 TOLERANCE = 1e-4
 """Max-norm distance between final states (m, rad, m/s, rad/s) that still counts as the same outcome."""
@@ -109,14 +113,15 @@ class ConvergenceReport:
             head = {k: d.pop(k) for k in ("name", "description", "integrator_step")}
             d["final_state"] = dict(zip(("x", "y", "theta", "vx", "vy", "omega"), v.final_state))
             variants.append({**head, "fitness": fitness, **d})
-        return json_safe({
+        out: dict[str, Any] = json_safe({
             "tolerance": self.tolerance, "target": self.target, "converged": self.converged,
             "meets_targets": self.meets_targets, "reasons": list(self.reasons),
             "step_spread": self.step_spread, "variants": variants,
         })
+        return out
 
 
-def _signed(values: Sequence[float], signs: Sequence[float], eps: float, relative: bool) -> tuple:
+def _signed(values: Sequence[float], signs: Sequence[float], eps: float, relative: bool) -> tuple[float, ...]:
     return tuple(float(v) * (1.0 + s * eps) if relative else float(v) + s * eps
                  for v, s in zip(values, signs))
 
@@ -148,7 +153,7 @@ def _pattern(signs: Sequence[float]) -> str:
     return "(" + " ".join("+" if s > 0 else "-" for s in signs) + ")"
 
 
-def _simulate(scenario: Scenario, genes: np.ndarray):
+def _simulate(scenario: Scenario, genes: Genes) -> tuple[Evaluation, Trajectory | None, str | None]:
     """(evaluation, trajectory or None, error or None) of one variant."""
     from .evaluation import Evaluator
     from .fmus import FMUError
@@ -198,7 +203,7 @@ def _variant_result(name: str, description: str, sc: Scenario, ev: Any, tr: Any,
         deviation=_max_abs(final - nominal_final), max_deviation=max_dev, diverges_at=diverges_at, error=error)
 
 
-def check_convergence(scenario: Scenario, genes: Sequence[int], tolerance: float = TOLERANCE,
+def check_convergence(scenario: Scenario, genes: Genes, tolerance: float = TOLERANCE,
                       step_divisors: Sequence[int] = STEP_DIVISORS, state_eps: float = STATE_EPS,
                       param_rel: float = PARAM_REL, nominal: tuple[Any, Any] | None = None) -> ConvergenceReport:
     """Re-simulate ``genes`` in every variant of ``scenario`` and judge whether the outcome converged;
@@ -245,7 +250,7 @@ class FinalStateCheck:
         self._evaluators = [(name, Evaluator(sc.without_robustness()))
                             for name, _, sc in variants(scenario)]
 
-    def passes(self, genes: Sequence[int]) -> bool:
+    def passes(self, genes: Genes) -> bool:
         finals, steps, collisions = [], [], set()
         for name, ev in self._evaluators:
             e = ev.evaluate(genes)
@@ -270,12 +275,12 @@ class FinalStateCheck:
         self.close()
 
 
-def _spread(finals: Sequence[Sequence[float]]) -> float:
+def _spread(finals: Sequence[npt.ArrayLike]) -> float:
     """The largest max-norm distance between any two of the final states (0 for fewer than two)."""
     return max((_max_abs(np.subtract(a, b)) for i, a in enumerate(finals) for b in finals[i + 1:]), default=0.0)
 
 
-def _max_abs(values) -> float:
+def _max_abs(values: npt.ArrayLike) -> float:
     a = np.abs(np.asarray(values, dtype=float))
     return math.nan if np.isnan(a).any() else float(np.max(a, initial=0.0))
 

@@ -14,11 +14,12 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
-from .fmus import FMUError, FMUInstance, fmu_path, package_file
+from .fmus import FMUError, FMUInstance, SetCall, fmu_path, package_file
 from .scenario import Scenario
 from .scores import FAILED_FITNESS, weighted_sums
 
@@ -27,6 +28,8 @@ SQ_ERR_NAMES = tuple(f"sq_err_sum[{i}]" for i in range(1, 7))
 LAWS = (1, 2, 3)
 """Gene values: law numbers exactly as the FMU's `controller` input takes them."""
 MAX_OBSTACLES = 8
+Genes = Sequence[int] | npt.NDArray[np.integer[Any]]
+"""A candidate's genes (one law number per gene): a list, or an int array as the GA keeps them."""
 
 
 @dataclass(frozen=True)
@@ -92,13 +95,13 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
     return v
 
 
-_MASTER = None
+_MASTER: Callable[..., int] | None = None
 MASTER_CHUNK_STEPS = 200_000
 """A candidate of more RK4 steps is run by the C master in pieces of at most this many (about
 0.1 s each), so that a signal is answered while it runs (``Evaluator._pieces``)."""
 
 
-def load_master():
+def load_master() -> Callable[..., int]:
     """The C master loop (native/libsctm_master), built with the FMUs."""
     global _MASTER
     if _MASTER is None:
@@ -141,8 +144,8 @@ class Evaluator:
         self.start_values = fmu_start_values(scenario)
         """The parameters and start values set on the FMU before each candidate (replace the dict,
         not its items, to change them: it is prepared again when it is another object)."""
-        self._prepared_for: dict | None = None
-        self._prepared: list = []
+        self._prepared_for: dict[str, float | int | bool] | None = None
+        self._prepared: list[SetCall] = []
         self.fmu = FMUInstance(fmu or fmu_path("PPRSCTM"), instance_name=f"sctm_{scenario.name}")
         f = self.fmu
         t = scenario.timing
@@ -160,7 +163,7 @@ class Evaluator:
         self._read_times = (ctypes.c_double * (2 if self.t_split > 0 else 1))(
             *([self.t_split] if self.t_split > 0 else []), self.t_end)
         self._reads_c = (ctypes.c_double * (7 * len(self._read_times)))()
-        self._reads: list = []
+        self._reads: list[list[float]] = []
         if master not in ("c", "python"):
             raise ValueError(f"master = {master!r}: choose 'c' (the C loop) or 'python'")
         self._master = load_master() if master == "c" else None
@@ -179,7 +182,7 @@ class Evaluator:
         self._sat = (ctypes.c_int * 1)()
 
     # -- candidates -------------------------------------------------------
-    def check_genes(self, genes: Sequence[int]) -> np.ndarray:
+    def check_genes(self, genes: Genes) -> npt.NDArray[np.int64]:
         """Genes as an int array; refuses a wrong length or a law number out of 0..3."""
         g = np.asarray(genes)
         n = self.scenario.gene_count
@@ -203,7 +206,7 @@ class Evaluator:
             self._prepared_for = self.start_values
         self.fmu.start(self._prepared, stop_time=self.t_end)
 
-    def evaluate(self, genes: Sequence[int]) -> Evaluation:
+    def evaluate(self, genes: Genes) -> Evaluation:
         """Fitness of eq. (30) for one switching sequence.
 
         A failing simulation (FMU error, non-finite state) gives FAILED_FITNESS
@@ -243,7 +246,7 @@ class Evaluator:
             self._master_call(bounds, laws, self._read_times, self._reads_c)
             self._reads = [self._reads_c[i * 7:(i + 1) * 7] for i in range(len(self._read_times))]
             return
-        reads: list = []
+        reads: list[list[float]] = []
         for piece, piece_laws in pieces:
             times = [t for t in self._read_times if piece[0] < t <= piece[-1]]
             out = (ctypes.c_double * (7 * len(times)))()
@@ -265,8 +268,9 @@ class Evaluator:
         edges = [0, *np.searchsorted(merged, cuts).tolist(), len(merged) - 1]
         return [(merged[a:b + 1], merged_laws[a:b]) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
-    def _master_call(self, bounds: np.ndarray, laws: np.ndarray, read_times: ctypes.Array,
-                     out: ctypes.Array) -> None:
+    def _master_call(self, bounds: np.ndarray, laws: np.ndarray, read_times: ctypes.Array[ctypes.c_double],
+                     out: ctypes.Array[ctypes.c_double]) -> None:
+        assert self._master is not None   # only called with the C master loaded (_run_c)
         n = len(laws)
         t = np.ascontiguousarray(bounds, dtype=np.float64)
         v = np.ascontiguousarray(laws, dtype=np.int32)
@@ -307,7 +311,7 @@ class Evaluator:
                 t = end
         self._reads = reads
 
-    def simulate(self, genes: Sequence[int]) -> Trajectory:
+    def simulate(self, genes: Genes) -> Trajectory:
         """The trajectory of one switching sequence at every sample instant.
 
         Raises FMUError if the simulation fails (with the FMU's reason).

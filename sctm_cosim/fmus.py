@@ -13,7 +13,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Callable, Iterable, cast
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
@@ -29,6 +29,10 @@ FMU_NAMES = ("PPRPlant", "PPRSCTM")
 _FMU_DIR = Path(__file__).resolve().parent / "fmus"
 FMU_DIR_ENV = "SCTM_COSIM_FMU_DIR"
 """Environment variable naming another folder of FMUs (e.g. a sanitizer build)."""
+
+
+SetCall = tuple[Callable[..., int], ctypes.Array[ctypes.c_uint], int, ctypes.Array[Any], str]
+"""One prepared fmi2Set* call: (function, value references, count, values, its name for errors)."""
 
 
 class FMUError(RuntimeError):
@@ -48,7 +52,9 @@ def package_file(relative: str) -> Path | None:
     try:
         from importlib.metadata import PackageNotFoundError, distribution
 
-        installed = Path(distribution("sctm-cosim").locate_file(f"sctm_cosim/{relative}"))
+        # an installed (PathDistribution) distribution's locate_file gives a pathlib.Path
+        located = cast("os.PathLike[str]", distribution("sctm-cosim").locate_file(f"sctm_cosim/{relative}"))
+        installed = Path(located)
     except (PackageNotFoundError, OSError):
         return None
     return installed if installed.is_file() else None
@@ -64,13 +70,13 @@ def fmu_path(name: str) -> Path:
         if not path.is_file():
             raise FileNotFoundError(f"{path} is missing ({FMU_DIR_ENV} = {override})")
         return path
-    path = package_file(f"fmus/{name}.fmu")
-    if path is None:
+    bundled = package_file(f"fmus/{name}.fmu")
+    if bundled is None:
         raise FileNotFoundError(
             f"{_FMU_DIR / (name + '.fmu')} is missing: the FMUs are built by CMake when the package is "
             "installed; run `pip install .` in the repository"
         )
-    return path
+    return bundled
 
 
 def export_fmus(directory: str | Path, overwrite: bool = False) -> list[Path]:
@@ -151,7 +157,8 @@ class FMUInstance:
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         log = self.log
 
-        def logger(env, instance, status, category, message):  # noqa: ANN001 (ctypes callback)
+        def logger(env: int | None, instance: bytes | None, status: int, category: bytes | None,
+                   message: bytes | None) -> None:  # the ctypes callback (fmi2CallbackLogger)
             log.add(status, (category or b"").decode(errors="replace"), (message or b"").decode(errors="replace"))
 
         cb = fmi2CallbackFunctions()
@@ -172,11 +179,11 @@ class FMUInstance:
     def vr(self, name: str) -> int:
         """Value reference of a variable, by name."""
         try:
-            return self.variables[name].valueReference
+            return int(self.variables[name].valueReference)
         except KeyError:
             raise KeyError(f"{self.path.name} has no variable {name!r}") from None
 
-    def vrs(self, names: Iterable[str]) -> ctypes.Array:
+    def vrs(self, names: Iterable[str]) -> ctypes.Array[ctypes.c_uint]:
         """A prepared ctypes array of value references."""
         refs = [self.vr(n) for n in names]
         return (ctypes.c_uint * len(refs))(*refs)
@@ -187,19 +194,20 @@ class FMUInstance:
             raise FMUError(f"{what} returned status {status}: {self.log.take() or 'no message logged'}")
 
     # Setting values by name (parameters, start values).
-    def prepare_values(self, values: dict[str, float | int | bool]) -> list[tuple]:
+    def prepare_values(self, values: dict[str, float | int | bool]) -> list[SetCall]:
         """The fmi2Set* calls for ``values``, with their ctypes arrays built once."""
-        groups: dict[str, list[tuple[int, object]]] = {"Real": [], "Integer": [], "Boolean": []}
+        groups: dict[str, list[tuple[int, float | int | bool]]] = {"Real": [], "Integer": [], "Boolean": []}
         for name, value in values.items():
             v = self.variables.get(name)
             if v is None:
                 raise KeyError(f"{self.path.name} has no variable {name!r}")
             groups[v.type].append((v.valueReference, value))
-        calls = []
+        calls: list[SetCall] = []
         for kind, items in groups.items():
             if not items:
                 continue
             refs = (ctypes.c_uint * len(items))(*[r for r, _ in items])
+            vals: ctypes.Array[ctypes.c_double] | ctypes.Array[ctypes.c_int]
             if kind == "Real":
                 vals = (ctypes.c_double * len(items))(*[float(x) for _, x in items])
                 calls.append((self.set_real_raw, refs, len(items), vals, "fmi2SetReal"))
@@ -211,7 +219,7 @@ class FMUInstance:
                 calls.append((self.set_boolean_raw, refs, len(items), vals, "fmi2SetBoolean"))
         return calls
 
-    def set_values(self, values: dict[str, float | int | bool] | list[tuple]) -> None:
+    def set_values(self, values: dict[str, float | int | bool] | list[SetCall]) -> None:
         """Set variables of any type by name (or apply prepare_values' calls)."""
         calls = values if isinstance(values, list) else self.prepare_values(values)
         for fn, refs, n, vals, what in calls:
@@ -221,7 +229,7 @@ class FMUInstance:
         """The address of one of the FMU's exported functions, for a C caller (the C master)."""
         return ctypes.cast(getattr(self._fmu.dll, name), ctypes.c_void_p)
 
-    def start(self, values: dict[str, float | int | bool] | list[tuple], stop_time: float | None = None) -> None:
+    def start(self, values: dict[str, float | int | bool] | list[SetCall], stop_time: float | None = None) -> None:
         """Reset, set parameters and start values, and initialise at t = 0."""
         f = self._fmu
         self.check(f.dll.fmi2Reset(self.component), "fmi2Reset")

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from .scenario import Scenario
 
@@ -43,7 +44,7 @@ class LinkRectangle(NamedTuple):
     half_w: float
 
 
-def _pose(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _pose(q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split a state (or array of states) into x, y, theta arrays."""
     q = np.asarray(q, dtype=float)
     if q.shape[-1] < 3:
@@ -51,7 +52,7 @@ def _pose(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return q[..., 0], q[..., 1], q[..., 2]
 
 
-def _placements(q, scenario: Scenario) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _placements(q: npt.ArrayLike, scenario: Scenario) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Centre and angle of each link for the state(s) q, per the module's convention."""
     x, y, theta = _pose(q)
     zero = np.zeros_like(x)
@@ -63,7 +64,7 @@ def _placements(q, scenario: Scenario) -> dict[str, tuple[np.ndarray, np.ndarray
     }
 
 
-def link_ellipses(q, scenario: Scenario) -> dict[str, LinkEllipse]:
+def link_ellipses(q: npt.ArrayLike, scenario: Scenario) -> dict[str, LinkEllipse]:
     """Each link's inflated ellipse (semi-axes with the scenario's margin d), keyed by link name."""
     places = _placements(q, scenario)
     out = {}
@@ -73,13 +74,14 @@ def link_ellipses(q, scenario: Scenario) -> dict[str, LinkEllipse]:
     return out
 
 
-def link_rectangles(q, scenario: Scenario) -> dict[str, LinkRectangle]:
+def link_rectangles(q: npt.ArrayLike, scenario: Scenario) -> dict[str, LinkRectangle]:
     """Each link's actual rectangle, keyed by link name."""
     places = _placements(q, scenario)
     return {link.name: LinkRectangle(*places[link.name], link.a_hat, link.b_hat) for link in scenario.links}
 
 
-def rectangle_disc_distance(centre, angle, half_l, half_w, disc_xy, r) -> np.ndarray:
+def rectangle_disc_distance(centre: npt.ArrayLike, angle: npt.ArrayLike, half_l: float, half_w: float,
+                            disc_xy: npt.ArrayLike, r: npt.ArrayLike) -> np.ndarray:
     """Signed distance between a rotated rectangle and a disc: > 0 gap, 0 touching, < 0 overlap.
 
     A negative value is minus the penetration depth (the shortest move that separates them).
@@ -96,7 +98,8 @@ def rectangle_disc_distance(centre, angle, half_l, half_w, disc_xy, r) -> np.nda
     v = np.abs(-s * dx + c * dy) - half_w
     outside = np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0))
     inside = np.minimum(np.maximum(u, v), 0.0)
-    return outside + inside - np.asarray(r, dtype=float)
+    distance: np.ndarray = outside + inside - np.asarray(r, dtype=float)
+    return distance
 
 
 @dataclass(frozen=True)
@@ -120,7 +123,7 @@ class Clearance:
     per_link: dict[str, LinkClearance]
 
 
-def clearance(times, states, scenario: Scenario) -> Clearance:
+def clearance(times: npt.ArrayLike, states: npt.ArrayLike, scenario: Scenario) -> Clearance:
     """Minimum distance between each link's rectangle and each obstacle disc over the trajectory.
 
     ``times`` is (N,), ``states`` (N, >=3).  The headline fields cover the checked links only;

@@ -22,7 +22,7 @@ from typing import MutableSequence, Sequence
 
 import numpy as np
 
-from .evaluation import LAWS
+from .evaluation import LAWS, Genes
 
 Individual = MutableSequence[int]
 
@@ -30,7 +30,7 @@ Individual = MutableSequence[int]
 # --------------------------------------------------------------------------- run helpers
 
 
-def as_genes(ind: Sequence[int]) -> np.ndarray:
+def as_genes(ind: Genes) -> np.ndarray:
     """Genes (small ints) as an int8 array: a list through ``bytes`` (faster than ``np.asarray``,
     docs/BENCHMARKS.md), an array as it is, anything else (an int outside 0..255, say) through
     ``np.asarray``."""
@@ -143,7 +143,7 @@ _TWO_53 = 9007199254740992.0
 _MIRRORS = threading.local()   # one numpy MT19937 per thread, reused (seeding a new one is slow)
 
 
-def _mirror_of(internal: tuple) -> np.random.MT19937:
+def _mirror_of(internal: tuple[int, ...]) -> np.random.MT19937:
     """This thread's numpy MT19937, set to the state ``internal`` of a random.Random."""
     bitgen = getattr(_MIRRORS, "bitgen", None)
     if bitgen is None:
@@ -199,7 +199,8 @@ def _choices_mirrored(rng: random.Random, seq: Sequence[int], count: int) -> lis
     bitgen = _mirror_of(internal)
     bitgen.random_raw(int(accepted[-1]) + 1)   # the words used
     _hand_back(rng, bitgen, version, gauss)
-    return np.asarray(seq)[indices[accepted]].tolist()
+    picked: list[int] = np.asarray(seq)[indices[accepted]].tolist()
+    return picked
 
 
 def _mirror_exact() -> bool:

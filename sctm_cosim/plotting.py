@@ -18,18 +18,22 @@ from __future__ import annotations
 import io
 import math
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Ellipse, Polygon
 
-from .evaluation import Trajectory
-from .geometry import link_ellipses, link_rectangles
+from .evaluation import Genes, Trajectory
+from .geometry import LinkRectangle, link_ellipses, link_rectangles
 from .atomic import atomic_write_bytes
 from .results import read_run
-from .scenario import Scenario
+from .scenario import Obstacle, Scenario
+
+if TYPE_CHECKING:   # matplotlib.colors is imported where used
+    from matplotlib.colors import Colormap, ListedColormap
 
 DPI = 120
 COLORS = {"x": "tab:blue", "y": "tab:orange", "theta": "tab:green"}
@@ -43,7 +47,8 @@ STATE_LABELS = {
 # --------------------------------------------------------------------------- helpers
 
 
-def _figure(width: float, height: float, rows: int = 1, sharex: bool = False):
+def _figure(width: float, height: float, rows: int = 1, sharex: bool = False) -> tuple[Figure, np.ndarray]:
+    """A figure on the Agg canvas and its ``rows`` axes (a column of ``Axes``)."""
     fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0]
@@ -58,12 +63,12 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return path
 
 
-def _time_axis(ax, traj: Trajectory) -> None:
+def _time_axis(ax: Axes, traj: Trajectory) -> None:
     ax.set_xlim(float(traj.time[0]), float(traj.time[-1]) if len(traj.time) > 1 else 1.0)
     ax.grid(True, alpha=0.3)
 
 
-def _draw_coordinates(ax, traj: Trajectory, names: Sequence[str], columns: Sequence[int],
+def _draw_coordinates(ax: Axes, traj: Trajectory, names: Sequence[str], columns: Sequence[int],
                       goal: Sequence[float] | None) -> None:
     for name, col, color in zip(names, columns, COLORS.values()):
         symbol, unit = STATE_LABELS[name]
@@ -133,10 +138,11 @@ def _frame_indices(time: np.ndarray, states: np.ndarray, every: float, arm_lengt
 def _rect_corners(xc: float, yc: float, angle: float, half_l: float, half_w: float) -> np.ndarray:
     c, s = math.cos(angle), math.sin(angle)
     local = np.array([[-half_l, -half_w], [half_l, -half_w], [half_l, half_w], [-half_l, half_w]])
-    return np.c_[xc + c * local[:, 0] - s * local[:, 1], yc + s * local[:, 0] + c * local[:, 1]]
+    corners: np.ndarray = np.c_[xc + c * local[:, 0] - s * local[:, 1], yc + s * local[:, 0] + c * local[:, 1]]
+    return corners
 
 
-def _closest_points(rect, obstacle) -> tuple[np.ndarray, np.ndarray]:
+def _closest_points(rect: LinkRectangle, obstacle: Obstacle) -> tuple[np.ndarray, np.ndarray]:
     """Closest point on a rectangle (LinkRectangle of one state) and on the obstacle's circle."""
     xc, yc, angle = float(rect.xc), float(rect.yc), float(rect.angle)
     c, s = math.cos(angle), math.sin(angle)
@@ -151,7 +157,7 @@ def _closest_points(rect, obstacle) -> tuple[np.ndarray, np.ndarray]:
     return on_rect, on_circle
 
 
-def _draw_obstacles(ax, scenario: Scenario) -> None:
+def _draw_obstacles(ax: Axes, scenario: Scenario) -> None:
     """Grey discs with a "+" at the centre (the point the penalty tests against the ellipses)."""
     for j, o in enumerate(scenario.obstacles):
         ax.add_patch(Circle((o.x, o.y), o.r, facecolor="0.55", edgecolor="k", lw=1.0, alpha=0.85,
@@ -161,7 +167,7 @@ def _draw_obstacles(ax, scenario: Scenario) -> None:
         ax.annotate(f"O{j}", (o.x, o.y), xytext=(6, 6), textcoords="offset points", fontsize=8, zorder=4)
 
 
-def _draw_ellipses(ax, traj: Trajectory, scenario: Scenario, every: float, cmap: Any) -> bool:
+def _draw_ellipses(ax: Axes, traj: Trajectory, scenario: Scenario, every: float, cmap: Any) -> bool:
     """The checked links' inflated ellipses every ``every`` seconds, coloured by time; whether any."""
     checked = [link.name for link in scenario.links if link.checked]
     frames = _frame_indices(traj.time, traj.states, every, scenario.link("arm").length)
@@ -181,7 +187,7 @@ def _draw_ellipses(ax, traj: Trajectory, scenario: Scenario, every: float, cmap:
     return True
 
 
-def _draw_arm(ax, traj: Trajectory, scenario: Scenario) -> None:
+def _draw_arm(ax: Axes, traj: Trajectory, scenario: Scenario) -> None:
     """The pivot and tip paths, and the arm bar at the start, the end and (dotted) the goal."""
     states, arm_length = traj.states, scenario.link("arm").length
     x, y, th = states[:, 0], states[:, 1], states[:, 2]
@@ -189,7 +195,7 @@ def _draw_arm(ax, traj: Trajectory, scenario: Scenario) -> None:
     ax.plot(x + arm_length * np.cos(th), y + arm_length * np.sin(th), color="tab:red", lw=1.4, zorder=5,
             label="tip path")
 
-    def bar(q, **kw):
+    def bar(q: Sequence[float] | np.ndarray, **kw: Any) -> None:
         xe, ye = q[0] + arm_length * math.cos(q[2]), q[1] + arm_length * math.sin(q[2])
         ax.plot([q[0], xe], [q[1], ye], solid_capstyle="round", zorder=6, **kw)
 
@@ -201,7 +207,7 @@ def _draw_arm(ax, traj: Trajectory, scenario: Scenario) -> None:
     ax.plot(*scenario.goal_q[:2], "*", color="tab:green", mec="k", ms=14, zorder=7, label="goal pivot")
 
 
-def _draw_closest_approach(ax, traj: Trajectory, scenario: Scenario, clearance: Any) -> str:
+def _draw_closest_approach(ax: Axes, traj: Trajectory, scenario: Scenario, clearance: Any) -> str:
     """The link at the closest approach, the gap and its annotation; returns the title's extra line."""
     k = int(np.argmin(np.abs(traj.time - clearance.time)))
     rect = link_rectangles(traj.states[k], scenario)[clearance.link]
@@ -216,7 +222,7 @@ def _draw_closest_approach(ax, traj: Trajectory, scenario: Scenario, clearance: 
     word = "clearance" if clearance.min_clearance > 0 else "OVERLAP"
     ax.annotate(f"{word} {clearance.min_clearance:.4f} m\n{clearance.link} – O{clearance.obstacle}"
                 f" at t = {clearance.time:.2f} s",
-                on_rect, xytext=(30, -40), textcoords="offset points", fontsize=8, zorder=9,
+                (on_rect[0], on_rect[1]), xytext=(30, -40), textcoords="offset points", fontsize=8, zorder=9,
                 color="crimson", arrowprops={"arrowstyle": "->", "color": "crimson"},
                 bbox={"boxstyle": "round", "fc": "white", "ec": "crimson", "alpha": 0.9})
     return (f"\nmin exact clearance {clearance.min_clearance:.4f} m "
@@ -253,13 +259,13 @@ def plot_xy(traj: Trajectory, scenario: Scenario, path: str | Path, clearance: A
     return _save(fig, path)
 
 
-def _colormap(name: str):
+def _colormap(name: str) -> Colormap:
     from matplotlib import colormaps
 
     return colormaps[name]
 
 
-def _colormap_cut(cmap, low: float, high: float):
+def _colormap_cut(cmap: Colormap, low: float, high: float) -> ListedColormap:
     """The part low..high of a colormap (so that early ellipses stay visible)."""
     from matplotlib.colors import ListedColormap
 
@@ -350,7 +356,7 @@ def plot_fitness(logbook_rows: Sequence[Mapping[str, Any]] | None, path: str | P
 # --------------------------------------------------------------------------- laws
 
 
-def plot_laws(traj: Trajectory, genes: Sequence[int], scenario: Scenario, path: str | Path) -> Path:
+def plot_laws(traj: Trajectory, genes: Genes, scenario: Scenario, path: str | Path) -> Path:
     """Top: the active law per gene as a step plot (switch count in the title).  Bottom: the
     carriage forces fx, fy against time with the +-f_max limit; saturated rows are marked."""
     fig, (ax_law, ax_force) = _figure(9, 6, rows=2, sharex=True)

@@ -22,11 +22,12 @@ more candidates than the remaining budget.
 from __future__ import annotations
 
 import random
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 
 from . import operators as ops
+from .evaluation import Genes
 
 EvaluateMany = Callable[[list[np.ndarray]], list[float]]
 
@@ -95,7 +96,7 @@ def _random_move(genes: list[int], rng: random.Random) -> list[int]:
     return c
 
 
-def refine(genes: Sequence[int], evaluate_many: EvaluateMany, budget: int, rng: random.Random,
+def refine(genes: Genes, evaluate_many: EvaluateMany, budget: int, rng: random.Random,
            *, fitness: float | None = None, start_step: int = 16,
            batch: int = 16, max_batch: int = 64) -> tuple[list[int], float, int]:
     """Improve ``genes`` by compass search on its switch positions, then random small moves.

@@ -47,7 +47,7 @@ import numpy as np
 import tomllib
 
 from .atomic import atomic_write_chunks, atomic_write_text, fsync_dir
-from .evaluation import STATE_NAMES, Evaluation, Trajectory
+from .evaluation import STATE_NAMES, Evaluation, Genes, Trajectory
 from .scenario import Scenario, ScenarioError, parse_scenario
 
 SCENARIO_FILE = "scenario.toml"
@@ -159,7 +159,7 @@ def new_run_dir(base: Path, scenario_name: str, force: bool = False, name: str |
 # --------------------------------------------------------------------------- helpers
 
 
-def _num(value: float) -> str:
+def _num(value: float | np.floating[Any]) -> str:
     """A float as text that reads back exactly (17 significant digits; nan/inf as such)."""
     return format(float(value), ".17g")
 
@@ -245,9 +245,9 @@ def _clearance_dict(clearance: Any) -> dict[str, Any] | None:
 # --------------------------------------------------------------------------- writing
 
 
-def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], evaluation: Evaluation,
-              trajectory: Trajectory, logbook_rows: list[dict] | None, summary_extra: dict,
-              clearance: Any, convergence: dict | None = None) -> dict:
+def write_run(run_dir: str | Path, scenario: Scenario, genes: Genes, evaluation: Evaluation,
+              trajectory: Trajectory, logbook_rows: list[dict[str, Any]] | None, summary_extra: dict[str, Any],
+              clearance: Any, convergence: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write a run's result files into ``run_dir`` and return the summary that was written.
 
     ``clearance`` is a ``geometry.Clearance`` (or None if not computed).  ``summary_extra`` is
@@ -285,14 +285,14 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Sequence[int], eva
     ))
     atomic_write_chunks(run_dir / TRAJECTORY_FILE, _trajectory_csv(trajectory))
     atomic_write_text(run_dir / LOGBOOK_FILE, _logbook_csv(list(logbook_rows or [])))
-    safe = json_safe(_summary(scenario, int(g.shape[0]), evaluation, trajectory, clearance, convergence,
-                              summary_extra))
+    safe: dict[str, Any] = json_safe(_summary(scenario, int(g.shape[0]), evaluation, trajectory, clearance,
+                                              convergence, summary_extra))
     atomic_write_text(run_dir / SUMMARY_FILE,
                       json.dumps(safe, indent=2, allow_nan=False, ensure_ascii=False) + "\n")
     return safe
 
 
-def write_convergence(run_dir: str | Path, report: dict) -> Path:
+def write_convergence(run_dir: str | Path, report: dict[str, Any]) -> Path:
     """Write ``report`` (a convergence report as plain JSON) as the folder's convergence.json, atomically.
 
     summary.json is not touched, so the folder stays complete (and summary.json stays the file the
@@ -316,7 +316,7 @@ def _trajectory_csv(tr: Trajectory, rows_per_chunk: int = 10_000) -> Iterator[by
         yield _csv_text(TRAJECTORY_COLUMNS if start == 0 else None, rows).encode("utf-8")
 
 
-def _logbook_csv(rows: list[dict]) -> str:
+def _logbook_csv(rows: list[dict[str, Any]]) -> str:
     """The logbook's rows under the union of their keys, in order of appearance ("" if none)."""
     if not rows:
         return ""
@@ -329,7 +329,7 @@ def _logbook_csv(rows: list[dict]) -> str:
 
 
 def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Trajectory, clearance: Any,
-             convergence: dict | None, summary_extra: dict) -> dict[str, Any]:
+             convergence: dict[str, Any] | None, summary_extra: dict[str, Any]) -> dict[str, Any]:
     """summary.json's content (``write_run`` lists the keys); ``summary_extra``'s keys win."""
     final = tuple(float(v) for v in evaluation.final_state)
     if len(final) != 6 or not all(math.isfinite(v) for v in final):
@@ -393,8 +393,8 @@ class RunData:
     scenario: Scenario
     genes: np.ndarray           # (gene_count,) int64 laws
     trajectory: Trajectory
-    logbook: list[dict]         # numbers parsed back to int/float where they look like numbers
-    summary: dict
+    logbook: list[dict[str, Any]]   # numbers parsed back to int/float where they look like numbers
+    summary: dict[str, Any]
 
 
 def _parse_cell(text: str) -> Any:

@@ -297,7 +297,7 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(data, source)
 
 
-def parse_scenario(data: dict, source: str = "<string>") -> Scenario:
+def parse_scenario(data: dict[str, Any], source: str = "<string>") -> Scenario:
     """Validate a dictionary in the TOML layout and build a Scenario; ``source`` names it in errors.
     The values the FMU takes are checked by the FMU itself (``scenario_fmu.check_with_fmu``)."""
     from .scenario_fmu import check_with_fmu

@@ -45,7 +45,8 @@ def scenario_field(variable: str) -> str | None:
 
 def _named_variable(message: str, values: dict[str, Any]) -> str | None:
     """The first of the FMU's variables that its refusal names."""
-    for token in re.findall(r"[A-Za-z_]\w*(?:\[\d+\])?", message):
+    tokens: list[str] = re.findall(r"[A-Za-z_]\w*(?:\[\d+\])?", message)   # no group: the matches
+    for token in tokens:
         if token in values:
             return token
     return None

@@ -80,7 +80,7 @@ class ScenarioParser:
         return ScenarioError(self.source, f"{path} = {_fmt(value)}", message)
 
     # -- structure
-    def table(self, parent: dict, key: str, path: str, known: tuple[str, ...]) -> dict:
+    def table(self, parent: dict[str, Any], key: str, path: str, known: tuple[str, ...]) -> dict[str, Any]:
         if key not in parent:
             raise self.fail(path, f"missing table (expected [{path}] with keys {', '.join(known)})")
         value = parent[key]
@@ -89,7 +89,7 @@ class ScenarioParser:
         self.no_unknown(value, path, known)
         return value
 
-    def no_unknown(self, table: dict, path: str, known: tuple[str, ...]) -> None:
+    def no_unknown(self, table: dict[str, Any], path: str, known: tuple[str, ...]) -> None:
         for key in table:
             if key not in known:
                 where = f"{path}.{key}" if path else key
@@ -99,13 +99,13 @@ class ScenarioParser:
                         else f"expected one of: {', '.join(known)}")
                 raise self.fail(where, f"unknown key ({hint})")
 
-    def get(self, table: dict, key: str, path: str, what: str) -> Any:
+    def get(self, table: dict[str, Any], key: str, path: str, what: str) -> Any:
         if key not in table:
             raise self.fail(path, f"missing (expected {what})")
         return table[key]
 
     # -- scalars
-    def number(self, table: dict, key: str, path: str, what: str,
+    def number(self, table: dict[str, Any], key: str, path: str, what: str,
                check: Check | None = None, rule: str = "") -> float:
         value = self.get(table, key, path, what)
         return self.as_number(value, path, what, check, rule)
@@ -121,7 +121,7 @@ class ScenarioParser:
             raise self.fail_value(path, value, f"must be {rule} ({what})")
         return number
 
-    def integer(self, table: dict, key: str, path: str, what: str,
+    def integer(self, table: dict[str, Any], key: str, path: str, what: str,
                 check: Check | None = None, rule: str = "") -> int:
         value = self.get(table, key, path, what)
         if isinstance(value, bool) or not isinstance(value, int):
@@ -130,7 +130,7 @@ class ScenarioParser:
             raise self.fail_value(path, value, f"must be {rule} ({what})")
         return value
 
-    def string(self, table: dict, key: str, path: str, what: str, nonempty: bool = False) -> str:
+    def string(self, table: dict[str, Any], key: str, path: str, what: str, nonempty: bool = False) -> str:
         value = self.get(table, key, path, what)
         if not isinstance(value, str):
             raise self.fail_value(path, value, f"must be a string, got {_type_name(value)} (expected {what})")
@@ -138,13 +138,13 @@ class ScenarioParser:
             raise self.fail_value(path, value, f"must not be empty (expected {what})")
         return value
 
-    def boolean(self, table: dict, key: str, path: str, what: str) -> bool:
+    def boolean(self, table: dict[str, Any], key: str, path: str, what: str) -> bool:
         value = self.get(table, key, path, what)
         if not isinstance(value, bool):
             raise self.fail_value(path, value, f"must be true or false, got {_type_name(value)} ({what})")
         return value
 
-    def vector(self, table: dict, key: str, path: str, length: int, what: str,
+    def vector(self, table: dict[str, Any], key: str, path: str, length: int, what: str,
                check: Check | None = None, rule: str = "") -> tuple[float, ...]:
         value = self.get(table, key, path, f"an array of {length} numbers: {what}")
         if not isinstance(value, list):
@@ -156,7 +156,7 @@ class ScenarioParser:
         return tuple(self.as_number(v, f"{path}[{i}]", what, check, rule) for i, v in enumerate(value))
 
     # -- sections
-    def scenario(self, data: dict) -> Scenario:
+    def scenario(self, data: dict[str, Any]) -> Scenario:
         if not isinstance(data, dict):
             raise self.fail("", f"must be a table of sections, got {_type_name(data)}")
         top = ("name", "description", "robot", "controller", "initial", "goal", "time",
@@ -188,7 +188,7 @@ class ScenarioParser:
                         gene_count=gene_count, weights=weights, penalty=penalty, links=links,
                         obstacles=obstacles, ga=ga, source=self.source)
 
-    def robot(self, data: dict) -> Robot:
+    def robot(self, data: dict[str, Any]) -> Robot:
         positive = {"m_x": "mass of carriage X in kg", "m_y": "mass of carriage Y in kg",
                     "m": "mass of the arm in kg", "l_g": "pivot to arm centre of mass in m",
                     "I": "arm moment of inertia about its centre of mass in kg m^2"}
@@ -199,7 +199,7 @@ class ScenarioParser:
         values |= {k: self.number(t, k, f"robot.{k}", w, lambda v: v >= 0, ">= 0") for k, w in damping.items()}
         return Robot(**values)
 
-    def controller(self, data: dict) -> Controller:
+    def controller(self, data: dict[str, Any]) -> Controller:
         t = self.table(data, "controller", "controller", ("Kp", "Kv", "f_max", "det_min", "dls_lambda",
                                                               "dls_sigma", "smooth_limit"))
         kp = self.vector(t, "Kp", "controller.Kp", 3, "position gains for x, y, theta",
@@ -212,7 +212,7 @@ class ScenarioParser:
                               "smallest usable |det| of the law's 2x2 matrix", lambda v: v > 0, "> 0")
         return Controller(Kp=kp, Kv=kv, f_max=f_max, det_min=det_min, **self.smooth_loop(t))  # type: ignore[arg-type]
 
-    def smooth_loop(self, t: dict) -> dict[str, Any]:
+    def smooth_loop(self, t: dict[str, Any]) -> dict[str, Any]:
         """The optional fields of the smooth closed loop (docs/FIDELITY.md); absent: the exact law."""
         extra: dict[str, Any] = {}
         if "dls_lambda" in t:
@@ -228,13 +228,13 @@ class ScenarioParser:
                                                  "instead of clipped")
         return extra
 
-    def state(self, data: dict, key: str, what: str) -> tuple[Vec3, Vec3]:
+    def state(self, data: dict[str, Any], key: str, what: str) -> tuple[Vec3, Vec3]:
         t = self.table(data, key, key, ("q", "qd"))
         q = self.vector(t, "q", f"{key}.q", 3, f"{what} x in m, y in m, theta in rad")
         qd = self.vector(t, "qd", f"{key}.qd", 3, f"{what} velocities in m/s, m/s, rad/s")
         return q, qd  # type: ignore[return-value]
 
-    def timing(self, data: dict) -> Timing:
+    def timing(self, data: dict[str, Any]) -> Timing:
         t = self.table(data, "time", "time", ("t_end", "sample_period", "integrator_step"))
         t_end = self.number(t, "t_end", "time.t_end", "the time frame t_N in s", lambda v: v > 0, "> 0")
         period = self.number(t, "sample_period", "time.sample_period", "the sampling period in s",
@@ -261,7 +261,7 @@ class ScenarioParser:
                                   "shorten t_end or lengthen time.integrator_step")
         return Timing(t_end=t_end, sample_period=period, integrator_step=step)
 
-    def weights(self, data: dict, n_samples: int) -> Weights:
+    def weights(self, data: dict[str, Any], n_samples: int) -> Weights:
         t = self.table(data, "weights", "weights", ("switch_sample", "w", "w_star"))
         switch = self.integer(t, "switch_sample", "weights.switch_sample",
                               f"first sample using w_star, 1..N with N = {n_samples}",
@@ -271,7 +271,7 @@ class ScenarioParser:
         w_star = self.vector(t, "w_star", "weights.w_star", 6, "late weights for x, y, theta, vx, vy, omega", *rule)
         return Weights(switch_sample=switch, w=w, w_star=w_star)  # type: ignore[arg-type]
 
-    def penalty(self, data: dict) -> Penalty:
+    def penalty(self, data: dict[str, Any]) -> Penalty:
         t = self.table(data, "penalty", "penalty", ("zeta", "margin", "det_guard", "swing_guard", "twin_eps"))
         zeta = self.number(t, "zeta", "penalty.zeta", "penalty per obstacle inside an ellipse per sample",
                            lambda v: 0 <= v <= MAX_WEIGHT, f"in [0, {MAX_WEIGHT:g}]")
@@ -279,7 +279,7 @@ class ScenarioParser:
         guards = {k: self.as_number(t[k], f"penalty.{k}", what) for k, what in GUARDS if k in t}
         return Penalty(zeta=zeta, margin=margin, **guards)
 
-    def links(self, data: dict) -> tuple[Link, Link, Link]:
+    def links(self, data: dict[str, Any]) -> tuple[Link, Link, Link]:
         if "links" not in data:
             raise self.fail("links", f"missing (expected 3 [[links]] tables: {', '.join(LINK_NAMES)})")
         items = data["links"]
@@ -307,7 +307,7 @@ class ScenarioParser:
             ))
         return tuple(links)  # type: ignore[return-value]
 
-    def obstacles(self, data: dict) -> tuple[Obstacle, ...]:
+    def obstacles(self, data: dict[str, Any]) -> tuple[Obstacle, ...]:
         items = data.get("obstacles", [])
         if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
             raise self.fail_value("obstacles", items, "must be an array of tables ([[obstacles]])")
@@ -322,7 +322,7 @@ class ScenarioParser:
             ))
         return tuple(out)
 
-    def ga(self, data: dict) -> GASettings:
+    def ga(self, data: dict[str, Any]) -> GASettings:
         keys = ("population", "crossover_rate", "swap_probability", "mutation_rate", "elite",
                 "generations", "seed", "checkpoint_every")
         t = self.table(data, "ga", "ga", keys)

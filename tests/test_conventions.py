@@ -91,3 +91,42 @@ def test_json_gives_the_summary_on_stdout_and_the_lines_on_stderr(tmp_path):
     doc = json.loads(r.stdout)
     assert sorted(doc["laws"]) == ["1", "2", "3"] and set(doc["laws"]["1"]) == {
         "x_end", "y_end", "theta_end", "vx_end", "vy_end", "omega_end"}
+
+
+def test_quiet_and_verbose_set_what_goes_to_stderr(tmp_path):
+    """Progress lines are log records (INFO): shown by default when stderr is not a terminal,
+    gone with --quiet; --verbose names the logger. The result on stdout is the same."""
+    from cli_helpers import write_small_scenario
+
+    small = write_small_scenario(tmp_path)
+    args = ["run", str(small), "--workers", "1", "--generations", "1", "--no-plots"]
+    default = run_module(*args, "--out", str(tmp_path / "a"), cwd=tmp_path)
+    quiet = run_module(*args, "--out", str(tmp_path / "b"), "--quiet", cwd=tmp_path)
+    verbose = run_module(*args, "--out", str(tmp_path / "c"), "--verbose", cwd=tmp_path)
+    assert default.returncode == quiet.returncode == verbose.returncode == 0
+    assert "sctm-cosim: small: generation 1/1, best fitness" in default.stderr
+    assert quiet.stderr == ""
+    assert "sctm-cosim [sctm_cosim] small: generation 1/1" in verbose.stderr
+    assert "[sctm_cosim.ga.loop] checkpoint of generation 1 written to" in verbose.stderr
+    lines = [o.stdout.replace(str(tmp_path / d), "RUN").splitlines()[:3] for o, d in
+             ((default, "a"), (quiet, "b"), (verbose, "c"))]
+    assert lines[0] == lines[1] == lines[2]
+    both = run_module(*args, "--out", str(tmp_path / "d"), "--quiet", "--verbose", cwd=tmp_path)
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr
+
+
+def test_shell_completion_through_argcomplete(tmp_path):
+    """What bash asks through `eval "$(register-python-argcomplete sctm-cosim)"`."""
+    def complete(line: str) -> set[str]:
+        out = tmp_path / "completions"
+        env = {**os.environ, "PYTHONPATH": str(ROOT), "_ARGCOMPLETE": "1", "COMP_LINE": line,
+               "COMP_POINT": str(len(line)), "_ARGCOMPLETE_STDOUT_FILENAME": str(out)}
+        r = subprocess.run([sys.executable, "-m", "sctm_cosim.cli"], cwd=tmp_path, env=env, capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        return {w.strip() for w in out.read_text().split("\x0b") if w.strip()}
+
+    assert complete("sctm-cosim ") >= {"run", "simulate", "check", "plot", "export-fmu", "profiles"}
+    assert complete("sctm-cosim si") == {"simulate"}
+    assert "--profile" in complete("sctm-cosim run x.toml --pro")
+    assert complete("sctm-cosim run x.toml --profile ") >= {"sctm", "paper", "quick"}

@@ -6,15 +6,18 @@ from __future__ import annotations
 import hashlib
 import threading
 import tomllib
-from typing import Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
-from ..evaluation import Evaluation, Evaluator
+from ..evaluation import Evaluation, Evaluator, Genes
 from ..scenario import Scenario, parse_scenario
 
 ScenarioSpec = tuple[str, str]
 """A scenario as workers receive it: (its TOML text, its source)."""
+GenesBatch = Sequence[Genes] | npt.NDArray[np.integer[Any]]
+"""Candidates to evaluate: a sequence of genes, or one (n, genes) int array (``as_batch``)."""
 
 
 class WorkerCrashed(RuntimeError):
@@ -33,16 +36,16 @@ class Mapper(Protocol):
     batch in: enough to overlap making them with evaluating them, few enough to keep the
     per-call cost small."""
 
-    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]: ...
+    def __call__(self, genes_list: GenesBatch) -> list[Evaluation]: ...
 
-    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+    def submit(self, genes_list: GenesBatch) -> Callable[[], list[Evaluation]]:
         """Start evaluating; the returned function waits for the results, in order."""
         ...
 
     def close(self) -> None: ...
 
 
-def as_batch(genes_list: Sequence[Sequence[int]]) -> np.ndarray:
+def as_batch(genes_list: GenesBatch) -> np.ndarray:
     """Candidates as one (n, genes) int8 array: cheap to pickle."""
     if len(genes_list) == 0:
         return np.zeros((0, 0), dtype=np.int8)

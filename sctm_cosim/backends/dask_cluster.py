@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import logging
 import pickle
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 
 from ..evaluation import Evaluation
 from ..scenario import Scenario
-from .base import ScenarioSpec, as_batch, cached_evaluator, chunk_edges, scenario_spec
+from .base import GenesBatch, ScenarioSpec, as_batch, cached_evaluator, chunk_edges, scenario_spec
 
 TASKS_PER_THREAD = 1   # tasks per worker thread a submit is split into, without actors
 STREAM_PARTS_PER_THREAD = 2   # parts per worker thread of a batch made progressively ("sctm")
@@ -99,14 +99,15 @@ class DaskMapper:
 
         def one(part: np.ndarray, fut: Any) -> bytes:
             try:
-                return fut.result(timeout=ACTOR_TIMEOUT)
+                payload: bytes = fut.result(timeout=ACTOR_TIMEOUT)
+                return payload
             except Exception:   # noqa: BLE001 - the actor's worker is gone: as a task
                 self._stale = True
                 task = self.client.submit(_dask_eval, self._spec, part, pure=False, retries=2)
                 return task.result()
         return lambda: [e for part, fut in calls for e in pickle.loads(one(part, fut))]
 
-    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+    def submit(self, genes_list: GenesBatch) -> Callable[[], list[Evaluation]]:
         batch = as_batch(genes_list)
         self._submits += 1
         if self._actors and self._submits % 10 == 0 and len(self.client.nthreads()) != len(self._actors):
@@ -127,7 +128,7 @@ class DaskMapper:
                     task.release()
         return collect
 
-    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+    def __call__(self, genes_list: GenesBatch) -> list[Evaluation]:
         return self.submit(genes_list)()
 
     def close(self) -> None:

@@ -9,6 +9,7 @@ import contextlib
 import fcntl
 import functools
 import itertools
+import logging
 import multiprocessing
 import os
 import pickle
@@ -18,15 +19,20 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, cast
 
 import numpy as np
 
 from ..evaluation import Evaluation
 from ..scenario import Scenario
 from .pool_worker import IGNORED_SIGNALS, run_worker
-from .base import WorkerCrashed, as_batch, guided_edges, \
+from .base import GenesBatch, WorkerCrashed, as_batch, guided_edges, \
     scenario_spec
+
+if TYPE_CHECKING:
+    from multiprocessing.context import ForkContext, ForkServerContext, SpawnContext
+
+log = logging.getLogger(__name__)
 
 START_METHOD = "forkserver"   # no fork of a parent with threads or loaded FMUs; cheaper than spawn
 STREAM_PARTS_PER_WORKER = 4   # parts per worker of a batch made progressively (the "sctm" profile)
@@ -65,7 +71,7 @@ def _pipe_capacity(conn: Connection) -> int:
 
 @dataclass(eq=False)
 class _Call:   # one submit
-    results: list
+    results: list[Evaluation | None]   # filled in by the chunks' answers
     left: int = 0
     error: BaseException | None = None
     lost: str | None = None   # why lost_rows of its candidates were lost twice
@@ -94,7 +100,10 @@ class PoolMapper:
         self.workers = workers
         self.stream_parts = STREAM_PARTS_PER_WORKER * workers
         self.spec = scenario_spec(scenario)
-        self._context = multiprocessing.get_context(start_method)
+        # a POSIX start method's context (fork, spawn or forkserver): typeshed's get_context(str)
+        # gives BaseContext, which does not declare Process
+        self._context = cast("ForkContext | ForkServerContext | SpawnContext",
+                             multiprocessing.get_context(start_method))
         if start_method == "forkserver":
             # not __main__ (the default): up to Python 3.12 the server imports it with the working
             # directory first on sys.path, so a checkout's sctm_cosim would shadow the parent's
@@ -197,6 +206,8 @@ class PoolMapper:
     def _rebuild(self, why: str, counted: bool = True) -> None:
         """Replace all workers; the chunks out go first in line again (a chunk lost twice loses its call)."""
         out, self._out, self._inflight, self._dirty = list(self._out.values()), {}, 0, False
+        log.warning("a pool worker %s: restarting the %d workers and sending their %d chunks again", why,
+                    self.workers, len(out))
         self._shut(REBUILD_GRACE)
         self.restarts += 1
         again = []
@@ -273,9 +284,9 @@ class PoolMapper:
                                 "killed process). Run with workers=1 to see the error in this process.")
         if call.error is not None:
             raise call.error
-        return call.results
+        return cast("list[Evaluation]", call.results)   # left is 0: every row answered
 
-    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+    def submit(self, genes_list: GenesBatch) -> Callable[[], list[Evaluation]]:
         self._check_open()
         batch = as_batch(genes_list)
         n = len(batch)
@@ -292,7 +303,7 @@ class PoolMapper:
             raise
         return functools.partial(self._collect, call)
 
-    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+    def __call__(self, genes_list: GenesBatch) -> list[Evaluation]:
         return self.submit(genes_list)()
 
     def close(self) -> None:

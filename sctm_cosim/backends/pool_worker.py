@@ -46,7 +46,9 @@ def run_worker(tasks: Connection, lock: Any, answers: Connection, spec: Scenario
             answers.send(("raise", _picklable(exc)))
             return
         answers.send(("ready", os.getpid(), PACKAGE_DIR))
-        held, due = [], 0.0   # answers sent together once no chunk waits (or after ANSWER_EVERY s)
+        # answers sent together once no chunk waits (or after ANSWER_EVERY s)
+        held: list[tuple[Any, list[Evaluation] | None, BaseException | None]] = []
+        due = 0.0
         while True:
             if held and not lock.acquire(block=False):   # another worker waits on the pipe: answer now
                 data = None

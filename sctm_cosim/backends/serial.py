@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from typing import Callable
 
 from ..evaluation import Evaluation, Evaluator
 from ..scenario import Scenario
-from .base import as_batch
+from .base import GenesBatch, as_batch
 
 
 class SerialMapper:
@@ -19,11 +19,11 @@ class SerialMapper:
     def __init__(self, scenario: Scenario) -> None:
         self.evaluator = Evaluator(scenario)
 
-    def __call__(self, genes_list: Sequence[Sequence[int]]) -> list[Evaluation]:
+    def __call__(self, genes_list: GenesBatch) -> list[Evaluation]:
         ev = self.evaluator
         return [ev.evaluate(g) for g in as_batch(genes_list)]
 
-    def submit(self, genes_list: Sequence[Sequence[int]]) -> Callable[[], list[Evaluation]]:
+    def submit(self, genes_list: GenesBatch) -> Callable[[], list[Evaluation]]:
         results = self(genes_list)
         return lambda: results
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import random
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 from deap import tools
@@ -85,7 +85,7 @@ def apply_plan(plan: Plan, genes: np.ndarray, values: np.ndarray) -> np.ndarray:
         parents = aspirants[:, 0]
     else:   # a tournament's winner: the best, the first on ties, as selTournament's max() picks it
         parents = aspirants[np.arange(len(aspirants)), np.argmin(values[aspirants], axis=1)]
-    children = genes[parents]
+    children: np.ndarray = genes[parents]
     if len(plan.second):   # all pairs at once: the rows of each pair are disjoint from the others'
         a, b = children[plan.second - 1], children[plan.second]
         swap = (a ^ b) & plan.swap   # the XOR swap where masked (much faster than np.where on int8)
@@ -99,12 +99,12 @@ class Generation:
     """A population as the GA selects from it: its individuals, their genes (an int8 row each)
     and fitness values, in the same order."""
 
-    individuals: list
+    individuals: list[Any]
     genes: np.ndarray
     values: np.ndarray
 
     @classmethod
-    def of(cls, population: list) -> Generation:
+    def of(cls, population: list[Any]) -> Generation:
         """From evaluated individuals (the start of a run or of a resume)."""
         return cls(list(population), np.stack([ops.as_genes(ind) for ind in population]),
                    np.array([ind.fitness.values[0] for ind in population], dtype=float))
@@ -122,10 +122,10 @@ class Sent:
 
     gen: int
     elite: Generation
-    offspring: list
+    offspring: list[Any]
     genes: np.ndarray   # the offspring's
     pending: list[Callable[[], list[Evaluation]]]
-    rng_state: tuple    # the generator's state at this generation's end: what its checkpoint stores
+    rng_state: tuple[Any, ...]   # the generator's state at this generation's end: what its checkpoint stores
     plan: Plan | None   # the next generation's draws, made while this one is evaluated
 
 

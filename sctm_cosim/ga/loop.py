@@ -9,6 +9,7 @@ error stops the run, is written atomically (``checkpoint.py``).  Signals: see ``
 from __future__ import annotations
 
 import contextlib
+import logging
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -22,6 +23,9 @@ from .profiles import resolve_run
 from .result import GAResult
 from .signals import Abandon, GAInterrupted, SignalGuard
 from .state import RunState, Snapshot, identity, restore
+
+
+log = logging.getLogger(__name__)
 
 
 class AllCandidatesFailed(ValueError):
@@ -88,6 +92,7 @@ class _Run:
         finally:
             self.guard.critical = False
         self.written = snapshot.generation
+        log.debug("checkpoint of generation %s written to %s", snapshot.generation, self.path)
 
     def save_last(self) -> None:
         if self.snapshot is not None and self.written != self.snapshot.generation:

@@ -33,7 +33,8 @@ def new_hall_of_fame() -> tools.HallOfFame:
 
 
 def _fitness(ind: Any) -> float:
-    return ind.fitness.values[0]
+    value: float = ind.fitness.values[0]
+    return value
 
 
 def _min(values: list[float]) -> float:
@@ -59,7 +60,7 @@ def statistics() -> tools.Statistics:
     return stats
 
 
-def update_hall_of_fame(hof: tools.HallOfFame, individuals: list) -> None:
+def update_hall_of_fame(hof: tools.HallOfFame, individuals: list[Any]) -> None:
     """``hof.update(individuals)``, after dropping those it would reject at once: when it is
     full, an individual no better than its worst entry (whose fitness only rises during the
     update) is never inserted.  The same hall of fame, with far fewer comparisons."""

@@ -65,6 +65,7 @@ class _Refinement:
             self.failed += not math.isfinite(total)
         self.used += len(genes_list)
         self.nevals += len(genes_list)
+        assert self.state.generation is not None   # the GA's rows come before the refinement's
         crossed = [k for k, th in enumerate(self.thresholds, 1)
                    if self.first_row + k > self.state.generation and self.used >= th]
         if crossed:

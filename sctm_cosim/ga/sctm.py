@@ -87,7 +87,8 @@ def make_sctm_toolbox(settings: GASettings, gene_count: int, rng: random.Random)
     return tb
 
 
-def make_child(population: list, tb: base.Toolbox, settings: GASettings, rng: random.Random, hold: bool) -> Any:
+def make_child(population: list[Any], tb: base.Toolbox, settings: GASettings, rng: random.Random,
+               hold: bool) -> Any:
     """One unevaluated child; ``hold``: whether the hold-suffix move is used in this generation."""
     p1, p2 = tb.select_parents(population, 2)
     child = tb.clone(p1)
@@ -102,7 +103,7 @@ def make_child(population: list, tb: base.Toolbox, settings: GASettings, rng: ra
     return child
 
 
-def offspring_chunks(population: list, tb: base.Toolbox, settings: GASettings, n_children: int,
+def offspring_chunks(population: list[Any], tb: base.Toolbox, settings: GASettings, n_children: int,
                      rng: random.Random, hold: bool, mapper: Mapper) -> Iterator[Iterator[Any]]:
     """``n_children`` children as the back-end's submit chunks, each made lazily when
     ``evaluate_unique`` reaches it (making the next overlaps evaluating the last; the draws are
@@ -111,7 +112,8 @@ def offspring_chunks(population: list, tb: base.Toolbox, settings: GASettings, n
         yield (make_child(population, tb, settings, rng, hold) for _ in range(lo, hi))
 
 
-def evaluate_unique(mapper: Mapper, evaluated: list, chunks: Iterable[Iterable[Any]]) -> tuple[list, int, int]:
+def evaluate_unique(mapper: Mapper, evaluated: list[Any],
+                    chunks: Iterable[Iterable[Any]]) -> tuple[list[Any], int, int]:
     """Evaluate the candidates of ``chunks`` (each chunk submitted once consumed), except those
     with the genes of an individual of ``evaluated`` or of an earlier candidate: they take its
     evaluation.  Returns (candidates, evaluations, failed)."""

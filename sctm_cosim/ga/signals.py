@@ -9,11 +9,14 @@ run answers a signal within about a second however long its generations are.
 
 from __future__ import annotations
 
+import logging
 import signal
-import sys
 import threading
 from pathlib import Path
 from typing import Any
+
+
+log = logging.getLogger(__name__)
 
 
 class GAInterrupted(KeyboardInterrupt):
@@ -75,9 +78,8 @@ class SignalGuard:
         self.count += 1
         self.received = signal.Signals(signum).name
         if self.count == 1:
-            print(f"sctm-cosim: {self.received} received: finishing the current generation if it ends within "
-                  f"{self.GRACE_S:g} s (else abandoning it), then writing the checkpoint", file=sys.stderr,
-                  flush=True)
+            log.warning("%s received: finishing the current generation if it ends within %g s (else "
+                        "abandoning it), then writing the checkpoint", self.received, self.GRACE_S)
             self._signum = signum
             self._timer = threading.Thread(target=self._grace, name="sctm-signal-grace", daemon=True)
             self._timer.start()

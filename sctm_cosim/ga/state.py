@@ -26,7 +26,7 @@ class RunState:
 
     rng: random.Random
     seed: int
-    population: list
+    population: list[Any]
     hall_of_fame: tools.HallOfFame
     logbook: tools.Logbook
     generation: int | None  # last complete generation (logbook row)
@@ -74,17 +74,17 @@ class Snapshot:
     list, and the logbook only grows); turned into CheckpointData only to be written."""
 
     generation: int
-    population: list
-    hall_of_fame: list
+    population: list[Any]
+    hall_of_fame: list[Any]
     logbook_length: int
-    rng_state: tuple
+    rng_state: tuple[Any, ...]
     evaluations: int
     failed: int
     wall_time: float
     best: Any = None  # after a final phase: the run's best, stored first in hall_of_fame
 
     @classmethod
-    def take(cls, state: RunState, rng_state: tuple | None = None) -> Snapshot:
+    def take(cls, state: RunState, rng_state: tuple[Any, ...] | None = None) -> Snapshot:
         """``rng_state``: the generator's state at the generation's end, if it has since drawn
         ahead (the elitist GA draws the next generation's plan early)."""
         return cls(int(state.generation), state.population, list(state.hall_of_fame.items),  # type: ignore[arg-type]

@@ -29,7 +29,7 @@ ELITE_ZERO_TOURNAMENT = 2
 """Tournament size of the parent selection when elite = 0."""
 
 
-def _deepcopy_individual(self: Any, memo: dict) -> Any:
+def _deepcopy_individual(self: Any, memo: dict[int, Any]) -> Any:
     """Deep copy of an individual: genes are ints and ``evaluation`` is immutable, so only the
     fitness needs copying (``copy.deepcopy`` of the gene list would cost far more)."""
     new = list.__new__(self.__class__)
@@ -72,7 +72,7 @@ def _global_names(code: types.CodeType) -> set[str]:
     return names
 
 
-def bind_rng(func: Callable, rng: random.Random, **overrides: Any) -> Callable:
+def bind_rng(func: Callable[..., Any], rng: random.Random, **overrides: Any) -> Callable[..., Any]:
     """A copy of ``func`` whose global name ``random`` is ``rng`` (and ``overrides``'s names
     their values, e.g. selTournament's ``selRandom`` a bound selRandom).
 
@@ -103,7 +103,7 @@ def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> b
     tb.register("gene", rng.choice, LAWS)
     tb.register("individual", tools.initRepeat, Individual, tb.gene, gene_count)
 
-    def population(n: int) -> list:
+    def population(n: int) -> list[Any]:
         """``tools.initRepeat(list, tb.individual, n)``: the same genes and draws, drawn in bulk."""
         flat = ops.choices(rng, LAWS, n * gene_count)
         return [Individual(flat[k:k + gene_count]) for k in range(0, n * gene_count, gene_count)]
@@ -123,7 +123,7 @@ def make_toolbox(settings: GASettings, gene_count: int, rng: random.Random) -> b
     return tb
 
 
-def individuals_of(genes: np.ndarray) -> list:
+def individuals_of(genes: np.ndarray) -> list[Any]:
     """Unevaluated individuals of a (n, genes) int8 array (laws are >= 0: its bytes are the ints)."""
     n = genes.shape[1]
     flat = np.ascontiguousarray(genes, dtype=np.int8).tobytes()
