@@ -14,22 +14,15 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .cli_output import EXIT_STATUSES, VersionAction, os_error_text, report, silence_stdout
+from .cli_folders import cmd_animate, cmd_check, cmd_export, cmd_plot, cmd_profiles, cmd_report
+from .cli_output import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_STATUSES,
+                         CLIError, VersionAction, os_error_text, report, silence_stdout)
 from .scenario import Scenario, ScenarioError, load_scenario, valid_seed
 from .scenario_parser import MAX_GENES
 
+__all__ = ["main", "CLIError", "EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_NOT_CONVERGED"]
+
 log = logging.getLogger("sctm_cosim")
-
-EXIT_BAD_INPUT = 2
-EXIT_FAILED = 1
-EXIT_NOT_CONVERGED = 3
-"""`check`: the folder's best sequence did not pass the convergence check."""
-EXIT_INTERRUPTED = 130
-
-
-class CLIError(Exception):
-    """A user error: printed as one line, exit status 2."""
-
 
 def _remove_if_empty(folder: Path) -> None:
     """Remove the run folder this command created if nothing was written into it."""
@@ -121,6 +114,14 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     e.add_argument("directory", type=Path)
     e.add_argument("--force", action="store_true", help="overwrite existing .fmu files")
 
+    an = add("animate", help="an animation of a run folder's robot (GIF, or MP4 with ffmpeg)")
+    an.add_argument("run_dir", type=Path)
+    an.add_argument("--out", type=Path, help="the animation file, .gif or .mp4 (default: RUN_DIR/animation.gif)")
+    an.add_argument("--fps", type=float, default=20.0, help="frames per second of the animation (default 20)")
+    an.add_argument("--speed", type=float, default=1.0,
+                    help="simulated seconds per second of animation (default 1: real time)")
+    rp = add("report", help="rewrite a run folder's report.html (summary, figures, animation, command)")
+    rp.add_argument("run_dir", type=Path)
     add("profiles", help="list the GA profiles")
     return p
 
@@ -190,6 +191,9 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows: 
         from .plotting import plot_run
 
         plot_run(run_dir)
+    from .report import write_report
+
+    write_report(run_dir)   # after the figures: it embeds them
     return summary
 
 
@@ -366,71 +370,8 @@ def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, 
     return 0
 
 
-def cmd_check(args: argparse.Namespace) -> int:
-    """Exit 0 converged, 3 (EXIT_NOT_CONVERGED) not converged; bad folders are CLIErrors (exit 2)."""
-    import datetime as _dt
-    import json
-
-    from .convergence import check_convergence, format_report
-    from .results import CONVERGENCE_FILE, RunDirError, read_run, write_convergence
-
-    try:
-        data = read_run(args.run_dir)
-    except RunDirError as exc:
-        raise CLIError(str(exc)) from None
-    except (OSError, ValueError) as exc:
-        raise CLIError(f"{args.run_dir}: not a readable run folder ({exc})") from None
-    try:
-        report = check_convergence(data.scenario, data.genes)
-    except ValueError as exc:   # a sequence or scenario the evaluator refuses
-        raise CLIError(f"{args.run_dir}: {exc}") from None
-    doc = {"run_dir": str(data.run_dir), "scenario": data.scenario.name,
-           "summary_created": data.summary.get("created") if isinstance(data.summary, dict) else None,
-           "checked": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
-           **report.to_json(),
-           "genes": "".join(str(int(g)) for g in data.genes)}   # the sequence checked, one digit per gene
-    try:
-        path = write_convergence(data.run_dir, doc)
-    except OSError as exc:
-        raise CLIError(f"{data.run_dir}: cannot write {CONVERGENCE_FILE} ({exc.strerror or exc})") from None
-    if args.json:
-        print(json.dumps(doc, indent=2, allow_nan=False))
-    else:
-        print(f"{data.run_dir} ({data.scenario.name}, {len(data.genes)} genes)")
-        print(format_report(report))
-        print(f"report in {path}")
-    return 0 if report.converged else EXIT_NOT_CONVERGED
-
-
-def cmd_plot(args: argparse.Namespace) -> int:
-    from .plotting import plot_run
-
-    for p in plot_run(args.run_dir):
-        print(p)
-    return 0
-
-
-def cmd_export(args: argparse.Namespace) -> int:
-    from .fmus import export_fmus
-
-    try:
-        for p in export_fmus(args.directory, overwrite=args.force):
-            print(p)
-    except FileExistsError as exc:
-        raise CLIError(str(exc)) from None
-    return 0
-
-
-def cmd_profiles(args: argparse.Namespace) -> int:
-    from .ga import DEFAULT_PROFILE, PROFILES
-
-    for name, doc in PROFILES.items():
-        print(f"{name}{' (default)' if name == DEFAULT_PROFILE else ''}: {doc}")
-    return 0
-
-
 COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "check": cmd_check, "plot": cmd_plot, "export-fmu": cmd_export,
-            "profiles": cmd_profiles}
+            "animate": cmd_animate, "report": cmd_report, "profiles": cmd_profiles}
 
 
 def _configure_logging(quiet: bool, verbose: bool) -> None:

@@ -10,6 +10,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+EXIT_NOT_CONVERGED = 3
+"""`check`: the folder's best sequence did not pass the convergence check."""
+EXIT_INTERRUPTED = 130
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
 EXIT_STATUSES = ("exit status, the same for every command: 0 done, 1 failed (a crashed worker pool: the run "
                  "says how to resume), 2 bad input or environment, 3 check: not converged, 130 interrupted")
 

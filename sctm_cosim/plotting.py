@@ -10,7 +10,8 @@ is deterministic: fixed size and dpi, and no software/date metadata in the file.
 * plot_fitness      Fig. 8: best and mean fitness per generation (log scale)
 * plot_laws         active law over time and the carriage forces
 * plot_single_laws  Fig. 3: each elemental law applied alone
-* plot_run          all of the above that a run folder supports, from read_run
+* plot_run          all of the above that a run folder supports, and robot_view.strobe_figure
+                    (Fig. 7/9's robot at successive instants), from read_run
 """
 
 from __future__ import annotations
@@ -418,10 +419,12 @@ def plot_single_laws(trajectories: Mapping[int, Trajectory], scenario: Scenario,
 
 
 def plot_run(run_dir: str | Path) -> list[Path]:
-    """(Re)draw a run folder's figures from read_run: states, velocities, xy, fitness, laws (.png).
+    """(Re)draw a run folder's figures from read_run: states, velocities, xy, fitness, laws and the
+    stroboscopic picture of the robot (``robot_view.strobe_figure``) (.png).
 
     The closest approach in xy.png is recomputed from the trajectory (geometry.clearance).
     """
+    from .robot_view import strobe_figure   # it draws with this module's labels: imported here
     from .geometry import clearance as exact_clearance
 
     run_dir = Path(run_dir)
@@ -434,4 +437,5 @@ def plot_run(run_dir: str | Path) -> list[Path]:
         plot_xy(traj, scenario, run_dir / "xy.png", clearance=gap),
         plot_fitness(data.logbook, run_dir / "fitness.png"),
         plot_laws(traj, data.genes, scenario, run_dir / "laws.png"),
+        strobe_figure(data, run_dir / "strobe.png"),
     ]

@@ -8,12 +8,10 @@ A run folder holds (``RESULT_FILES``)::
     logbook.csv         one row per GA generation (header = the rows' keys); empty without a GA
     summary.json        fitness, final errors, clearance, convergence, timing, versions (see write_run)
 
-and, once plotted, the figures of ``sctm_cosim.plotting`` (``FIGURE_FILES``); once checked with
-``sctm-cosim check``, ``convergence.json`` (``CONVERGENCE_FILE``: the convergence report of
-``sctm_cosim.convergence`` for the folder's scenario and best sequence).
-
-Summary format 2 adds ``convergence`` (the report's ``to_json()``, or null when not computed);
-format 1 folders have no such key and read back the same way.
+and, once plotted, the figures of ``sctm_cosim.plotting`` (``FIGURE_FILES``), ``report.html``
+(``sctm_cosim.report``); once checked, ``convergence.json`` (``CONVERGENCE_FILE``: the report of
+``sctm_cosim.convergence``). Summary format 2 adds ``convergence`` (the report's ``to_json()``,
+or null when not computed); format 1 folders have no such key and read back the same way.
 
 Completeness rule: every file is written atomically (temp file in the same folder,
 fsync, ``os.replace``) and ``summary.json`` is written LAST.  A folder that contains
@@ -58,9 +56,10 @@ LOGBOOK_FILE = "logbook.csv"
 CONVERGENCE_FILE = "convergence.json"
 RESULT_FILES = (SCENARIO_FILE, SEQUENCE_FILE, TRAJECTORY_FILE, LOGBOOK_FILE, SUMMARY_FILE)
 """The files write_run writes, summary.json last."""
-FIGURE_FILES = ("states.png", "velocities.png", "xy.png", "fitness.png", "laws.png")
+FIGURE_FILES = ("states.png", "velocities.png", "xy.png", "fitness.png", "laws.png", "strobe.png")
 """The figures plotting.plot_run draws into a run folder."""
-KNOWN_FILES = RESULT_FILES + FIGURE_FILES + (CONVERGENCE_FILE,)
+REPORT_FILE, ANIMATION_FILE = "report.html", "animation.gif"   # report.py's one-file view; animate's default
+KNOWN_FILES = RESULT_FILES + FIGURE_FILES + (CONVERGENCE_FILE, REPORT_FILE, ANIMATION_FILE)
 """Everything that --force may replace in an existing folder; nothing else is touched."""
 
 TRAJECTORY_COLUMNS = ("t", *STATE_NAMES, "fx", "fy", "law", "saturated", "sample")

@@ -307,4 +307,4 @@ def test_atomic_write_replaces_and_leaves_no_temp_files(tmp_path):
 
 def test_known_files_list():
     assert RESULT_FILES[-1] == "summary.json"
-    assert set(FIGURE_FILES) == {"states.png", "velocities.png", "xy.png", "fitness.png", "laws.png"}
+    assert set(FIGURE_FILES) == {"states.png", "velocities.png", "xy.png", "fitness.png", "laws.png", "strobe.png"}

@@ -1,0 +1,129 @@
+"""The commands that work on what is already there: a run folder (check, plot, animate, report),
+the FMUs (export-fmu) and the profiles."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from typing import Any, Callable
+
+from .cli_output import EXIT_NOT_CONVERGED, CLIError
+
+log = logging.getLogger("sctm_cosim")
+
+
+def _frame_progress(name: str, quiet: bool) -> tuple[Callable[[int, int], None], Callable[[], None]]:
+    """`_progress` for frames drawn: (progress(done, total), close)."""
+    state: dict[str, Any] = {"bar": None, "last": 0.0}
+
+    def progress(done: int, total: int) -> None:
+        if quiet:
+            return
+        if state["bar"] is None and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            state["bar"] = tqdm(total=total, desc=name, unit="frame", file=sys.stderr)
+        if state["bar"] is not None:
+            state["bar"].update(done - state["bar"].n)
+        elif time.monotonic() - state["last"] > 10.0 or done == total:
+            state["last"] = time.monotonic()
+            log.info("%s: frame %d/%d", name, done, total)
+
+    return progress, lambda: state["bar"].close() if state["bar"] is not None else None
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    """Exit 0 converged, 3 (EXIT_NOT_CONVERGED) not converged; bad folders are CLIErrors (exit 2)."""
+    import datetime as _dt
+    import json
+
+    from .convergence import check_convergence, format_report
+    from .results import CONVERGENCE_FILE, RunDirError, read_run, write_convergence
+
+    try:
+        data = read_run(args.run_dir)
+    except RunDirError as exc:
+        raise CLIError(str(exc)) from None
+    except (OSError, ValueError) as exc:
+        raise CLIError(f"{args.run_dir}: not a readable run folder ({exc})") from None
+    try:
+        report = check_convergence(data.scenario, data.genes)
+    except ValueError as exc:   # a sequence or scenario the evaluator refuses
+        raise CLIError(f"{args.run_dir}: {exc}") from None
+    doc = {"run_dir": str(data.run_dir), "scenario": data.scenario.name,
+           "summary_created": data.summary.get("created") if isinstance(data.summary, dict) else None,
+           "checked": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+           **report.to_json(),
+           "genes": "".join(str(int(g)) for g in data.genes)}   # the sequence checked, one digit per gene
+    try:
+        path = write_convergence(data.run_dir, doc)
+    except OSError as exc:
+        raise CLIError(f"{data.run_dir}: cannot write {CONVERGENCE_FILE} ({exc.strerror or exc})") from None
+    if args.json:
+        print(json.dumps(doc, indent=2, allow_nan=False))
+    else:
+        print(f"{data.run_dir} ({data.scenario.name}, {len(data.genes)} genes)")
+        print(format_report(report))
+        print(f"report in {path}")
+    return 0 if report.converged else EXIT_NOT_CONVERGED
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .plotting import plot_run
+
+    for p in plot_run(args.run_dir):
+        print(p)
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from .fmus import export_fmus
+
+    try:
+        for p in export_fmus(args.directory, overwrite=args.force):
+            print(p)
+    except FileExistsError as exc:
+        raise CLIError(str(exc)) from None
+    return 0
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    """The animation, with the progress bar of `run`; the folder's report is rewritten to embed it
+    when it is written to the folder's animation.gif."""
+    from .animation import animate
+    from .report import write_report
+    from .results import ANIMATION_FILE, RunDirError
+
+    out = args.out if args.out is not None else args.run_dir / ANIMATION_FILE
+    progress, close = _frame_progress(str(out), args.quiet)
+    try:
+        result = animate(args.run_dir, out, fps=args.fps, speed=args.speed, progress=progress)
+    except RunDirError as exc:
+        raise CLIError(str(exc)) from None
+    finally:
+        close()
+    print(f"{result.path} ({result.frames} frames)")
+    if result.path.resolve() == (args.run_dir / ANIMATION_FILE).resolve():
+        print(write_report(args.run_dir))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .report import write_report
+    from .results import RunDirError
+
+    try:
+        print(write_report(args.run_dir))
+    except RunDirError as exc:
+        raise CLIError(str(exc)) from None
+    return 0
+
+
+def cmd_profiles(args: argparse.Namespace) -> int:
+    from .ga import DEFAULT_PROFILE, PROFILES
+
+    for name, doc in PROFILES.items():
+        print(f"{name}{' (default)' if name == DEFAULT_PROFILE else ''}: {doc}")
+    return 0
