@@ -32,6 +32,7 @@ class SCTMSettings(ctypes.Structure):
         ("arm_length", ctypes.c_double),
         ("det_guard", ctypes.c_double), ("swing_guard", ctypes.c_double),
         ("dls_lambda", ctypes.c_double * 3), ("dls_sigma", ctypes.c_double), ("smooth_limit", ctypes.c_int),
+        ("energy_sums", ctypes.c_int),
     ]
 
 

@@ -180,7 +180,7 @@ def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows: 
     from .geometry import clearance
     from .results import write_run
 
-    with Evaluator(scenario) as ev:
+    with Evaluator(scenario, energy=True) as ev:   # summary.json reports effort and energy too
         evaluation = ev.evaluate(genes)
         trajectory = ev.simulate(genes)
     clr = clearance(trajectory.time, trajectory.states, scenario)

@@ -19,6 +19,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from .dwell import hold_min_dwell
 from .fmus import FMUError, FMUInstance, SetCall, fmu_path, package_file
 from .scenario import Scenario
 from .scores import FAILED_FITNESS, weighted_sums
@@ -45,6 +46,10 @@ class Evaluation:
     error: str | None = None
     fragile: int = 0  # sample instants closing an interval of fragile law use (penalty guards)
     sensitivity: float | None = None  # the twin's final deviation (twin_deviation); None: no twin
+    # Evaluator(energy=True): PPRSCTM's effort_sum [N^2 s], energy_sum [J], saturated_time [s]
+    effort: float | None = None
+    energy: float | None = None
+    saturated_time: float | None = None
 
     @property
     def ok(self) -> bool:
@@ -76,7 +81,7 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
         "det_guard": s.penalty.det_guard, "swing_guard": s.penalty.swing_guard,
         "twin_eps": s.penalty.twin_eps,
         "step_size": s.timing.integrator_step, "sample_period": s.timing.sample_period,
-        "n_obstacles": len(s.obstacles), "arm_length": s.links[2].length,
+        "n_obstacles": len(s.obstacles), "arm_length": s.links[2].length, "min_dwell": s.min_dwell,
     }
     for name, value in zip(("x0", "y0", "theta0", "vx0", "vy0", "omega0"), (*s.q0, *s.qd0)):
         v[name] = value
@@ -139,9 +144,13 @@ class Evaluator:
     repeatable.  Use as a context manager, or call close().
     """
 
-    def __init__(self, scenario: Scenario, fmu: str | Path | None = None, master: str = "c") -> None:
+    def __init__(self, scenario: Scenario, fmu: str | Path | None = None, master: str = "c",
+                 energy: bool = False) -> None:
+        """``energy``: also sum the control effort, the mechanical energy and the time saturated
+        (PPRSCTM's energy_sums: one more law evaluation a sample); the fitness is the same."""
         self.scenario = scenario
-        self.start_values = fmu_start_values(scenario)
+        self.energy = bool(energy)
+        self.start_values = fmu_start_values(scenario) | ({"energy_sums": True} if energy else {})
         """The parameters and start values set on the FMU before each candidate (replace the dict,
         not its items, to change them: it is prepared again when it is another object)."""
         self._prepared_for: dict[str, float | int | bool] | None = None
@@ -175,6 +184,8 @@ class Evaluator:
         self._state = (ctypes.c_double * 7)()
         self._counts_vr = f.vrs(["penalised_samples", "sample_count", "fragile_samples"])
         self._counts = (ctypes.c_int * 3)()
+        self._energy_vr = f.vrs(["effort_sum", "energy_sum", "saturated_time"])
+        self._energy = (ctypes.c_double * 3)()
         self._traj_vr = f.vrs([*STATE_NAMES, "fx", "fy"])
         self._traj_out = (ctypes.c_double * 8)()
         self._traj_view = np.ctypeslib.as_array(self._traj_out)   # the same memory, as numpy
@@ -198,7 +209,8 @@ class Evaluator:
                 f"gene {bad[0]} is {g[bad[0]]}: a gene is a law number 1 = (x, y), 2 = (y, theta), "
                 "3 = (x, theta), or 0 = actuators off"
             )
-        return g.astype(np.int64, copy=False)
+        g = g.astype(np.int64, copy=False)
+        return hold_min_dwell(g, self.scenario.min_dwell_genes)   # the schedule the FMU may run
 
     def _start(self) -> None:
         if self._prepared_for is not self.start_values:   # built once, not per candidate
@@ -225,6 +237,8 @@ class Evaluator:
                 self._run_python(bounds, laws)
             f.check(f.get_real_raw(comp, self._state_vr, 7, self._state), "fmi2GetReal")
             f.check(f.get_integer_raw(comp, self._counts_vr, 3, self._counts), "fmi2GetInteger")
+            if self.energy:
+                f.check(f.get_real_raw(comp, self._energy_vr, 3, self._energy), "fmi2GetReal")
         except FMUError as exc:
             return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0,
                               (math.nan,) * 6, len(times) - 1, error=str(exc))
@@ -234,9 +248,11 @@ class Evaluator:
         before = reads[0] if len(reads) == 2 else [0.0] * 7
         total, tracking, penalty = weighted_sums(before, reads[-1], self._w, self._w_star, self._zeta)
         twin = self.scenario.penalty.twin_eps
+        effort, energy, saturated = (tuple(self._energy) if self.energy else (None, None, None))
         return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state[:6]),
                           len(times) - 1, fragile=int(self._counts[2]),
-                          sensitivity=self._state[6] if twin > 0 else None)
+                          sensitivity=self._state[6] if twin > 0 else None,
+                          effort=effort, energy=energy, saturated_time=saturated)
 
     def _run_c(self, bounds: np.ndarray, laws: np.ndarray) -> None:
         """The switch loop in C (native/libsctm_master), same FMI calls as _run_python; a long

@@ -345,6 +345,7 @@ def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Tr
         "twin_deviation": evaluation.sensitivity,
         "error": evaluation.error,
         "switches": evaluation.switches,
+        "effort_sum": evaluation.effort, "energy_sum": evaluation.energy, "saturated_time": evaluation.saturated_time,
         "genes": gene_count,
         "final_state": dict(zip(STATE_NAMES, final)),
         "goal": dict(zip(STATE_NAMES, goal)),

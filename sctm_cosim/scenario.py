@@ -21,6 +21,7 @@ carriages, the bar's axis for the arm) and ``width`` across it.  ``a_hat = lengt
 from __future__ import annotations
 
 import dataclasses
+import math
 import stat
 import tomllib
 from dataclasses import dataclass, field
@@ -195,12 +196,18 @@ class Scenario:
     links: tuple[Link, Link, Link]
     obstacles: tuple[Obstacle, ...]
     ga: GASettings
+    min_dwell: float = 0.0   # [genes] min_dwell: the shortest time a law holds between switches (0: any)
     source: str = field(default="<string>", compare=False)
 
     @property
     def gene_duration(self) -> float:
         """Time each gene's controller index is held: t_end / gene_count."""
         return self.timing.t_end / self.gene_count
+
+    @property
+    def min_dwell_genes(self) -> int:
+        """min_dwell in whole genes (rounded up): the shortest run of equal genes before a switch."""
+        return max(1, math.ceil(self.min_dwell / self.gene_duration - 1e-9)) if self.min_dwell > 0 else 1
 
     def link(self, name: str) -> Link:
         """The link called ``name`` (one of LINK_NAMES)."""
@@ -236,7 +243,7 @@ class Scenario:
             "initial": {"q": list(self.q0), "qd": list(self.qd0)},
             "goal": {"q": list(self.goal_q), "qd": list(self.goal_qd)},
             "time": dataclasses.asdict(self.timing),
-            "genes": {"count": self.gene_count},
+            "genes": {"count": self.gene_count, **({"min_dwell": self.min_dwell} if self.min_dwell else {})},
             "weights": {
                 "switch_sample": self.weights.switch_sample,
                 "w": list(self.weights.w),

@@ -24,7 +24,7 @@ _NAMED = {
     **{n: f"controller.{n}" for n in ("f_max", "det_min", "dls_sigma", "smooth_limit")},
     **{n: f"penalty.{n}" for n in ("det_guard", "swing_guard", "twin_eps")},
     "step_size": "time.integrator_step", "sample_period": "time.sample_period",
-    "n_obstacles": "obstacles", "arm_length": "links[2].length",
+    "n_obstacles": "obstacles", "arm_length": "links[2].length", "min_dwell": "genes.min_dwell",
 }
 _INDEXED = {
     "Kp": "controller.Kp[{i}]", "Kv": "controller.Kv[{i}]", "dls_lambda": "controller.dls_lambda[{i}]",

@@ -169,7 +169,7 @@ class ScenarioParser:
         q0, qd0 = self.state(data, "initial", "initial")
         goal_q, goal_qd = self.state(data, "goal", "desired final")
         timing = self.timing(data)
-        genes = self.table(data, "genes", "genes", ("count",))
+        genes = self.table(data, "genes", "genes", ("count", "min_dwell"))
         gene_count = self.integer(genes, "count", "genes.count", "the number of genes per chromosome",
                                   lambda v: 1 <= v <= MAX_GENES,
                                   f"from 1 to {MAX_GENES:,} (a population of such chromosomes must fit in memory)")
@@ -178,6 +178,10 @@ class ScenarioParser:
                                   f"gives genes of {timing.t_end / gene_count:.3g} s, below {MIN_GENE_DURATION:g} s: "
                                   f"use at most {int(timing.t_end / MIN_GENE_DURATION):,} genes for "
                                   f"t_end = {timing.t_end:g} s")
+        min_dwell = (self.number(genes, "min_dwell", "genes.min_dwell",
+                                 "the shortest time in s a law holds before the next switch (0: any)",
+                                 lambda v: 0 <= v <= timing.t_end, f"in [0, t_end = {timing.t_end:g}]")
+                     if "min_dwell" in genes else 0.0)
         weights = self.weights(data, timing.n_samples)
         penalty = self.penalty(data)
         links = self.links(data)
@@ -185,7 +189,7 @@ class ScenarioParser:
         ga = self.ga(data)
         return Scenario(name=name, description=description, robot=robot, controller=controller,
                         q0=q0, qd0=qd0, goal_q=goal_q, goal_qd=goal_qd, timing=timing,
-                        gene_count=gene_count, weights=weights, penalty=penalty, links=links,
+                        gene_count=gene_count, min_dwell=min_dwell, weights=weights, penalty=penalty, links=links,
                         obstacles=obstacles, ga=ga, source=self.source)
 
     def robot(self, data: dict[str, Any]) -> Robot:

@@ -26,6 +26,7 @@ typedef struct {
     SCTMSettings set;
     double z0[PPR_NZ];
     double step_size, sample_period;
+    double min_dwell;        /* the shortest time a law may hold before the next switch [s] (0: any) */
     int controller;          /* input */
     double z[PPR_NZ];        /* state = outputs */
     double F[PPR_M_U];       /* applied carriage forces at the current state */
@@ -73,9 +74,11 @@ typedef struct {
     SCTM_DLS(X, 0, 1, "law 1 (x, y)") SCTM_DLS(X, 1, 2, "law 2 (y, theta)") SCTM_DLS(X, 2, 3, "law 3 (x, theta)") \
     X(dls_sigma, "dls_sigma", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 10.0, "", set.dls_sigma, "With dls_lambda[k] > 0: the damping fades with Mc's smaller singular value sigma as dls_lambda[k] exp(-sigma^2 / (2 dls_sigma^2)), so that the law is nearly exact away from its singularity (0: the same damping at every state)") \
     X(smooth_limit, "smooth_limit", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, NONE, NONE, "", set.smooth_limit, "Limit each force smoothly by F / sqrt(1 + (F / f_max)^2) instead of clipping it to [-f_max, f_max] (a clip's kink costs RK4 its order where a force enters or leaves the limit)") \
+    X(energy_sums, "energy_sums", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, NONE, NONE, "", set.energy_sums, "Also sum, at the sample instants, the control effort, the mechanical energy and the time saturated (effort_sum, energy_sum, saturated_time; one more law evaluation a sample)") \
     X(det_guard, "det_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", set.det_guard, "Fragile-use guard: a sample counts in fragile_samples if the active law's |det(Mc)| fell below det_guard since the previous sample (0: off)") \
     X(swing_guard, "swing_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "N", set.swing_guard, "Fragile-use guard: a sample counts in fragile_samples if a force of the active law swung over more than swing_guard since the previous sample, law switches aside (0: off)") \
     X(twin_eps, "twin_eps", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 1e-2, "", twin_eps, "Start offset of a twin state integrated beside the state under the same schedule, in signs (+ - + - + -) over x, y, theta, vx, vy, omega, with RK4 steps of twice step_size not cut at the sample instants (0: no twin)") \
+    X(min_dwell, "min_dwell", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, PPR_MAX_COEFF, "s", min_dwell, "Shortest time between two law switches, and from the start to the first (a hardware limit on chattering): fmi2DoStep refuses a step under a law that changed sooner (0: no limit)") \
     X(sample_period, "sample_period", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.01, 0.0, NONE, "s", sample_period, "Period of the sample instants k*T at which the cost sums are accumulated (0: none)") \
     X(n_obstacles, "n_obstacles", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 0, SCTM_MAX_OBSTACLES, "", set.n_obstacles, "Number of obstacles used of obstacle_x/obstacle_y") \
     SCTM_OBSTACLE(X, 0, 1, 0.25, 0.25) SCTM_OBSTACLE(X, 1, 2, 0.0, 0.0) \
@@ -99,6 +102,10 @@ typedef struct {
     X(penalised_samples, "penalised_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.penalised_samples, "Number of sample instants so far with P_Total(k) > 0") \
     X(twin_deviation, "twin_deviation", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", twin_deviation, "Max-norm distance of the twin state from the state (0 without a twin): the schedule's sensitivity to the step and to its start") \
     X(fragile_samples, "fragile_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.fragile_samples, "Number of sample instants so far that close an interval of fragile law use (det_guard, swing_guard)") \
+    X(effort_sum, "effort_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "N2.s", cost.effort, "With energy_sums: the control effort so far, sum over the sample instants t_k of T (fx^2 + fy^2) at t_k (T = sample_period)") \
+    X(energy_sum, "energy_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "J", cost.energy, "With energy_sums: the mechanical energy the actuators spent so far, sum over the sample instants of T (|fx vx| + |fy vy|)") \
+    X(saturated_time, "saturated_time", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "s", cost.saturated_time, "With energy_sums: the time so far, in sample periods, in which a force reached f_max (the clip, or the smooth limit's knee)") \
+    X(switch_count, "switch_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.switches, "Number of law changes so far between steps (chattering; the first law is not one)") \
     X(sample_count, "sample_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.samples, "Number of sample instants so far")
 
 #endif

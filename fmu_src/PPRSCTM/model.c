@@ -74,6 +74,9 @@ int model_check_state(const ModelData *d, char *msg, size_t msg_len) {
              c->watch_law >= 0 && c->watch_law <= SCTM_N_LAWS && (c->fragile_pending & ~1) == 0 &&
              !isnan(c->det_low) && c->det_low >= 0.0 &&
              isfinite(c->penalty) && c->penalty >= 0.0 && isfinite(d->det) &&
+             isfinite(c->effort) && c->effort >= 0.0 && isfinite(c->energy) && c->energy >= 0.0 &&
+             isfinite(c->saturated_time) && c->saturated_time >= 0.0 && (c->sat_pending & ~1) == 0 &&
+             c->switches >= 0 && c->last_law >= -1 && c->last_law <= SCTM_N_LAWS && isfinite(c->last_switch) &&
              !(d->twin_eps < 0.0);
     for (int j = 0; j < PPR_M_U; j++) ok = ok && !isnan(c->f_low[j]) && !isnan(c->f_high[j]);
     for (int i = 0; i < PPR_NZ; i++) ok = ok && isfinite(c->sq_err[i]) && c->sq_err[i] >= 0.0;
@@ -85,7 +88,7 @@ int model_check_state(const ModelData *d, char *msg, size_t msg_len) {
 }
 
 static SCTMContext context(ModelData *d) {
-    SCTMContext ctx = {&d->set, d->controller, &d->cost, {0.0, 0, 0}, 0, 0};
+    SCTMContext ctx = {&d->set, d->controller, &d->cost, {0.0, 0, 0}, 0, 0, d->sample_period};
     return ctx;
 }
 
@@ -111,10 +114,26 @@ void model_initialize(ModelData *d) {
     for (int i = 0; i < PPR_NZ; i++) d->twin[i] = d->z0[i] + ((i & 1) ? -d->twin_eps : d->twin_eps);
     memset(&d->twin_cost, 0, sizeof d->twin_cost);
     d->saturated = d->near_singular = 0;
+    d->cost.last_law = -1;   /* no step yet: the first law stepped is not a switch */
+    d->cost.last_switch = d->time;
     model_update_outputs(d);
 }
 
 int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
+    if (d->controller != d->cost.last_law) {   /* the law changed since the last step: a switch */
+        if (d->cost.last_law >= 0) {
+            const double held = d->time - d->cost.last_switch;
+            if (d->min_dwell > 0.0 && held < d->min_dwell - PPR_TIME_EPS) {
+                snprintf(msg, msg_len, "law %d follows law %d at t = %.17g, %g s after the previous switch: "
+                         "less than min_dwell = %g s (hold each law longer, or lower min_dwell)",
+                         d->controller, d->cost.last_law, d->time, held, d->min_dwell);
+                return -1;
+            }
+            d->cost.switches++;
+            d->cost.last_switch = d->time;
+        }
+        d->cost.last_law = d->controller;
+    }
     SCTMContext ctx = context(d);
     const double t_start = d->time;
     const int rc = sctm_integrate(&ctx, d->z, &d->time, t_end, d->step_size,
@@ -127,7 +146,7 @@ int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
          * trajectory is smooth, more where it is not) as well as the start offset's effect.
          * A failing twin is not the state's failure: it is left non-finite and shows in
          * twin_deviation. */
-        SCTMContext tctx = {&d->set, d->controller, &d->twin_cost, {0.0, 0, 0}, 0, 0};
+        SCTMContext tctx = {&d->set, d->controller, &d->twin_cost, {0.0, 0, 0}, 0, 0, d->sample_period};
         double t = t_start;
         char tmsg[16];
         if (all_finite(d->twin) && sctm_integrate(&tctx, d->twin, &t, t_end, 2.0 * d->step_size, NULL,

@@ -77,7 +77,7 @@ typedef struct {
 } Instance;
 
 #define SNAPSHOT_MAGIC "PPRFMUS"
-#define SNAPSHOT_VERSION 3u   /* 2: Run has outputs_stale; 3: a checksum */
+#define SNAPSHOT_VERSION 4u   /* 2: Run has outputs_stale; 3: a checksum; 4: the energy and switch sums */
 
 typedef struct {
     char magic[8];

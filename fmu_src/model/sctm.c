@@ -76,6 +76,7 @@ void sctm_derivative(void *vctx, const double z[PPR_NZ], double dz[PPR_NZ]) {
     for (int i = 0; i < PPR_N; i++) dz[i] = z[PPR_N + i];
     SCTMCost *c = ctx->cost;
     const SCTMSettings *s = ctx->set;
+    c->sat_pending |= ctx->info.saturated;
     if (ctx->law == 0 || !(s->det_guard > 0.0 || s->swing_guard > 0.0)) return;   /* nothing to watch */
     if (c->watch_law != ctx->law) {   /* a law switch closes the interval and starts a new one */
         c->fragile_pending |= watch_fragile(s, c);
@@ -132,6 +133,22 @@ int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ]) {
     return p;
 }
 
+/* The energy sums' terms at a sample instant: the active law's forces at z (evaluated aside, so
+ * that the step's saturated and near_singular flags and det are what the steps made them). */
+static void sample_energy(SCTMContext *ctx, SCTMCost *c, const double z[PPR_NZ]) {
+    const PSCInfo info = ctx->info;
+    const int saturated = ctx->any_saturated, near_singular = ctx->any_near_singular;
+    double F[PPR_M_U], qdd[PPR_N];
+    closed_loop(ctx, z, F, qdd);
+    ctx->info = info;
+    ctx->any_saturated = saturated;
+    ctx->any_near_singular = near_singular;
+    const double T = ctx->sample_period;
+    c->effort += T * (F[0] * F[0] + F[1] * F[1]);
+    c->energy += T * (fabs(F[0] * z[PPR_N]) + fabs(F[1] * z[PPR_N + 1]));
+    c->saturated_time += T * c->sat_pending;
+}
+
 void sctm_sample(void *vctx, long k, const double z[PPR_NZ]) {
     SCTMContext *ctx = (SCTMContext *)vctx;
     SCTMCost *c = ctx->cost;
@@ -146,6 +163,8 @@ void sctm_sample(void *vctx, long k, const double z[PPR_NZ]) {
     c->fragile_samples += c->fragile_pending || watch_fragile(ctx->set, c);
     c->fragile_pending = 0;
     if (c->watch_law != 0) watch_reset(c, c->watch_law);
+    if (ctx->set->energy_sums) sample_energy(ctx, c, z);
+    c->sat_pending = 0;
     c->samples++;
 }
 

@@ -40,6 +40,9 @@ typedef struct {
     double dls_sigma;
     /* 1: each force is limited by F / sqrt(1 + (F / f_max)^2) instead of being clipped (psc_control). */
     int smooth_limit;
+    /* 1: the sample instants also sum the control effort, the mechanical energy and the time
+     * saturated (SCTMCost; one more law evaluation a sample, so off by default). */
+    int energy_sums;
 } SCTMSettings;
 
 /* Running sums over the sample instants k = 1, 2, ... */
@@ -53,6 +56,13 @@ typedef struct {
      * and each force's range over every right-hand-side evaluation in it. */
     int watch_law, fragile_pending;   /* pending: an interval a law switch closed was fragile */
     double det_low, f_low[PPR_M_U], f_high[PPR_M_U];
+    /* With energy_sums, over the sample instants t_k with period T: effort = sum T (fx^2 + fy^2)
+     * and energy = sum T (|fx vx| + |fy vy|) at t_k, saturated_time = sum T over the intervals
+     * (t_k-1, t_k] in which a force hit the limit (sat_pending: it did since the last sample). */
+    double effort, energy, saturated_time;
+    int sat_pending;
+    int switches, last_law;   /* law changes between steps (the first law is not one); the law stepped last (-1: none) */
+    double last_switch;       /* when the law last changed (the start until the first switch) [s] */
 } SCTMCost;
 
 /* Everything one evaluation of the right-hand side needs. */
@@ -62,6 +72,7 @@ typedef struct {
     SCTMCost *cost;
     PSCInfo info;            /* of the last controller evaluation */
     int any_saturated, any_near_singular;  /* during the current step */
+    double sample_period;    /* T of the energy sums */
 } SCTMContext;
 
 /* Controlled coordinates of law k (1-based as in the paper): 1 = (x, y),

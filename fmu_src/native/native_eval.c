@@ -25,7 +25,7 @@ EXPORT int sctm_native_fitness(const SCTMSettings *set, const double z0[PPR_NZ],
     memset(&cost, 0, sizeof cost);
     memcpy(z, z0, sizeof z);
     Sampler sampler = {0.0, sample_period, 1};
-    SCTMContext ctx = {set, 0, &cost, {0.0, 0, 0}, 0, 0};
+    SCTMContext ctx = {set, 0, &cost, {0.0, 0, 0}, 0, 0, sample_period};
     memset(&split, 0, sizeof split);
     int split_done = !(t_split > 0.0);   /* t_split = 0: every sample has the w_star weights */
     /* tm is the communication point as a master holds it; like an FMU, the

@@ -30,6 +30,7 @@ static const struct { const char *name; int kg, m, s, rad; } UNITS[] = {
     {"s", 0, 0, 1, 0},       {"1/s2", 0, 0, -2, 0},  {"1/s", 0, 0, -1, 0},
     {"m2", 0, 2, 0, 0},      {"rad2", 0, 0, 0, 2},   {"m2/s2", 0, 2, -2, 0},
     {"rad2/s2", 0, 0, -2, 2}, {"1", 0, 0, 0, 0},
+    {"N2.s", 2, 2, -3, 0},   {"J", 1, 2, -2, 0},
 };
 #define N_UNITS ((int)(sizeof UNITS / sizeof UNITS[0]))
 

@@ -173,4 +173,4 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
         if (abandoned or not algorithm.finished()) and guard.received is not None:
             raise GAInterrupted(guard.received, None if run.snapshot is None else run.snapshot.generation,
                                 path if run.snapshot is not None else None)
-    return GAResult.of(state, config.profile)
+    return GAResult.of(state, config.profile, scenario.min_dwell_genes)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from deap import tools
 
+from ..dwell import hold_min_dwell
 from ..evaluation import Evaluation
 from .profiles import DEFAULT_PROFILE
 from .state import RunState
@@ -42,10 +43,11 @@ class GAResult:
     refine_evaluations: int = 0
 
     @classmethod
-    def of(cls, state: RunState, profile: str) -> GAResult:
+    def of(cls, state: RunState, profile: str, min_dwell_genes: int = 1) -> GAResult:
+        """The run's result; ``best_genes`` as the schedule the evaluator ran (``dwell``)."""
         best = state.best if state.best is not None else state.hall_of_fame[0]
         ga_generations = state.ga_generation if state.refined else state.generation
-        return cls(best_genes=np.asarray(best, dtype=np.int8), best=best.evaluation, logbook=state.logbook,
+        return cls(best_genes=hold_min_dwell(np.asarray(best, dtype=np.int8), min_dwell_genes), best=best.evaluation, logbook=state.logbook,
                    hall_of_fame=state.hall_of_fame, evaluations=state.evaluations, failed=state.failed,
                    wall_time=state.wall_time, generations=int(state.generation),  # type: ignore[arg-type]
                    seed=state.seed, profile=profile, ga_generations=ga_generations,
