@@ -17,7 +17,7 @@ from .atomic import atomic_write_text
 from .results import ANIMATION_FILE, REPORT_FILE, read_run
 
 FIGURE_ORDER = ("strobe.png", "xy.png", "states.png", "velocities.png", "laws.png", "fitness.png",
-                "single_laws.png")
+                "front.png", "single_laws.png")
 """Figures in this order first, then any other PNG of the folder by name."""
 
 _STYLE = """body{font-family:system-ui,sans-serif;max-width:60em;margin:2em auto;padding:0 1em;color:#222}

@@ -59,7 +59,7 @@ RESULT_FILES = (SCENARIO_FILE, SEQUENCE_FILE, TRAJECTORY_FILE, LOGBOOK_FILE, SUM
 FIGURE_FILES = ("states.png", "velocities.png", "xy.png", "fitness.png", "laws.png", "strobe.png")
 """The figures plotting.plot_run draws into a run folder."""
 REPORT_FILE, ANIMATION_FILE = "report.html", "animation.gif"   # report.py's one-file view; animate's default
-KNOWN_FILES = RESULT_FILES + FIGURE_FILES + (CONVERGENCE_FILE, REPORT_FILE, ANIMATION_FILE)
+KNOWN_FILES = RESULT_FILES + FIGURE_FILES + (CONVERGENCE_FILE, REPORT_FILE, ANIMATION_FILE, "front.csv", "front.png")
 """Everything that --force may replace in an existing folder; nothing else is touched."""
 
 TRAJECTORY_COLUMNS = ("t", *STATE_NAMES, "fx", "fy", "law", "saturated", "sample")

@@ -50,8 +50,9 @@ def check_backend(workers: int = 1, dask_scheduler: str | None = None,
 
 @contextmanager
 def make_mapper(scenario: Scenario, workers: int = 1, dask_scheduler: str | None = None,
-                dask_local_workers: int | None = None) -> Iterator[Mapper]:
+                dask_local_workers: int | None = None, energy: bool = False) -> Iterator[Mapper]:
     """Yield a Mapper for ``scenario``; its processes or cluster are shut down on exit.
+    ``energy``: the evaluations carry the FMU's energy sums (``Evaluator(energy=True)``).
 
     Dask is used if ``dask_scheduler`` (an address such as ``"tcp://host:8786"``) or
     ``dask_local_workers`` (start a LocalCluster of that many single-threaded worker processes)
@@ -62,11 +63,11 @@ def make_mapper(scenario: Scenario, workers: int = 1, dask_scheduler: str | None
     workers = check_backend(workers, dask_scheduler, dask_local_workers)
     mapper: Mapper
     if dask_scheduler is not None or dask_local_workers is not None:
-        mapper = DaskMapper(scenario, dask_scheduler, dask_local_workers)
+        mapper = DaskMapper(scenario, dask_scheduler, dask_local_workers, energy=energy)
     elif workers > 1:
-        mapper = PoolMapper(scenario, workers)
+        mapper = PoolMapper(scenario, workers, energy=energy)
     else:
-        mapper = SerialMapper(scenario)
+        mapper = SerialMapper(scenario, energy=energy)
     try:
         yield mapper
     finally:

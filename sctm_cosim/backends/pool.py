@@ -94,12 +94,13 @@ class PoolMapper:
     kind = "pool"
     batch_parts = 1   # submit splits a batch itself
 
-    def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD) -> None:
+    def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD,
+                 energy: bool = False) -> None:
         if workers < 1:
             raise ValueError(f"a process pool needs workers >= 1, got {workers}")
         self.workers = workers
         self.stream_parts = STREAM_PARTS_PER_WORKER * workers
-        self.spec = scenario_spec(scenario)
+        self.spec = scenario_spec(scenario, energy)
         # a POSIX start method's context (fork, spawn or forkserver): typeshed's get_context(str)
         # gives BaseContext, which does not declare Process
         self._context = cast("ForkContext | ForkServerContext | SpawnContext",

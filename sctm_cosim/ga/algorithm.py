@@ -66,6 +66,8 @@ class Algorithm(ABC):
 
     score: Callable[[Evaluation], float] = staticmethod(fitness_of)
     """The fitness value individuals get (their DEAP ``fitness.values``)."""
+    energy = False
+    """Whether the evaluations must carry the FMU's energy sums (``Evaluator(energy=True)``)."""
     fixed_budget = False
     """Whether a run's generations are fixed when it starts (stored in, and checked against, its
     checkpoint) rather than extendable on resume."""

@@ -152,7 +152,7 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
         try:
             backend = (contextlib.nullcontext() if algorithm.finished()   # nothing left to evaluate
                        else make_mapper(config.algorithm.evaluated(scenario), workers, dask_scheduler,
-                                        dask_local_workers))
+                                        dask_local_workers, energy=config.algorithm.energy))
             with backend as mapper:
                 guard.abandonable = True
                 try:

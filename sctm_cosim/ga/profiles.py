@@ -10,6 +10,7 @@ from ..checkpoint import CheckpointData, CheckpointError
 from ..scenario import GASettings, Scenario
 from .algorithm import Algorithm, RunConfig
 from .elitist import ElitistGA
+from .pareto import ParetoGA
 from .sctm import SCTMGA
 
 
@@ -48,6 +49,10 @@ PROFILES: dict[str, GAProfile] = {
                               "best one's switch times that also steers the final state to within 5e-4; the "
                               "result: the best that passes the convergence check's final-state test, if any",
                       algorithm=SCTMGA),
+    "pareto": GAProfile("pareto", "NSGA-II over eq. 30, law switches and mechanical energy (PPRSCTM's energy_sum), "
+                                  "collision-free by constrained domination, at the scenario's population x "
+                                  "generations budget; writes the first front to front.csv and front.png",
+                        algorithm=ParetoGA),
 }
 
 DEFAULT_PROFILE = "sctm"

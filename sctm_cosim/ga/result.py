@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from deap import tools
@@ -30,6 +31,8 @@ class GAResult:
     ``refine_evaluations``)."""
 
     best_genes: np.ndarray
+    population: list[Any]
+    """The last population (what the "pareto" profile's front is taken from)."""
     best: Evaluation
     logbook: tools.Logbook
     hall_of_fame: tools.HallOfFame
@@ -47,7 +50,8 @@ class GAResult:
         """The run's result; ``best_genes`` as the schedule the evaluator ran (``dwell``)."""
         best = state.best if state.best is not None else state.hall_of_fame[0]
         ga_generations = state.ga_generation if state.refined else state.generation
-        return cls(best_genes=hold_min_dwell(np.asarray(best, dtype=np.int8), min_dwell_genes), best=best.evaluation, logbook=state.logbook,
+        return cls(best_genes=hold_min_dwell(np.asarray(best, dtype=np.int8), min_dwell_genes),
+                   population=list(state.population), best=best.evaluation, logbook=state.logbook,
                    hall_of_fame=state.hall_of_fame, evaluations=state.evaluations, failed=state.failed,
                    wall_time=state.wall_time, generations=int(state.generation),  # type: ignore[arg-type]
                    seed=state.seed, profile=profile, ga_generations=ga_generations,
