@@ -14,6 +14,7 @@ nav:
   - API reference: api.md
   - Fidelity: FIDELITY.md
   - Reproduction: REPRODUCTION.md
+  - Energy and chattering: PARETO.md
   - Reliability: RELIABILITY.md
   - Benchmarks: BENCHMARKS.md
 plugins:

@@ -217,7 +217,7 @@ def _progress(name: str, total: int, quiet: bool) -> tuple[Callable[[int, float]
     return progress, (bar.close if bar is not None else lambda: None)
 
 
-def _write_front(run_dir: Path, result: Any, extra: dict[str, Any]) -> None:
+def _write_front(run_dir: Path, scenario: Scenario, result: Any, extra: dict[str, Any]) -> None:
     """A "pareto" run's first front (front.csv, front.png), before summary.json marks the folder
     complete; its size goes into the summary."""
     if result.profile != "pareto":
@@ -226,7 +226,7 @@ def _write_front(run_dir: Path, result: Any, extra: dict[str, Any]) -> None:
     from .ga.pareto import front
 
     members = front(result.population)
-    write_front(run_dir, members)
+    write_front(run_dir, members, (*scenario.goal_q, *scenario.goal_qd))
     extra["front_members"] = len(members)
 
 
@@ -298,7 +298,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         **_run_time(result.evaluations, wall, before),
     }
     try:
-        _write_front(run_dir, result, extra)
+        _write_front(run_dir, scenario, result, extra)
         summary = _finish(run_dir, scenario, result.best_genes, rows, extra, not args.no_plots)
     except OSError as exc:   # the GA's result is in the checkpoint: say how to write it again
         raise CLIError(f"cannot write the results: {os_error_text(exc)}; the finished run is kept in "

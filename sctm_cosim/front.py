@@ -17,27 +17,30 @@ from .atomic import atomic_write_bytes, atomic_write_text
 
 FRONT_CSV, FRONT_PNG = "front.csv", "front.png"
 COLUMNS = ("member", "fitness", "tracking", "penalty", "switches", "energy_sum", "effort_sum",
-           "saturated_time", "genes")
+           "saturated_time", "final_position_error", "final_velocity", "genes")
 
 
-def front_rows(members: Sequence[Any]) -> list[list[Any]]:
-    """The CSV rows of ``members`` (individuals with an ``evaluation``), floats exact to 17 digits."""
+def front_rows(members: Sequence[Any], goal: Sequence[float]) -> list[list[Any]]:
+    """The CSV rows of ``members`` (individuals with an ``evaluation``), floats exact to 17 digits;
+    the final errors (max |q - q_d| and max |q'|) say what each member's savings cost in accuracy."""
     rows = []
     for k, ind in enumerate(members):
         ev = ind.evaluation
+        final = np.asarray(ev.final_state, dtype=float)
+        position, velocity = np.max(np.abs(final[:3] - np.asarray(goal[:3]))), np.max(np.abs(final[3:]))
         rows.append([k, *(format(float(v), ".17g") for v in (ev.total, ev.tracking, ev.penalty)), ev.switches,
-                     *(format(float(v), ".17g") for v in (ev.energy, ev.effort, ev.saturated_time)),
+                     *(format(float(v), ".17g") for v in (ev.energy, ev.effort, ev.saturated_time, position, velocity)),
                      "".join(str(int(g)) for g in ind)])
     return rows
 
 
-def write_front(run_dir: str | Path, members: Sequence[Any]) -> list[Path]:
-    """front.csv and front.png of the first front ``members`` in ``run_dir``."""
+def write_front(run_dir: str | Path, members: Sequence[Any], goal: Sequence[float]) -> list[Path]:
+    """front.csv and front.png of the first front ``members`` in ``run_dir`` (``goal``: x_d)."""
     run_dir = Path(run_dir)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS)
-    writer.writerows(front_rows(members))
+    writer.writerows(front_rows(members, goal))
     atomic_write_text(run_dir / FRONT_CSV, buffer.getvalue())
     fig = Figure(figsize=(6.4, 4.8), dpi=120, layout="constrained")
     FigureCanvasAgg(fig)

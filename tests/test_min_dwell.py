@@ -87,7 +87,7 @@ def test_the_evaluator_runs_the_held_schedule():
     assert a.switches == len(runs(held)) - 1 < len(runs(raw)) - 1
 
 
-@pytest.mark.parametrize("profile", ["quick", "paper", "sctm"])
+@pytest.mark.parametrize("profile", ["quick", "paper", "sctm", "pareto"])
 def test_every_profile_returns_a_schedule_that_honours_it(profile):
     s = small(0.2)
     result = run_ga(s, generations=2, seed=3, profile=profile)

@@ -110,3 +110,16 @@ def test_run_writes_the_front(tmp_path):
                                                            float(rows[0]["energy_sum"]))
     assert (out / "front.png").stat().st_size > 10_000
     assert "front.png" in (out / "report.html").read_text()
+
+
+def test_the_front_file_gives_each_member_s_final_errors(whole):
+    from sctm_cosim.front import front_rows
+
+    s = small()
+    goal = (*s.goal_q, *s.goal_qd)
+    members = front(whole.population)
+    for row, ind in zip(front_rows(members, goal), members):
+        final = np.array(ind.evaluation.final_state)
+        assert float(row[8]) == pytest.approx(np.abs(final[:3] - np.array(goal[:3])).max(), rel=1e-15)
+        assert float(row[9]) == pytest.approx(np.abs(final[3:]).max(), rel=1e-15)
+        assert row[-1] == "".join(map(str, ind))
