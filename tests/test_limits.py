@@ -310,3 +310,32 @@ def test_sigterm_to_the_whole_process_group_leaves_no_unpacked_fmu(tmp_path):
         assert p.returncode == 130, err
         assert "Traceback" not in err and "resume with: sctm-cosim run" in err, err
         assert list(tmp.iterdir()) == [], list(tmp.iterdir())
+
+
+def test_a_killed_worker_s_unpacked_fmu_is_removed_by_the_pool(tmp_path, monkeypatch):
+    """SIGKILL leaves a worker no chance to clean up: its unpacked FMU is under the pool's scratch
+    folder, which the pool removes when it rebuilds and when it closes."""
+    import tempfile as tempfile_module
+
+    from sctm_cosim.backends import make_mapper
+
+    monkeypatch.setattr(tempfile_module, "tempdir", str(tmp_path))   # the master's scratch goes here
+    from cli_helpers import write_small_scenario
+
+    (tmp_path / "s").mkdir()
+    scenario = load_scenario(write_small_scenario(tmp_path / "s"))
+    genes = [np.random.default_rng(i).integers(1, 4, scenario.gene_count) for i in range(40)]
+    with make_mapper(scenario, workers=2) as pool:
+        scratch = Path(pool._scratch)
+        assert scratch.parent == tmp_path and sorted(p.name for p in scratch.iterdir()) == sorted(
+            str(pid) for pid in pool.pids())
+        victim = pool.pids()[0]
+        os.kill(victim, signal.SIGKILL)
+        time.sleep(0.2)
+        expected = pool(genes)
+        assert not (scratch / str(victim)).exists()   # removed when the pool rebuilt
+        assert len(list(scratch.iterdir())) == 2
+    assert not scratch.exists()
+    assert [p.name for p in tmp_path.iterdir() if not p.name.startswith("pymp-")] == ["s"]   # multiprocessing's own
+    with make_mapper(scenario) as serial:
+        assert serial(genes) == expected

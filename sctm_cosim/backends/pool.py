@@ -13,7 +13,9 @@ import logging
 import multiprocessing
 import os
 import pickle
+import shutil
 import signal
+import tempfile
 import threading
 import time
 from collections import deque
@@ -101,6 +103,9 @@ class PoolMapper:
         self.workers = workers
         self.stream_parts = STREAM_PARTS_PER_WORKER * workers
         self.spec = scenario_spec(scenario, energy)
+        # the workers unpack their FMUs under this folder, which the master removes: a worker
+        # killed outright (SIGKILL, the OOM killer) cannot remove its own
+        self._scratch = tempfile.mkdtemp(prefix="sctm_pool_")
         # a POSIX start method's context (fork, spawn or forkserver): typeshed's get_context(str)
         # gives BaseContext, which does not declare Process
         self._context = cast("ForkContext | ForkServerContext | SpawnContext",
@@ -117,7 +122,11 @@ class PoolMapper:
         self._backlog: deque[_Chunk] = deque()  # not sent (the task pipe would be full); _inflight: bytes out
         self._inflight, self._dirty = 0, False  # dirty: a message to or from a worker was cut short
         self._procs: list[tuple[Any, Connection]] = []
-        self._start()
+        try:
+            self._start()
+        except BaseException:   # no mapper to close: remove the scratch folder here
+            shutil.rmtree(self._scratch, ignore_errors=True)
+            raise
 
     def _start(self) -> None:
         """Start the workers and wait until each has built its Evaluator."""
@@ -127,7 +136,7 @@ class PoolMapper:
         try:
             for _ in range(self.workers):
                 answers, child = self._context.Pipe(duplex=False)
-                p = self._context.Process(target=run_worker, args=(reader, lock, child, self.spec),
+                p = self._context.Process(target=run_worker, args=(reader, lock, child, self.spec, self._scratch),
                                           name="sctm-cosim-worker", daemon=True)
                 try:
                     p.start()
@@ -189,6 +198,8 @@ class PoolMapper:
             if p.is_alive():
                 p.kill()
                 p.join(5.0)
+        for p, _ in procs:   # each stopped worker's folder: empty if it left cleanly, else what it left
+            shutil.rmtree(os.path.join(self._scratch, str(p.pid)), ignore_errors=True)
 
     def processes(self) -> list[Any]:   # the current workers' multiprocessing.Process objects
         return [p for p, _ in self._procs]
@@ -313,3 +324,4 @@ class PoolMapper:
         self._out.clear()
         if self._procs:
             self._shut(CLOSE_TIMEOUT)
+        shutil.rmtree(self._scratch, ignore_errors=True)

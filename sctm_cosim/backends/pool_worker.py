@@ -5,6 +5,7 @@ import contextlib
 import os
 import pickle
 import signal
+import tempfile
 import time
 from multiprocessing.connection import Connection
 from typing import Any
@@ -30,7 +31,7 @@ def evaluate_chunk(evaluator: Evaluator, batch: np.ndarray) -> list[Evaluation]:
     return [evaluator.evaluate(g) for g in batch]
 
 
-def run_worker(tasks: Connection, lock: Any, answers: Connection, spec: ScenarioSpec) -> None:
+def run_worker(tasks: Connection, lock: Any, answers: Connection, spec: ScenarioSpec, scratch: str | None = None) -> None:
     """Build the Evaluator, say ("ready", pid, package), then evaluate the chunks ``(key, batch)`` of
     the shared pipe and answer a list of ``(key, evaluations, error)`` whenever none is waiting
     (one message a generation, not one a chunk), until the pipes close.  Ctrl-C, SIGTERM and
@@ -39,6 +40,9 @@ def run_worker(tasks: Connection, lock: Any, answers: Connection, spec: Scenario
     its unpacked FMU on the way out (killed at once, it could not)."""
     for sig in IGNORED_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
+    if scratch is not None:   # the master's folder for this worker's temporary files (its unpacked FMU)
+        tempfile.tempdir = os.path.join(scratch, str(os.getpid()))
+        os.makedirs(tempfile.tempdir, exist_ok=True)
     try:
         try:
             evaluator = cached_evaluator(spec)
