@@ -106,6 +106,8 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
                        "perturbations; exit 0 converged, 3 not converged, 2 bad input")
     c.add_argument("run_dir", type=Path)
     c.add_argument("--json", action="store_true", help="print the report as JSON instead of a table")
+    c.add_argument("--member", type=int, metavar="K",
+                   help="check member K of a pareto run's front.csv instead (report: convergence-member-K.json)")
 
     pl = add("plot", help="redraw the figures of a run folder")
     pl.add_argument("run_dir", type=Path)

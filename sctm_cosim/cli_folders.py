@@ -48,26 +48,53 @@ def cmd_check(args: argparse.Namespace) -> int:
         raise CLIError(str(exc)) from None
     except (OSError, ValueError) as exc:
         raise CLIError(f"{args.run_dir}: not a readable run folder ({exc})") from None
+    genes, name = data.genes, CONVERGENCE_FILE
+    if args.member is not None:
+        genes, name = _front_member(data.run_dir, args.member, len(data.genes)), f"convergence-member-{args.member}.json"
     try:
-        report = check_convergence(data.scenario, data.genes)
+        report = check_convergence(data.scenario, genes)
     except ValueError as exc:   # a sequence or scenario the evaluator refuses
         raise CLIError(f"{args.run_dir}: {exc}") from None
     doc = {"run_dir": str(data.run_dir), "scenario": data.scenario.name,
            "summary_created": data.summary.get("created") if isinstance(data.summary, dict) else None,
            "checked": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
            **report.to_json(),
-           "genes": "".join(str(int(g)) for g in data.genes)}   # the sequence checked, one digit per gene
+           "member": args.member,
+           "genes": "".join(str(int(g)) for g in genes)}   # the sequence checked, one digit per gene
     try:
-        path = write_convergence(data.run_dir, doc)
+        path = write_convergence(data.run_dir, doc, name)
     except OSError as exc:
-        raise CLIError(f"{data.run_dir}: cannot write {CONVERGENCE_FILE} ({exc.strerror or exc})") from None
+        raise CLIError(f"{data.run_dir}: cannot write {name} ({exc.strerror or exc})") from None
     if args.json:
         print(json.dumps(doc, indent=2, allow_nan=False))
     else:
-        print(f"{data.run_dir} ({data.scenario.name}, {len(data.genes)} genes)")
+        print(f"{data.run_dir} ({data.scenario.name}, {len(genes)} genes"
+              f"{'' if args.member is None else f', front member {args.member}'})")
         print(format_report(report))
         print(f"report in {path}")
     return 0 if report.converged else EXIT_NOT_CONVERGED
+
+
+def _front_member(run_dir: Any, member: int, count: int) -> Any:
+    """The genes of row ``member`` of a pareto run's front.csv (CLIError naming what is wrong)."""
+    import csv
+
+    import numpy as np
+
+    from .front import FRONT_CSV
+
+    path = run_dir / FRONT_CSV
+    try:
+        with path.open(newline="") as handle:
+            rows = list(csv.DictReader(handle))
+    except OSError as exc:
+        raise CLIError(f"{path}: cannot read it ({exc.strerror or exc}): --member needs a pareto run's folder") from None
+    if not 0 <= member < len(rows):
+        raise CLIError(f"--member {member}: {path} has members 0 to {len(rows) - 1}")
+    text = rows[member].get("genes") or ""
+    if len(text) != count or not set(text) <= set("0123"):
+        raise CLIError(f"{path}: row {member + 1}'s genes are not {count} law numbers 0..3: the file is damaged")
+    return np.array([int(c) for c in text], dtype=np.int64)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

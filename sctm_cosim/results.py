@@ -291,13 +291,13 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Genes, evaluation:
     return safe
 
 
-def write_convergence(run_dir: str | Path, report: dict[str, Any]) -> Path:
+def write_convergence(run_dir: str | Path, report: dict[str, Any], name: str = CONVERGENCE_FILE) -> Path:
     """Write ``report`` (a convergence report as plain JSON) as the folder's convergence.json, atomically.
 
     summary.json is not touched, so the folder stays complete (and summary.json stays the file the
     run wrote last); convergence.json is one of KNOWN_FILES, so --force and write_run remove it.
     """
-    path = Path(run_dir) / CONVERGENCE_FILE
+    path = Path(run_dir) / name
     atomic_write_text(path, json.dumps(json_safe(report), indent=2, allow_nan=False, ensure_ascii=False) + "\n")
     return path
 

@@ -123,3 +123,29 @@ def test_the_front_file_gives_each_member_s_final_errors(whole):
         assert float(row[8]) == pytest.approx(np.abs(final[:3] - np.array(goal[:3])).max(), rel=1e-15)
         assert float(row[9]) == pytest.approx(np.abs(final[3:]).max(), rel=1e-15)
         assert row[-1] == "".join(map(str, ind))
+
+
+def test_check_runs_the_convergence_check_on_a_front_member(tmp_path, capsys):
+    """#22: every reported result is checkable; for a pareto run that is each front member."""
+    import json
+
+    from sctm_cosim.cli import main
+
+    path = tmp_path / "p.toml"
+    path.write_text(small().to_toml())
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--profile", "pareto", "--generations", "3", "--workers", "1", "--no-plots",
+                 "--out", str(out), "--quiet"]) == 0
+    with (out / "front.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    summary = (out / "summary.json").read_bytes()
+    capsys.readouterr()
+    last = len(rows) - 1
+    status = main(["check", str(out), "--member", str(last), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert status == (0 if doc["converged"] else 3)
+    assert doc["member"] == last and doc["genes"] == rows[last]["genes"]
+    assert json.loads((out / f"convergence-member-{last}.json").read_text())["genes"] == rows[last]["genes"]
+    assert (out / "summary.json").read_bytes() == summary
+    assert main(["check", str(out), "--member", str(len(rows))]) == 2
+    assert f"has members 0 to {last}" in capsys.readouterr().err

@@ -8,8 +8,10 @@ two infeasible ones the one with less violation (penalised samples; a failure co
 FAILED_VIOLATION) dominates. It is expressed through the objective vectors DEAP's ``selNSGA2``
 compares: an infeasible candidate's are all ``INFEASIBLE * (1 + violation)``, above any
 feasible value. One generation: ``selTournamentDCD`` picks the parents, ``varAnd`` (uniform
-crossover, gene-wise mutation) makes as many children, and ``selNSGA2`` keeps the best
-``population`` of parents and children. Every draw comes from the run's generator.
+crossover, gene-wise mutation) makes as many children, each then takes one of "sctm"'s
+run-level moves (``operators.mut_runs``) with its probability, and ``selNSGA2`` keeps the best
+``population`` of parents and children. Every draw comes from the run's generator. Without the
+run-level moves no Case 1 child went round the obstacle (docs/PARETO.md).
 
 The individuals' DEAP fitness stays a scalar (the "sctm" ranking), so the hall of fame, the
 logbook (plus a ``front`` column: the first front's size) and the checkpoints are those of every
@@ -32,6 +34,7 @@ from ..scenario import Scenario
 from ..scores import selection_score
 from .algorithm import Algorithm, Hooks, RunConfig, Step
 from .records import statistics, update_hall_of_fame
+from .sctm import SCTM_SETTINGS
 from .state import RunState, Snapshot
 from .toolbox import bind_rng, give_fitness
 
@@ -120,6 +123,9 @@ class ParetoGA(Algorithm):
             children = self.toolbox.population(n=settings.population)
         else:
             children = self.toolbox.vary(self._parents(), self.toolbox, settings.crossover_rate, 1.0)
+            for child in children:   # sctm's run-level moves: they change switches, not single genes
+                if state.rng.random() < SCTM_SETTINGS.run_mutation_probability:
+                    ops.mut_runs(child, state.rng)
         evaluations = mapper([ops.as_genes(ind) for ind in children])
         failed = give_fitness(children, evaluations, [selection_score(ev) for ev in evaluations])
         pool = children if gen == 0 else state.population + children
