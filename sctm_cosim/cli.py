@@ -220,16 +220,23 @@ def _progress(name: str, total: int, quiet: bool) -> tuple[Callable[[int, float]
 
 
 def _write_front(run_dir: Path, scenario: Scenario, result: Any, extra: dict[str, Any]) -> None:
-    """A "pareto" run's first front (front.csv, front.png), before summary.json marks the folder
-    complete; its size goes into the summary."""
+    """A "pareto" run's first front (front.csv, front.png) with each member's final-state test,
+    before summary.json marks the folder complete; its size and passes go into the summary."""
     if result.profile != "pareto":
         return
+    from .convergence import FinalStateCheck
     from .front import write_front
     from .ga.pareto import front
 
     members = front(result.population)
-    write_front(run_dir, members, (*scenario.goal_q, *scenario.goal_qd))
+    check = FinalStateCheck(scenario)   # about 20 evaluations a member: a result must be step-converged
+    try:
+        converged = [check.passes(list(ind)) for ind in members]
+    finally:
+        check.close()
+    write_front(run_dir, members, (*scenario.goal_q, *scenario.goal_qd), converged)
     extra["front_members"] = len(members)
+    extra["front_step_converged"] = sum(converged)
 
 
 def _run_folder(args: argparse.Namespace, scenario: Scenario) -> tuple[Path, int, dict[str, Any] | None]:

@@ -149,3 +149,28 @@ def test_check_runs_the_convergence_check_on_a_front_member(tmp_path, capsys):
     assert (out / "summary.json").read_bytes() == summary
     assert main(["check", str(out), "--member", str(len(rows))]) == 2
     assert f"has members 0 to {last}" in capsys.readouterr().err
+
+
+def test_each_front_member_s_final_state_test_agrees_with_the_full_check(tmp_path):
+    """front.csv's step_converged column against check_convergence's own variant results: every
+    variant evaluates, its final state within the tolerance of nominal's, the step variants within
+    it of each other, and the same penalised samples in all."""
+    import json
+
+    from sctm_cosim.cli import main
+    from sctm_cosim.convergence import TOLERANCE, check_convergence
+
+    path = tmp_path / "p.toml"
+    path.write_text(small().to_toml())
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--profile", "pareto", "--generations", "4", "--workers", "1", "--no-plots",
+                 "--out", str(out), "--quiet"]) == 0
+    with (out / "front.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["front_step_converged"] == sum(r["step_converged"] == "True" for r in rows)
+    for row in rows[:4]:
+        report = check_convergence(small(), np.array([int(c) for c in row["genes"]]))
+        final_ok = (all(v.ok and v.deviation <= TOLERANCE for v in report.variants)
+                    and report.step_spread <= TOLERANCE and len({v.collisions for v in report.variants}) == 1)
+        assert row["step_converged"] == str(final_ok)
