@@ -125,19 +125,26 @@ def test_the_front_file_gives_each_member_s_final_errors(whole):
         assert row[-1] == "".join(map(str, ind))
 
 
+def pareto_run(tmp_path: Path, generations: int) -> tuple[Path, list[dict[str, str]]]:
+    """`run --profile pareto` on the small scenario, without figures: the folder and front.csv's rows."""
+    from sctm_cosim.cli import main
+
+    path = tmp_path / "p.toml"
+    path.write_text(small().to_toml())
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--profile", "pareto", "--generations", str(generations), "--workers", "1",
+                 "--no-plots", "--out", str(out), "--quiet"]) == 0
+    with (out / "front.csv").open(newline="") as handle:
+        return out, list(csv.DictReader(handle))
+
+
 def test_check_runs_the_convergence_check_on_a_front_member(tmp_path, capsys):
     """#22: every reported result is checkable; for a pareto run that is each front member."""
     import json
 
     from sctm_cosim.cli import main
 
-    path = tmp_path / "p.toml"
-    path.write_text(small().to_toml())
-    out = tmp_path / "run"
-    assert main(["run", str(path), "--profile", "pareto", "--generations", "3", "--workers", "1", "--no-plots",
-                 "--out", str(out), "--quiet"]) == 0
-    with (out / "front.csv").open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
+    out, rows = pareto_run(tmp_path, 3)
     summary = (out / "summary.json").read_bytes()
     capsys.readouterr()
     last = len(rows) - 1
@@ -157,16 +164,9 @@ def test_each_front_member_s_final_state_test_agrees_with_the_full_check(tmp_pat
     it of each other, and the same penalised samples in all."""
     import json
 
-    from sctm_cosim.cli import main
     from sctm_cosim.convergence import TOLERANCE, check_convergence
 
-    path = tmp_path / "p.toml"
-    path.write_text(small().to_toml())
-    out = tmp_path / "run"
-    assert main(["run", str(path), "--profile", "pareto", "--generations", "4", "--workers", "1", "--no-plots",
-                 "--out", str(out), "--quiet"]) == 0
-    with (out / "front.csv").open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
+    out, rows = pareto_run(tmp_path, 4)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["front_step_converged"] == sum(r["step_converged"] == "True" for r in rows)
     for row in rows[:4]:
