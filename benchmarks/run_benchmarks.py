@@ -269,6 +269,8 @@ def bench_memory(scenario: Scenario, n: int) -> dict:
 
 CHOICES_HEADING = "## Measurements behind implementation choices"
 """docs/BENCHMARKS.md's last section: one-off measurements, kept by hand, that a rerun leaves as it is."""
+KEPT_HEADINGS = ("## Prefix reuse", CHOICES_HEADING)
+"""Where the sections this script does not write begin (``prefix_reuse.py`` writes the first)."""
 
 
 def write_report(path: Path, info: dict) -> None:
@@ -394,9 +396,11 @@ def write_report(path: Path, info: dict) -> None:
               "`--quick` runs fewer rounds, a shorter GA and fewer memory evaluations; `--no-full` skips the "
               "full Case 1 run.", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
-    kept = ""   # the hand-kept section at the end of the file survives a rerun
-    if path.exists() and CHOICES_HEADING in (old := path.read_text()):
-        kept = "\n" + old[old.index(CHOICES_HEADING):]
+    kept = ""   # prefix_reuse.py's section and the hand-kept one at the end survive a rerun
+    old = path.read_text() if path.exists() else ""
+    at = [old.index(h) for h in KEPT_HEADINGS if h in old]
+    if at:
+        kept = "\n" + old[min(at):]
     path.write_text("\n".join(lines) + kept)
 
 

@@ -91,6 +91,8 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     g.add_argument("--dask-scheduler", metavar="ADDRESS", help="evaluate on a running Dask cluster")
     g.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N workers")
     r.add_argument("--no-plots", action="store_true", help="skip the figures")
+    r.add_argument("--no-prefix-reuse", action="store_true", help="simulate every candidate from t = 0, not from "
+                   "a kept state of its longest prefix simulated before (same results; to measure or debug)")
     r.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
 
     s = add("simulate", help="simulate one switching sequence (e.g. one law alone, Fig. 3)")
@@ -273,7 +275,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         result = run_ga(scenario, generations=args.generations, seed=args.seed,
                         workers=workers if workers is not None else 0,
                         dask_scheduler=args.dask_scheduler, dask_local_workers=args.dask_local,
-                        checkpoint=checkpoint, resume=args.resume, progress=progress, profile=args.profile)
+                        checkpoint=checkpoint, resume=args.resume, progress=progress, profile=args.profile,
+                        prefix_reuse=not args.no_prefix_reuse)
     except (KeyboardInterrupt, GAInterrupted, WorkerCrashed) as exc:
         close_progress()
         if not args.resume:
@@ -304,6 +307,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "failed_evaluations": result.failed,
         "profile": result.profile,
         "workers": workers,
+        "prefix_reuse": {"enabled": not args.no_prefix_reuse, "reused_share": result.reused_share},
         **_run_time(result.evaluations, wall, before),
     }
     try:

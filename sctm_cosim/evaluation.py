@@ -12,15 +12,16 @@ from __future__ import annotations
 import ctypes
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, cast
 
 import numpy as np
 import numpy.typing as npt
 
 from .dwell import hold_min_dwell
 from .fmus import FMUError, FMUInstance, SetCall, fmu_path, package_file
+from .prefix import KeptState, PrefixSettings, PrefixStore
 from .scenario import Scenario
 from .scores import FAILED_FITNESS, weighted_sums
 
@@ -50,6 +51,8 @@ class Evaluation:
     effort: float | None = None
     energy: float | None = None
     saturated_time: float | None = None
+    # prefix reuse: the seconds of the horizon taken from a kept FMU state, not simulated
+    reused: float = field(default=0.0, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -101,6 +104,7 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
 
 
 _MASTER: Callable[..., int] | None = None
+_MASTER_FREE: Callable[..., int] | None = None
 MASTER_CHUNK_STEPS = 200_000
 """A candidate of more RK4 steps is run by the C master in pieces of at most this many (about
 0.1 s each), so that a signal is answered while it runs (``Evaluator._pieces``)."""
@@ -108,7 +112,7 @@ MASTER_CHUNK_STEPS = 200_000
 
 def load_master() -> Callable[..., int]:
     """The C master loop (native/libsctm_master), built with the FMUs."""
-    global _MASTER
+    global _MASTER, _MASTER_FREE
     if _MASTER is None:
         path = package_file(f"native/{_shared_name('sctm_master')}")
         if path is None:
@@ -120,8 +124,13 @@ def load_master() -> Callable[..., int]:
         vp = ctypes.c_void_p
         fn.argtypes = [vp, vp, vp, vp, ctypes.c_uint, ctypes.c_int, vp, vp, ctypes.c_int,
                        ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.POINTER(ctypes.c_uint),
-                       ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
+                       ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
+                       vp, ctypes.c_int, vp, vp, ctypes.c_int]
+        free = lib.sctm_master_free_states
+        free.restype = ctypes.c_int
+        free.argtypes = [vp, vp, ctypes.c_int, vp]
         _MASTER = fn
+        _MASTER_FREE = free
     return _MASTER
 
 
@@ -131,23 +140,35 @@ def _shared_name(base: str) -> str:
     return f"lib{base}.dylib" if sys.platform == "darwin" else f"lib{base}.so"
 
 
+def run_starts(genes: np.ndarray) -> np.ndarray:
+    """The genes where the runs of equal genes start (the first is 0)."""
+    starts = np.empty(len(genes), dtype=bool)
+    starts[0] = True
+    np.not_equal(genes[1:], genes[:-1], out=starts[1:])
+    return np.flatnonzero(starts)
+
+
 def switch_points(genes: np.ndarray, gene_duration: float) -> tuple[np.ndarray, np.ndarray]:
     """Start times and laws of the runs of equal genes."""
-    starts = np.flatnonzero(np.r_[True, genes[1:] != genes[:-1]])
+    starts = run_starts(genes)
     return starts * gene_duration, genes[starts]
 
 
 class Evaluator:
     """Holds one PPRSCTM instance for a scenario and evaluates candidates on it.
 
-    Each candidate starts from fmi2Reset, so evaluations are independent and
-    repeatable.  Use as a context manager, or call close().
+    Each candidate starts from fmi2Reset, or from a kept state of a prefix it shares with an
+    earlier candidate (prefix reuse), which gives bit for bit the same result, so evaluations
+    are independent and repeatable.  Use as a context manager, or call close().
     """
 
     def __init__(self, scenario: Scenario, fmu: str | Path | None = None, master: str = "c",
-                 energy: bool = False) -> None:
+                 energy: bool = False, prefix_reuse: bool | PrefixSettings = True) -> None:
         """``energy``: also sum the control effort, the mechanical energy and the time saturated
-        (PPRSCTM's energy_sums: one more law evaluation a sample); the fitness is the same."""
+        (PPRSCTM's energy_sums: one more law evaluation a sample); the fitness is the same.
+        ``prefix_reuse``: keep FMU states at switches and start a candidate from its longest
+        kept prefix (``prefix.PrefixStore``; True: ``PrefixSettings.for_genes``); needs the C
+        master, and is off for a candidate the master runs in pieces."""
         self.scenario = scenario
         self.energy = bool(energy)
         self.start_values = fmu_start_values(scenario) | ({"energy_sums": True} if energy else {})
@@ -191,6 +212,25 @@ class Evaluator:
         self._traj_view = np.ctypeslib.as_array(self._traj_out)   # the same memory, as numpy
         self._sat_vr = f.vrs(["saturated"])
         self._sat = (ctypes.c_int * 1)()
+        self.prefix: PrefixStore | None = None
+        """The kept states (None: prefix reuse is off)."""
+        if prefix_reuse is not False and self._master is not None:
+            self._keep_prefixes(prefix_reuse if isinstance(prefix_reuse, PrefixSettings)
+                                else PrefixSettings.for_genes(scenario.gene_count))
+        self._to_free: list[int] = []
+        self._whole_call = self.t_end / t.integrator_step <= MASTER_CHUNK_STEPS
+        # the reads still to do after a resume that has done the first k, and their buffer
+        self._read_times_np = np.array(self._read_times)
+        self._suffix_reads = [((ctypes.c_double * (len(self._read_times) - k))(*self._read_times[k:]),
+                               (ctypes.c_double * (7 * (len(self._read_times) - k)))())
+                              for k in range(len(self._read_times) + 1)]
+        self._resumed_at = 0.0   # the last candidate's start time (prefix reuse), for Evaluation.reused
+
+    def _keep_prefixes(self, settings: PrefixSettings) -> None:
+        self.prefix = PrefixStore(settings, self.scenario.gene_count)
+        self._fn_get_state = self.fmu.function_pointer("fmi2GetFMUstate")
+        self._fn_free_state = self.fmu.function_pointer("fmi2FreeFMUstate")
+        self._set_state = self.fmu.set_fmu_state_raw
 
     # -- candidates -------------------------------------------------------
     def check_genes(self, genes: Genes) -> npt.NDArray[np.int64]:
@@ -225,23 +265,28 @@ class Evaluator:
         with the FMU's reason in `error`; it never raises for a valid sequence.
         """
         g = self.check_genes(genes)
-        times, laws = switch_points(g, self.gene_duration)
+        starts = run_starts(g)
+        times, laws = starts * self.gene_duration, g[starts]
         f = self.fmu
         comp = f.component
         bounds = np.append(times, self.t_end)
+        self._resumed_at = 0.0
         try:
-            self._start()
-            if self._master is not None:
-                self._run_c(bounds, laws)
+            if self.prefix is not None and self._whole_call:
+                self._run_reusing(g, starts, bounds, laws)
             else:
-                self._run_python(bounds, laws)
+                self._start()
+                if self._master is not None:
+                    self._run_c(bounds, laws)
+                else:
+                    self._run_python(bounds, laws)
             f.check(f.get_real_raw(comp, self._state_vr, 7, self._state), "fmi2GetReal")
             f.check(f.get_integer_raw(comp, self._counts_vr, 3, self._counts), "fmi2GetInteger")
             if self.energy:
                 f.check(f.get_real_raw(comp, self._energy_vr, 3, self._energy), "fmi2GetReal")
         except FMUError as exc:
             return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0,
-                              (math.nan,) * 6, len(times) - 1, error=str(exc))
+                              (math.nan,) * 6, len(times) - 1, error=str(exc), reused=self._resumed_at)
         if self._counts[1] != self.n_samples:
             raise RuntimeError(f"the FMU took {self._counts[1]} samples, expected {self.n_samples}")
         reads = self._reads
@@ -252,7 +297,50 @@ class Evaluator:
         return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state[:6]),
                           len(times) - 1, fragile=int(self._counts[2]),
                           sensitivity=self._state[6] if twin > 0 else None,
-                          effort=effort, energy=energy, saturated_time=saturated)
+                          effort=effort, energy=energy, saturated_time=saturated, reused=self._resumed_at)
+
+    def _run_reusing(self, g: np.ndarray, starts: np.ndarray, bounds: np.ndarray, laws: np.ndarray) -> None:
+        """The C master run from the candidate's longest kept prefix (or from t = 0: the time it
+        starts at is ``_resumed_at``), keeping the states at its save points beyond it."""
+        store = self.prefix
+        assert store is not None
+        if self._prepared_for is not self.start_values:   # other parameters: no kept state is valid
+            self._free_states(store.clear(), now=True)
+        key = g.astype(np.int8).tobytes()
+        points = store.save_points(starts)
+        hit = store.find(key, starts, points)
+        first, before = 0, cast("tuple[tuple[float, ...], ...]", ())
+        if hit is None:
+            self._start()
+        else:
+            i, kept = hit
+            self.fmu.check(self._set_state(self.fmu.component, kept.state), "fmi2SetFMUstate")
+            first, before, points = int(points[i]), kept.reads, points[i + 1:]
+        t0 = self._resumed_at = float(bounds[first])
+        done = len(before)   # the reads before t0 (those at times <= t0)
+        read_times, out = self._suffix_reads[done]
+        states = (ctypes.c_void_p * len(points))()
+        try:
+            self._master_call(bounds[first:], laws[first:], read_times, out,
+                              (points - first - 1).astype(np.int32), states)
+        finally:
+            reads = (*before, *(tuple(out[k * 7:(k + 1) * 7]) for k in range(len(read_times))))
+            if len(points):   # reached states (a failed run keeps those before its failure)
+                made = np.searchsorted(self._read_times_np, bounds[points], side="right").tolist()
+                self._free_states(store.add_all(key, [
+                    KeptState(state, j, reads[:m]) for state, j, m in zip(states, starts[points].tolist(), made)
+                    if state is not None]))
+        self._reads = [list(r) for r in reads]
+
+    def _free_states(self, states: list[int], now: bool = False) -> None:
+        """Free kept states, in batches of one C call."""
+        self._to_free += states
+        if self._to_free and (now or len(self._to_free) >= 256):
+            assert _MASTER_FREE is not None
+            batch = (ctypes.c_void_p * len(self._to_free))(*self._to_free)
+            self._to_free = []
+            self.fmu.check(_MASTER_FREE(self.fmu.component, self._fn_free_state, len(batch), batch),
+                           "fmi2FreeFMUstate")
 
     def _run_c(self, bounds: np.ndarray, laws: np.ndarray) -> None:
         """The switch loop in C (native/libsctm_master), same FMI calls as _run_python; a long
@@ -285,16 +373,23 @@ class Evaluator:
         return [(merged[a:b + 1], merged_laws[a:b]) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
     def _master_call(self, bounds: np.ndarray, laws: np.ndarray, read_times: ctypes.Array[ctypes.c_double],
-                     out: ctypes.Array[ctypes.c_double]) -> None:
+                     out: ctypes.Array[ctypes.c_double], save_after: np.ndarray | None = None,
+                     states: ctypes.Array[ctypes.c_void_p] | None = None) -> None:
+        """One C master run; with ``save_after`` (segment indices), the states after those
+        segments into ``states``."""
         assert self._master is not None   # only called with the C master loaded (_run_c)
         n = len(laws)
         t = np.ascontiguousarray(bounds, dtype=np.float64)
         v = np.ascontiguousarray(laws, dtype=np.int32)
         failed_at = ctypes.c_double()
+        n_saves = 0 if save_after is None else len(save_after)
         st = self._master(
             self.fmu.component, self._fn_do_step, self._fn_set_integer, self._fn_get_real,
             self._controller_vr[0], n, t.ctypes.data, v.ctypes.data,
-            len(read_times), read_times, 7, self._sums_vr, out, ctypes.byref(failed_at))
+            len(read_times), read_times, 7, self._sums_vr, out, ctypes.byref(failed_at),
+            self._fn_get_state if n_saves else None, n_saves,
+            save_after.ctypes.data if n_saves else None, states if n_saves else None,   # type: ignore[union-attr]
+            0 if self.prefix is not None else 1)
         if st > 1:
             raise FMUError(f"FMI call at t = {failed_at.value} returned {st}: {self.fmu.log.take()}")
 
@@ -371,6 +466,10 @@ class Evaluator:
         return bool(self._sat[0])
 
     def close(self) -> None:
+        """Free the FMU instance (and with it every kept state)."""
+        if self.prefix is not None:
+            self.prefix.clear()
+            self._to_free = []
         self.fmu.close()
 
     def __enter__(self) -> "Evaluator":

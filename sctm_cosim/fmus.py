@@ -152,6 +152,9 @@ class FMUInstance:
         self.get_real_raw = dll.fmi2GetReal
         self.get_integer_raw = dll.fmi2GetInteger
         self.get_boolean_raw = dll.fmi2GetBoolean
+        # fmi2SetFMUstate(component, state) with a state pointer as a Python int (prefix reuse)
+        self.set_fmu_state_raw = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)(
+            ctypes.cast(dll.fmi2SetFMUstate, ctypes.c_void_p).value or 0)
         self._closed = False
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:

@@ -107,7 +107,7 @@ def test_chunk_edges_are_the_gas_splits():
 def test_pool_gives_up_when_a_replacement_worker_cannot_start(small: Scenario):
     with make_mapper(small, workers=2) as pool:
         assert isinstance(pool, PoolMapper)
-        pool.spec = ("not = [valid toml", "broken.toml", False)   # replacements fail to start
+        pool.spec = ("not = [valid toml", "broken.toml", *pool.spec[2:])   # replacements fail to start
         os.kill(pool.pids()[0], signal.SIGKILL)
         time.sleep(0.2)
         with pytest.raises(ValueError) as err:   # the replacement's own error, from its start-up

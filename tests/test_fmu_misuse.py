@@ -909,3 +909,37 @@ def test_a_step_below_the_times_resolution_is_refused(sctm, t0):
         assert inst.do_step(t0, 1.0) == 3   # fmi2Error
         assert "below the resolution of the time" in inst.take_log()
         assert inst.get(["x"]) == [0.5]
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_thousands_of_live_states_stay_distinct_and_freed_ones_are_refused(name, request):
+    """The live-state set (a hash table since prefix reuse keeps thousands): states taken at
+    different times each restore their own time, a freed one is refused (also after the table
+    has grown and been rebuilt over its removed entries), and the states left live are freed by
+    fmi2FreeInstance (the memory tests run this under ASan)."""
+    fmu = request.getfixturevalue("plant" if name == "PPRPlant" else "sctm")
+    rng = np.random.default_rng(8)
+    with fmu.instantiate() as inst:
+        inst.ok_setup({})
+        live: dict[int, float] = {}
+        freed: list[int] = []
+        t = 0.0
+        for _ in range(6):
+            for _ in range(1500):
+                live[inst.get_state()] = t
+                inst.ok(inst.do_step(t, 0.001), "fmi2DoStep")
+                t += 0.001
+            for p in rng.choice(list(live), size=1000, replace=False).tolist():
+                assert inst.free_state(p) == 0
+                del live[p]
+                freed.append(p)
+        blobs = {p: inst.serialize(p) for p in list(live)[::50]}
+        assert len(set(blobs.values())) == len(blobs)   # each its own time and state
+        for p, blob in blobs.items():
+            assert inst.set_state(p) == 0
+            now = inst.get_state()
+            assert inst.serialize(now) == blob
+            assert inst.free_state(now) == 0
+        gone = [p for p in freed[-200:] if p not in live]   # an address malloc gave out again is live
+        assert gone and all(inst.set_state(p) != 0 for p in gone)
+        assert len(live) == 6 * 500

@@ -71,9 +71,12 @@ typedef struct {
     unsigned categories;    /* bit i: CATEGORIES[i] enabled */
     Run run;
     /* FMU states handed out and not yet freed: a pointer is used only if it
-     * is in this list, so a stale or foreign pointer is refused, not read. */
+     * is in this set, so a stale or foreign pointer is refused, not read.  An
+     * open-addressing hash table (NULL empty, DEAD_SLOT a removed entry) of
+     * cap_live slots, a power of two: a master that keeps thousands of states
+     * (prefix reuse) finds and frees each in constant time. */
     void **live;
-    size_t n_live, cap_live;
+    size_t n_live, n_dead, cap_live;
 } Instance;
 
 #define SNAPSHOT_MAGIC "PPRFMUS"
@@ -89,6 +92,9 @@ typedef struct {
 } Snapshot;
 
 static void free_snapshot(Instance *c, Snapshot *s);
+
+static const char dead_slot_marker = 0;
+#define DEAD_SLOT ((void *)&dead_slot_marker)   /* a removed entry of Instance.live */
 
 /* ------------------------------------------------------------------ */
 /* Live instances                                                      */
@@ -366,7 +372,8 @@ void fmi2FreeInstance(fmi2Component comp) {
     if (!unregister_instance(comp)) return;
     Instance *c = (Instance *)comp;
     log_calls(c, "fmi2FreeInstance");
-    while (c->n_live) free_snapshot(c, (Snapshot *)c->live[c->n_live - 1]);   /* states left unfreed */
+    for (size_t i = 0; i < c->cap_live; i++)   /* states left unfreed */
+        if (c->live[i] && c->live[i] != DEAD_SLOT) free_snapshot(c, (Snapshot *)c->live[i]);
     if (c->live) c->cb.freeMemory(c->live);
     c->cb.freeMemory(c);
 }
@@ -571,35 +578,55 @@ static int header_ok(const Snapshot *p) {
              p->size != sizeof(Snapshot) || strncmp(p->guid, MODEL_GUID, sizeof p->guid) != 0);
 }
 
+/* The slot of p in the live set, or of the empty slot where the search for it ended. */
+static size_t live_slot(const Instance *c, const void *p) {
+    const size_t mask = c->cap_live - 1;
+    size_t i = (size_t)(((uint64_t)(uintptr_t)p >> 4) * 0x9E3779B97F4A7C15ull >> 20) & mask;
+    while (c->live[i] && c->live[i] != p) i = (i + 1) & mask;
+    return i;
+}
+
 /* The snapshot behind an FMU state pointer, if this instance handed it out. */
 static Snapshot *as_snapshot(const Instance *c, fmi2FMUstate s) {
-    if (!s) return NULL;
-    for (size_t i = 0; i < c->n_live; i++)
-        if (c->live[i] == s) return header_ok((const Snapshot *)s) ? (Snapshot *)s : NULL;
-    return NULL;
+    if (!s || !c->cap_live) return NULL;
+    const size_t i = live_slot(c, s);
+    return c->live[i] == s && header_ok((const Snapshot *)s) ? (Snapshot *)s : NULL;
+}
+
+/* Room for one more live state: the table at most half full, counting removed slots. */
+static int reserve_live(Instance *c) {
+    if (2 * (c->n_live + c->n_dead + 1) <= c->cap_live) return 1;
+    size_t cap = c->cap_live ? c->cap_live : 16;
+    while (2 * (c->n_live + 1) > cap / 2) cap *= 2;   /* rebuilt at most half full: room to grow */
+    void **old = c->live;
+    const size_t old_cap = c->cap_live;
+    void **grown = (void **)c->cb.allocateMemory(cap, sizeof(void *));
+    if (!grown) return 0;
+    c->live = grown;
+    c->cap_live = cap;
+    c->n_dead = 0;
+    for (size_t i = 0; i < old_cap; i++)
+        if (old[i] && old[i] != DEAD_SLOT) c->live[live_slot(c, old[i])] = old[i];
+    if (old) c->cb.freeMemory(old);
+    return 1;
 }
 
 static Snapshot *new_snapshot(Instance *c) {
-    if (c->n_live == c->cap_live) {
-        const size_t cap = c->cap_live ? 2 * c->cap_live : 8;
-        void **grown = (void **)c->cb.allocateMemory(cap, sizeof(void *));
-        if (!grown) return NULL;
-        if (c->n_live) memcpy(grown, c->live, c->n_live * sizeof(void *));
-        if (c->live) c->cb.freeMemory(c->live);
-        c->live = grown;
-        c->cap_live = cap;
-    }
+    if (!reserve_live(c)) return NULL;
     Snapshot *s = (Snapshot *)c->cb.allocateMemory(1, sizeof(Snapshot));
-    if (s) c->live[c->n_live++] = s;
+    if (!s) return NULL;
+    c->live[live_slot(c, s)] = s;
+    c->n_live++;
     return s;
 }
 
 static void free_snapshot(Instance *c, Snapshot *s) {
-    for (size_t i = 0; i < c->n_live; i++)
-        if (c->live[i] == s) {
-            c->live[i] = c->live[--c->n_live];
-            break;
-        }
+    const size_t i = live_slot(c, s);
+    if (c->live[i] == s) {
+        c->live[i] = DEAD_SLOT;
+        c->n_live--;
+        c->n_dead++;
+    }
     memset(s, 0, sizeof *s);
     c->cb.freeMemory(s);
 }

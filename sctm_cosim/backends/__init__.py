@@ -50,9 +50,11 @@ def check_backend(workers: int = 1, dask_scheduler: str | None = None,
 
 @contextmanager
 def make_mapper(scenario: Scenario, workers: int = 1, dask_scheduler: str | None = None,
-                dask_local_workers: int | None = None, energy: bool = False) -> Iterator[Mapper]:
+                dask_local_workers: int | None = None, energy: bool = False,
+                prefix_reuse: bool = True) -> Iterator[Mapper]:
     """Yield a Mapper for ``scenario``; its processes or cluster are shut down on exit.
-    ``energy``: the evaluations carry the FMU's energy sums (``Evaluator(energy=True)``).
+    ``energy``: the evaluations carry the FMU's energy sums (``Evaluator(energy=True)``);
+    ``prefix_reuse``: every Evaluator starts candidates from kept prefixes (``Evaluator``).
 
     Dask is used if ``dask_scheduler`` (an address such as ``"tcp://host:8786"``) or
     ``dask_local_workers`` (start a LocalCluster of that many single-threaded worker processes)
@@ -63,11 +65,12 @@ def make_mapper(scenario: Scenario, workers: int = 1, dask_scheduler: str | None
     workers = check_backend(workers, dask_scheduler, dask_local_workers)
     mapper: Mapper
     if dask_scheduler is not None or dask_local_workers is not None:
-        mapper = DaskMapper(scenario, dask_scheduler, dask_local_workers, energy=energy)
+        mapper = DaskMapper(scenario, dask_scheduler, dask_local_workers, energy=energy,
+                            prefix_reuse=prefix_reuse)
     elif workers > 1:
-        mapper = PoolMapper(scenario, workers, energy=energy)
+        mapper = PoolMapper(scenario, workers, energy=energy, prefix_reuse=prefix_reuse)
     else:
-        mapper = SerialMapper(scenario, energy=energy)
+        mapper = SerialMapper(scenario, energy=energy, prefix_reuse=prefix_reuse)
     try:
         yield mapper
     finally:

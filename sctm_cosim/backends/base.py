@@ -14,8 +14,8 @@ import numpy.typing as npt
 from ..evaluation import Evaluation, Evaluator, Genes
 from ..scenario import Scenario, parse_scenario
 
-ScenarioSpec = tuple[str, str, bool]
-"""A scenario as workers receive it: (its TOML text, its source)."""
+ScenarioSpec = tuple[str, str, bool, bool]
+"""A scenario as workers receive it: (its TOML text, its source, energy, prefix reuse)."""
 GenesBatch = Sequence[Genes] | npt.NDArray[np.integer[Any]]
 """Candidates to evaluate: a sequence of genes, or one (n, genes) int array (``as_batch``)."""
 
@@ -78,29 +78,30 @@ def guided_edges(n: int, workers: int, most: int) -> list[tuple[int, int]]:
     return edges
 
 
-def scenario_spec(scenario: Scenario, energy: bool = False) -> ScenarioSpec:
+def scenario_spec(scenario: Scenario, energy: bool = False, prefix_reuse: bool = True) -> ScenarioSpec:
     """What a worker needs to build its Evaluator: the scenario as TOML, its source, and whether
-    the FMU's energy sums are on (``Evaluator(energy=...)``)."""
-    return scenario.to_toml(), scenario.source, bool(energy)
+    the FMU's energy sums and prefix reuse are on (``Evaluator(energy=..., prefix_reuse=...)``)."""
+    return scenario.to_toml(), scenario.source, bool(energy), bool(prefix_reuse)
 
 
 def scenario_from_spec(spec: ScenarioSpec) -> Scenario:
-    toml_text, source, _ = spec
+    toml_text, source = spec[0], spec[1]
     return parse_scenario(tomllib.loads(toml_text), source)
 
 
-_EVALUATORS: dict[tuple[str, bool, int], Evaluator] = {}
+_EVALUATORS: dict[tuple[str, bool, bool, int], Evaluator] = {}
 _EVALUATORS_LOCK = threading.Lock()
 
 
 def cached_evaluator(spec: ScenarioSpec) -> Evaluator:
     """This worker thread's Evaluator for the scenario, built on first use (one FMU instance
     is not for several threads); keyed by the TOML's sha256, so a new scenario gets its own."""
-    key = (hashlib.sha256(spec[0].encode()).hexdigest(), spec[2], threading.get_ident())
+    key = (hashlib.sha256(spec[0].encode()).hexdigest(), spec[2], spec[3], threading.get_ident())
     with _EVALUATORS_LOCK:
         evaluator = _EVALUATORS.get(key)
         if evaluator is None:
-            evaluator = _EVALUATORS[key] = Evaluator(scenario_from_spec(spec), energy=spec[2])
+            evaluator = _EVALUATORS[key] = Evaluator(scenario_from_spec(spec), energy=spec[2],
+                                                                 prefix_reuse=spec[3])
     return evaluator
 
 

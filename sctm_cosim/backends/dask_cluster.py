@@ -50,7 +50,7 @@ class DaskMapper:
     batch_parts = 1   # submit splits a batch itself
 
     def __init__(self, scenario: Scenario, scheduler: str | None = None,
-                 local_workers: int | None = None, energy: bool = False) -> None:
+                 local_workers: int | None = None, energy: bool = False, prefix_reuse: bool = True) -> None:
         import dask
         from distributed import Client, LocalCluster
 
@@ -68,7 +68,7 @@ class DaskMapper:
                 self.client = Client(self._cluster, direct_to_workers=True)
         # the scenario goes with each task, by value (a few kB): a scattered copy could be lost
         # with a killed worker, and the task with it ("lost dependencies")
-        self._spec = scenario_spec(scenario, energy)
+        self._spec = scenario_spec(scenario, energy, prefix_reuse)
         threads = self.client.nthreads()
         self.workers = max(1, sum(threads.values()))
         self.stream_parts = STREAM_PARTS_PER_THREAD * self.workers

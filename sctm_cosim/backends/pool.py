@@ -97,12 +97,12 @@ class PoolMapper:
     batch_parts = 1   # submit splits a batch itself
 
     def __init__(self, scenario: Scenario, workers: int, start_method: str = START_METHOD,
-                 energy: bool = False) -> None:
+                 energy: bool = False, prefix_reuse: bool = True) -> None:
         if workers < 1:
             raise ValueError(f"a process pool needs workers >= 1, got {workers}")
         self.workers = workers
         self.stream_parts = STREAM_PARTS_PER_WORKER * workers
-        self.spec = scenario_spec(scenario, energy)
+        self.spec = scenario_spec(scenario, energy, prefix_reuse)
         # the workers unpack their FMUs under this folder, which the master removes: a worker
         # killed outright (SIGKILL, the OOM killer) cannot remove its own
         self._scratch = tempfile.mkdtemp(prefix="sctm_pool_")

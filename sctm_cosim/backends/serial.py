@@ -16,8 +16,8 @@ class SerialMapper:
     workers = 1
     batch_parts = stream_parts = 1
 
-    def __init__(self, scenario: Scenario, energy: bool = False) -> None:
-        self.evaluator = Evaluator(scenario, energy=energy)
+    def __init__(self, scenario: Scenario, energy: bool = False, prefix_reuse: bool = True) -> None:
+        self.evaluator = Evaluator(scenario, energy=energy, prefix_reuse=prefix_reuse)
 
     def __call__(self, genes_list: GenesBatch) -> list[Evaluation]:
         ev = self.evaluator

@@ -9,12 +9,14 @@ error stops the run, is written atomically (``checkpoint.py``).  Signals: see ``
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from ..backends import make_mapper
+from ..backends.counting import ReuseCounter
 from ..checkpoint import CheckpointData, check_checkpoint, read_checkpoint, save_checkpoint
 from ..scenario import Scenario, valid_seed
 from ..scores import fitness_of
@@ -116,11 +118,24 @@ class _Run:
                 progress(step.generation, fitness_of(best.evaluation))
 
 
+@contextlib.contextmanager
+def _mapper(algorithm: Algorithm, workers: int, dask_scheduler: str | None, dask_local_workers: int | None,
+            prefix_reuse: bool) -> Iterator[ReuseCounter | None]:
+    """The run's back-end (``make_mapper``), counting what prefix reuse saved; None if the run
+    has nothing left to evaluate."""
+    if algorithm.finished():
+        yield None
+        return
+    with make_mapper(algorithm.evaluated(algorithm.scenario), workers, dask_scheduler, dask_local_workers,
+                     energy=algorithm.energy, prefix_reuse=prefix_reuse) as mapper:
+        yield ReuseCounter(mapper, algorithm.scenario.timing.t_end)
+
+
 def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | None = None,
            workers: int = 1, dask_scheduler: str | None = None, dask_local_workers: int | None = None,
            checkpoint: Path | None = None, resume: bool = False,
            progress: Callable[[int, float], None] | None = None,
-           profile: str | None = None) -> GAResult:
+           profile: str | None = None, prefix_reuse: bool = True) -> GAResult:
     """Evolve switching sequences for ``scenario``; returns the best one and the run's records.
 
     ``profile`` (``PROFILES``; default: the checkpoint's when resuming, else DEFAULT_PROFILE)
@@ -133,8 +148,10 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     file written as the module docstring says (a fresh run overwrites it); ``resume=True``
     continues from it (``CheckpointError`` if it is missing, damaged, of another scenario,
     profile or seed, or beyond ``generations``).  ``progress(gen, best_fitness)`` is called after
-    every logbook row.  Raises ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after
-    writing the checkpoint of the last complete generation."""
+    every logbook row.  ``prefix_reuse=False`` simulates every candidate from t = 0 (the same
+    results bit for bit; ``GAResult.reused_share`` says what reuse saved).  Raises
+    ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after writing the checkpoint of the
+    last complete generation."""
     if seed is not None:
         seed = valid_seed(seed)
     path = Path(checkpoint) if checkpoint is not None else None
@@ -148,15 +165,13 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     run = _Run(algorithm, guard, path, identity(scenario, config.profile, config.settings, config.target)
                if path is not None else {}, resumed=resume)
     abandoned = False
+    counter: ReuseCounter | None = None
     with guard:
         try:
-            backend = (contextlib.nullcontext() if algorithm.finished()   # nothing left to evaluate
-                       else make_mapper(config.algorithm.evaluated(scenario), workers, dask_scheduler,
-                                        dask_local_workers, energy=config.algorithm.energy))
-            with backend as mapper:
+            with _mapper(algorithm, workers, dask_scheduler, dask_local_workers, prefix_reuse) as counter:
                 guard.abandonable = True
                 try:
-                    run.loop(mapper, config.settings.checkpoint_every)
+                    run.loop(counter, config.settings.checkpoint_every)
                 finally:
                     guard.abandonable = False
         except AllCandidatesFailed:
@@ -173,4 +188,5 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
         if (abandoned or not algorithm.finished()) and guard.received is not None:
             raise GAInterrupted(guard.received, None if run.snapshot is None else run.snapshot.generation,
                                 path if run.snapshot is not None else None)
-    return GAResult.of(state, config.profile, scenario.min_dwell_genes)
+    return dataclasses.replace(GAResult.of(state, config.profile, scenario.min_dwell_genes),
+                               reused_share=counter.share if counter is not None else None)

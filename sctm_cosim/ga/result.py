@@ -44,6 +44,9 @@ class GAResult:
     profile: str = DEFAULT_PROFILE
     ga_generations: int | None = None
     refine_evaluations: int = 0
+    reused_share: float | None = None
+    """The share of this call's evaluated horizon taken from kept FMU states (prefix reuse;
+    None: nothing was evaluated)."""
 
     @classmethod
     def of(cls, state: RunState, profile: str, min_dwell_genes: int = 1) -> GAResult:

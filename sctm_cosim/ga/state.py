@@ -51,7 +51,7 @@ class RunState:
         self.wall_time += wall
 
 
-_EVALUATION_FIELDS = tuple(f.name for f in dataclasses.fields(Evaluation))
+_EVALUATION_FIELDS = tuple(f.name for f in dataclasses.fields(Evaluation) if f.compare)   # not ``reused``
 
 
 def pack(ind: Any) -> tuple[bytes, dict[str, Any]]:
