@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,10 +41,9 @@ class PrefixSettings:
         return cls(every=max(1, gene_count // DEFAULT_STATES_PER_RUN))
 
 
-@dataclass(frozen=True)
-class KeptState:
+class KeptState(NamedTuple):
     """An FMU state (a pointer of the Evaluator's instance) after ``gene`` genes, with the cost
-    reads the run had made by then."""
+    reads the run had made by then (a tuple: made some twenty times a candidate)."""
 
     state: int
     gene: int
