@@ -171,6 +171,10 @@ def figure(curves: dict, path: Path) -> None:
     axes[2].set_xlabel(f"population ({curves['budget']} evaluations)")
     axes[2].set_ylabel("whole run [s] (paper GA, 1 worker)")
     axes[2].legend(fontsize=8)
+    from matplotlib.ticker import NullFormatter
+    for ax, xs in zip(axes, (list(curves["genes"]), list(curves["horizon"]), pops)):
+        ax.set_xticks(xs, [f"{x:g}" for x in xs])   # the measured points, plainly labelled
+        ax.xaxis.set_minor_formatter(NullFormatter())
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cli_helpers import run_cli, write_small_scenario
-from ga_helpers import rows, same_result
+from ga_helpers import same_result
 from sctm_cosim.evaluation import Evaluator, run_starts
 from sctm_cosim.ga import run_ga
 from sctm_cosim.prefix import KeptState, PrefixSettings, PrefixStore
@@ -161,12 +161,14 @@ def test_a_run_is_the_same_with_reuse_on_and_off(name, profile, generations, req
     assert off.reused_share == 0.0 and on.reused_share is not None and on.reused_share > 0.0
 
 
-def test_a_pool_run_with_reuse_is_the_serial_run_without(case1: Scenario):
+@pytest.mark.parametrize("backend", [{"workers": 2}, {"dask_local_workers": 2}], ids=["pool", "dask"])
+def test_a_parallel_run_with_reuse_is_the_serial_run_without(case1: Scenario, backend):
+    """Each worker keeps its own states; reuse being exact, where a candidate ran does not matter."""
     scenario = _budget(case1, 16)
-    serial = run_ga(scenario, generations=3, seed=4, profile="paper", prefix_reuse=False)
-    pooled = run_ga(scenario, generations=3, seed=4, profile="paper", workers=2)
-    assert rows(serial) == rows(pooled) and np.array_equal(serial.best_genes, pooled.best_genes)
-    assert pooled.reused_share is not None and pooled.reused_share > 0.0
+    serial = run_ga(scenario, generations=3, seed=4, profile="sctm", prefix_reuse=False)
+    parallel = run_ga(scenario, generations=3, seed=4, profile="sctm", **backend)
+    same_result(serial, parallel)
+    assert parallel.reused_share is not None and parallel.reused_share > 0.0
 
 
 def test_the_summary_says_whether_reuse_was_on(tmp_path):
