@@ -316,7 +316,7 @@ class Evaluator:
             i, kept = hit
             self.fmu.check(self._set_state(self.fmu.component, kept.state), "fmi2SetFMUstate")
             first, before, points = int(points[i]), kept.reads, points[i + 1:]
-        t0 = self._resumed_at = float(bounds[first])
+        self._resumed_at = float(bounds[first])
         done = len(before)   # the reads before t0 (those at times <= t0)
         read_times, out = self._suffix_reads[done]
         states = (ctypes.c_void_p * len(points))()
