@@ -101,7 +101,8 @@ def time_per_eval(fn, genes: list[np.ndarray]) -> float:
 
 
 def check_agreement(scenario: Scenario, genes: list[np.ndarray]) -> dict:
-    nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
+    nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario, prefix_reuse=False), \
+        Evaluator(scenario, master="python"), \
         SimulateFMU(scenario)
     worst_sim = 0.0
     for g in genes:
@@ -139,10 +140,11 @@ def bench_evaluation(scenario: Scenario, genes: list[np.ndarray], rounds: int) -
     driver has none), and of the Evaluator with them (as ``scenario`` sets them, else as
     ROBUSTNESS) and with the exact law and the clip: what each costs."""
     robust, scenario = with_robustness(scenario), scenario.without_robustness()
-    exact = Evaluator(scenario.with_exact_law())
-    nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario), Evaluator(scenario, master="python"), \
+    exact = Evaluator(scenario.with_exact_law(), prefix_reuse=False)
+    nat, ev, evp, sim = NativeEvaluator(scenario), Evaluator(scenario, prefix_reuse=False), \
+        Evaluator(scenario, master="python"), \
         SimulateFMU(scenario)
-    evr = Evaluator(robust)
+    evr = Evaluator(robust, prefix_reuse=False)
     plain = SimulateFMU(scenario, prepared=False)
     res: dict[str, list[float]] = {"native": [], "evaluator": [], "evaluator_exact": [], "evaluator_robust": [],
                                    "evaluator_python_master": [], "simulate_fmu": [], "simulate_fmu_file": []}
@@ -209,7 +211,7 @@ def _time_mappers(scenario: Scenario, genes: list[np.ndarray], configs: dict[str
     times: dict[str, list[float]] = {k: [] for k in configs}
     for _ in range(rounds):
         for name, kw in configs.items():
-            with make_mapper(scenario, **kw) as mapper:
+            with make_mapper(scenario, prefix_reuse=False, **kw) as mapper:   # each candidate from t = 0
                 mapper(genes[:20])   # warm up
                 t = time.perf_counter()
                 mapper(genes)
@@ -250,7 +252,7 @@ def bench_memory(scenario: Scenario, n: int) -> dict:
     import psutil
 
     proc = psutil.Process()
-    ev = Evaluator(scenario)
+    ev = Evaluator(scenario, prefix_reuse=False)   # every evaluation a whole run (reuse: bench_reuse_memory)
     genes = candidates(scenario, 50, seed=7)
     for g in genes:   # warm up: first-time allocations are not growth
         ev.evaluate(g)
@@ -265,6 +267,26 @@ def bench_memory(scenario: Scenario, n: int) -> dict:
     ev.close()
     return {"evaluations": n, "rss_before_mb": rss0 / 2**20, "rss_after_mb": rss1 / 2**20,
             "growth_mb": (rss1 - rss0) / 2**20, "fds_before": fds0, "fds_after": fds1, "wall_s": wall}
+
+
+def bench_reuse_memory(scenario: Scenario, n: int) -> dict:
+    """Resident growth of one Evaluator with prefix reuse over ``n`` distinct random candidates
+    (25 kept states each: the store fills to its capacity, then evicts)."""
+    import psutil
+
+    proc = psutil.Process()
+    ev = Evaluator(scenario)
+    rng = np.random.default_rng(9)
+    ev.evaluate(rng.integers(1, 4, scenario.gene_count))
+    gc.collect()
+    rss0 = proc.memory_info().rss
+    for _ in range(n):
+        ev.evaluate(rng.integers(1, 4, scenario.gene_count))
+    gc.collect()
+    rss1 = proc.memory_info().rss
+    kept = len(ev.prefix) if ev.prefix is not None else 0
+    ev.close()
+    return {"evaluations": n, "kept": kept, "growth_mb": (rss1 - rss0) / 2**20}
 
 
 CHOICES_HEADING = "## Measurements behind implementation choices"
@@ -391,6 +413,10 @@ def write_report(path: Path, info: dict) -> None:
                   f"{m['evaluations']} evaluations in one process: resident size {m['rss_before_mb']:.1f} MB "
                   f"before, {m['rss_after_mb']:.1f} MB after (growth **{m['growth_mb']:.2f} MB**, target < 5 MB); "
                   f"open files {m['fds_before']} -> {m['fds_after']}.", ""]
+        if "reuse_memory" in info:
+            r = info["reuse_memory"]
+            lines += [f"With prefix reuse, {r['evaluations']} distinct random candidates through one Evaluator "
+                      f"keep {r['kept']} states (its capacity) and grow it by **{r['growth_mb']:.1f} MB**.", ""]
     lines += ["## Rerun", "", "```sh", "pip install '.[test]'", "python benchmarks/run_benchmarks.py",
               "```", "",
               "`--quick` runs fewer rounds, a shorter GA and fewer memory evaluations; `--no-full` skips the "
@@ -437,7 +463,8 @@ def main() -> None:
         print(info["full"], flush=True)
     print("memory ...", flush=True)
     info["memory"] = bench_memory(s, 3000 if a.quick else 35000)
-    print(info["memory"], flush=True)
+    info["reuse_memory"] = bench_reuse_memory(s, 300 if a.quick else 2000)
+    print(info["memory"], info["reuse_memory"], flush=True)
     write_report(a.out, info)
     print(f"wrote {a.out}")
 

@@ -19,7 +19,7 @@ import numpy as np
 DEFAULT_STATES_PER_RUN = 25
 """Kept states per simulated sequence by default (``PrefixSettings.for_genes``)."""
 DEFAULT_CAPACITY = 4096
-"""States kept by default, per Evaluator (each about one kilobyte)."""
+"""States kept by default, per Evaluator (each about 2 kB: the FMU's copy and the prefix as the key)."""
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ import numpy as np
 import psutil
 
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluator
+from sctm_cosim.prefix import PrefixSettings
 from sctm_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,7 +32,7 @@ def test_35000_evaluations_do_not_grow_memory_or_open_files() -> None:
     proc = psutil.Process()
     rng = np.random.default_rng(3)
     genes = [rng.integers(1, 4, 10) for _ in range(64)]
-    with Evaluator(short()) as ev:
+    with Evaluator(short(), prefix_reuse=False) as ev:   # every evaluation a whole run
         for g in genes:
             ev.evaluate(g)
         gc.collect()
@@ -44,6 +45,24 @@ def test_35000_evaluations_do_not_grow_memory_or_open_files() -> None:
         again = [ev.evaluate(g).total for g in genes]
     assert again == first                     # the instance does not drift over a long run
     assert fds1 == fds0
+    assert (rss1 - rss0) < 5 * 2**20, f"resident size grew by {(rss1 - rss0) / 2**20:.2f} MB"
+
+
+def test_kept_states_stay_within_the_capacity_over_35000_new_candidates() -> None:
+    """Prefix reuse with a store that churns (every candidate new, a state at every switch):
+    evicted states are freed, so the resident size stays bounded by the capacity."""
+    proc = psutil.Process()
+    rng = np.random.default_rng(4)
+    with Evaluator(short(), prefix_reuse=PrefixSettings(every=1, capacity=256)) as ev:
+        for _ in range(2000):   # fill the store and the allocator's pools
+            ev.evaluate(rng.integers(1, 4, 10))
+        gc.collect()
+        rss0 = proc.memory_info().rss
+        for _ in range(35_000):
+            ev.evaluate(rng.integers(1, 4, 10))
+        gc.collect()
+        rss1 = proc.memory_info().rss
+        assert ev.prefix is not None and len(ev.prefix) == 256
     assert (rss1 - rss0) < 5 * 2**20, f"resident size grew by {(rss1 - rss0) / 2**20:.2f} MB"
 
 
