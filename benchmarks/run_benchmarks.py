@@ -271,7 +271,19 @@ def bench_memory(scenario: Scenario, n: int) -> dict:
 
 def bench_reuse_memory(scenario: Scenario, n: int) -> dict:
     """Resident growth of one Evaluator with prefix reuse over ``n`` distinct random candidates
-    (25 kept states each: the store fills to its capacity, then evicts)."""
+    (25 kept states each: the store fills to its capacity, then evicts), in a fresh process: in
+    this one the allocator would hand back memory the earlier benchmarks freed."""
+    import json
+    import subprocess
+
+    code = (f"import sys, json; sys.path.insert(0, {str(HERE)!r}); import run_benchmarks as rb; "
+            f"from sctm_cosim.scenario import load_scenario; "
+            f"print(json.dumps(rb._reuse_memory(load_scenario({scenario.source!r}), {n})))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return dict(json.loads(out.stdout.splitlines()[-1]))
+
+
+def _reuse_memory(scenario: Scenario, n: int) -> dict:
     import psutil
 
     proc = psutil.Process()
