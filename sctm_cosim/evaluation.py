@@ -239,12 +239,12 @@ class Evaluator:
         n = self.scenario.gene_count
         if g.ndim != 1 or g.shape[0] != n:
             raise ValueError(f"a candidate needs {n} genes (scenario {self.scenario.name}), got shape {g.shape}")
-        if not np.issubdtype(g.dtype, np.integer):
+        if g.dtype.kind not in "iu":
             if not np.all(np.isfinite(g)) or np.any(g != np.round(g)):
                 raise ValueError("genes must be whole law numbers 1, 2, 3 (0 = actuators off)")
             g = g.astype(np.int64)
-        bad = np.flatnonzero((g < 0) | (g > 3))
-        if bad.size:
+        if n and (g.min() < 0 or g.max() > 3):   # two reductions; the masks only to name the gene
+            bad = np.flatnonzero((g < 0) | (g > 3))
             raise ValueError(
                 f"gene {bad[0]} is {g[bad[0]]}: a gene is a law number 1 = (x, y), 2 = (y, theta), "
                 "3 = (x, theta), or 0 = actuators off"
@@ -266,10 +266,12 @@ class Evaluator:
         """
         g = self.check_genes(genes)
         starts = run_starts(g)
-        times, laws = starts * self.gene_duration, g[starts]
+        laws = g[starts]
+        bounds = np.empty(len(starts) + 1)   # the switch times and t_end
+        np.multiply(starts, self.gene_duration, out=bounds[:-1])
+        bounds[-1] = self.t_end
         f = self.fmu
         comp = f.component
-        bounds = np.append(times, self.t_end)
         self._resumed_at = 0.0
         try:
             if self.prefix is not None and self._whole_call:
@@ -286,7 +288,7 @@ class Evaluator:
                 f.check(f.get_real_raw(comp, self._energy_vr, 3, self._energy), "fmi2GetReal")
         except FMUError as exc:
             return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0,
-                              (math.nan,) * 6, len(times) - 1, error=str(exc), reused=self._resumed_at)
+                              (math.nan,) * 6, len(starts) - 1, error=str(exc), reused=self._resumed_at)
         if self._counts[1] != self.n_samples:
             raise RuntimeError(f"the FMU took {self._counts[1]} samples, expected {self.n_samples}")
         reads = self._reads
@@ -295,7 +297,7 @@ class Evaluator:
         twin = self.scenario.penalty.twin_eps
         effort, energy, saturated = (tuple(self._energy) if self.energy else (None, None, None))
         return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state[:6]),
-                          len(times) - 1, fragile=int(self._counts[2]),
+                          len(starts) - 1, fragile=int(self._counts[2]),
                           sensitivity=self._state[6] if twin > 0 else None,
                           effort=effort, energy=energy, saturated_time=saturated, reused=self._resumed_at)
 

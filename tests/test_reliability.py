@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import psutil
+import pytest
 
 from sctm_cosim.evaluation import FAILED_FITNESS, Evaluator
 from sctm_cosim.prefix import PrefixSettings
@@ -106,3 +107,20 @@ def test_a_failed_candidate_is_worst_and_the_next_one_is_unaffected() -> None:
         assert all(math.isnan(x) for x in failed.final_state)
         after = ev.evaluate(good)
         assert after.ok and after == fresh.evaluate(good)
+
+
+@pytest.mark.parametrize("genes,words", [
+    (np.array([1] * 9), "needs 10 genes"),
+    (np.ones((2, 10), dtype=int), "needs 10 genes"),
+    (np.array([1, 2, 3, 4, 1, 1, 1, 1, 1, 1]), "gene 3 is 4"),
+    (np.array([1, 1, -1, 1, 1, 1, 1, 1, 1, 1]), "gene 2 is -1"),
+    (np.array([1.0] * 9 + [1.5]), "whole law numbers"),
+    (np.array([1.0] * 9 + [np.nan]), "whole law numbers"),
+    (np.array([255] * 10, dtype=np.uint8), "gene 0 is 255"),
+])
+def test_an_invalid_candidate_is_refused_naming_the_gene(genes, words) -> None:
+    with Evaluator(short()) as ev:
+        with pytest.raises(ValueError, match=words):
+            ev.evaluate(genes)
+        ok = ev.evaluate(np.array([2.0] * 10))   # whole numbers of another type are laws
+        assert ok == ev.evaluate(np.full(10, 2, dtype=np.uint8)) == ev.evaluate([2] * 10)
