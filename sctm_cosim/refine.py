@@ -32,32 +32,27 @@ from .evaluation import Genes
 EvaluateMany = Callable[[list[np.ndarray]], list[float]]
 
 
-def _compass_moves(genes: list[int], step: int) -> list[list[int]]:
-    """All candidates one compass move away: each switch, and each inner run, by +/- step."""
+Move = tuple[tuple[int, int, int], ...]
+"""A compass move as the slices it overwrites, in order: (start, stop, law) sets
+genes[start:stop] to law."""
+
+
+def _compass_move_list(genes: list[int], step: int) -> list[Move]:
+    """Every candidate one compass move away (each switch, and each inner run, by +/- step), as
+    moves, so that a caller that samples a few of a chattering sequence's hundreds builds only
+    those.  Each gives a distinct sequence: a moved switch stays strictly between its
+    neighbours and a moved run keeps both neighbours non-empty, so each changes the switch
+    positions in its own way."""
     n = len(genes)
     sw = ops.switch_positions(genes)
-    out: list[list[int]] = []
-    seen: set[tuple[int, ...]] = set()
-
-    def add(c: list[int]) -> None:
-        key = tuple(ops.switch_positions(c))
-        if c != genes and key not in seen:
-            seen.add(key)
-            out.append(c)
-
+    out: list[Move] = []
     for i, p in enumerate(sw):
         lo = sw[i - 1] + 1 if i > 0 else 1
         hi = sw[i + 1] - 1 if i + 1 < len(sw) else n - 1
         for d in (step, -step):
             new = min(hi, max(lo, p + d))
-            if new == p:
-                continue
-            c = list(genes)
-            if new > p:
-                c[p:new] = [genes[p - 1]] * (new - p)
-            else:
-                c[new:p] = [genes[p]] * (p - new)
-            add(c)
+            if new != p:
+                out.append(((p, new, genes[p - 1]),) if new > p else ((new, p, genes[p]),))
     # translate inner runs (both switches together), keeping the neighbours non-empty
     bounds = [0, *sw, n]
     for j in range(1, len(bounds) - 2):
@@ -66,15 +61,22 @@ def _compass_moves(genes: list[int], step: int) -> list[list[int]]:
         for d in (step, -step):
             if a + d <= left or b + d >= right:
                 continue
-            c = list(genes)
-            law = genes[a]
-            if d > 0:
-                c[a:a + d] = [genes[a - 1]] * d
-            else:
-                c[b + d:b] = [genes[b]] * (-d)
-            c[a + d:b + d] = [law] * (b - a)
-            add(c)
+            grown = (a, a + d, genes[a - 1]) if d > 0 else (b + d, b, genes[b])   # a neighbour grows
+            out.append((grown, (a + d, b + d, genes[a])))
     return out
+
+
+def _apply(genes: list[int], move: Move) -> list[int]:
+    """The candidate of one move."""
+    c = list(genes)
+    for start, stop, law in move:
+        c[start:stop] = [law] * (stop - start)
+    return c
+
+
+def _compass_moves(genes: list[int], step: int) -> list[list[int]]:
+    """All candidates one compass move away: each switch, and each inner run, by +/- step."""
+    return [_apply(genes, m) for m in _compass_move_list(genes, step)]
 
 
 def _random_move(genes: list[int], rng: random.Random) -> list[int]:
@@ -132,9 +134,10 @@ def refine(genes: Genes, evaluate_many: EvaluateMany, budget: int, rng: random.R
     step = start_step
     while used < budget:
         if step >= 1:
-            cands = _compass_moves(best, step)
-            if len(cands) > max_batch:  # many switches: a random part of the neighbourhood
-                cands = rng.sample(cands, max_batch)
+            moves = _compass_move_list(best, step)
+            if len(moves) > max_batch:  # many switches: a random part of the neighbourhood
+                moves = rng.sample(moves, max_batch)
+            cands = [_apply(best, m) for m in moves]
             if not cands or not run_batch(cands):
                 step //= 2
         else:

@@ -9,7 +9,7 @@ import pytest
 
 from sctm_cosim import operators as ops
 
-from sctm_cosim.refine import refine
+from sctm_cosim.refine import _compass_moves, refine
 
 from test_operators import _seq, from_runs  # noqa: E402
 
@@ -51,3 +51,57 @@ def test_refine_deterministic():
     r1 = refine(start, _quadratic_evaluator(target, []), 200, random.Random(9))
     r2 = refine(start, _quadratic_evaluator(target, []), 200, random.Random(9))
     assert r1 == r2
+
+
+def _every_compass_move(genes: list[int], step: int) -> list[list[int]]:
+    """The compass neighbourhood built the plain way: every moved switch and moved inner run as a
+    whole candidate, kept if it is new by its switch positions (what refine used before it
+    built only the moves it samples)."""
+    n = len(genes)
+    sw = ops.switch_positions(genes)
+    out, seen = [], set()
+
+    def add(c: list[int]) -> None:
+        key = tuple(ops.switch_positions(c))
+        if c != genes and key not in seen:
+            seen.add(key)
+            out.append(c)
+
+    for i, p in enumerate(sw):
+        lo, hi = (sw[i - 1] + 1 if i else 1), (sw[i + 1] - 1 if i + 1 < len(sw) else n - 1)
+        for d in (step, -step):
+            new = min(hi, max(lo, p + d))
+            if new != p:
+                c = list(genes)
+                c[min(p, new):max(p, new)] = [genes[p - 1] if new > p else genes[p]] * abs(new - p)
+                add(c)
+    bounds = [0, *sw, n]
+    for j in range(1, len(bounds) - 2):
+        a, b, left, right = bounds[j], bounds[j + 1], bounds[j - 1], bounds[j + 2]
+        for d in (step, -step):
+            if left < a + d and b + d < right:
+                c = list(genes)
+                c[a + d:b + d] = [genes[a]] * (b - a)
+                if d > 0:
+                    c[a:a + d] = [genes[a - 1]] * d
+                else:
+                    c[b + d:b] = [genes[b]] * (-d)
+                add(c)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compass_moves_are_every_distinct_neighbour_in_order(seed):
+    """The moves refine samples from are the plain neighbourhood, in the same order (so the
+    same rng draws pick the same candidates): chattering sequences, long runs, runs of one gene,
+    steps longer than the runs."""
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        n = int(rng.integers(2, 300))
+        kind = rng.integers(3)
+        if kind == 0:
+            genes = rng.integers(1, 4, n).tolist()
+        else:
+            genes = np.repeat(rng.integers(0, 4, n), rng.integers(1, 12 if kind == 1 else 80, n))[:n].tolist()
+        for step in (1, 2, 4, 16, 64):
+            assert _compass_moves(genes, step) == _every_compass_move(genes, step)
