@@ -197,9 +197,15 @@ def section(info: dict) -> list[str]:
         met = "" if r["speedup"] >= targets[profile] else f" (target {targets[profile]}x: not met)"
         lines.append(f"| {profile} | {workers} | {r['off_s']:.1f} | {r['on_s']:.1f} | **{r['speedup']:.2f}x**{met} "
                      f"| {100 * r['share']:.1f} % | {'yes' if r['same'] else '**no**'} |")
+    scaling = {profile: full[(profile, 1)]["on_s"] / full[(profile, 2)]["on_s"] for profile in targets}
     lines += ["", "Same results: the same logbook (but its wall times), best sequence and fitness with "
               "reuse on and off. The share saved is the run's own count (`summary.json`: "
-              "`prefix_reuse.reused_share`).", "",
+              "`prefix_reuse.reused_share`). With reuse, 2 workers against 1: "
+              + ", ".join(f"{p} **{r:.2f}x**" for p, r in scaling.items())
+              + " (target for sctm 1.8x" + ("" if scaling["sctm"] >= 1.8 else ": not met") + "). Each worker "
+              "keeps its own states: with 2 workers the share saved is about 2 points lower than serial "
+              "(a child's parent was often evaluated by the other worker), too little to be worth sending "
+              "states with the candidates or routing them to their parent's worker.", "",
               "### Whole runs against the native limit", "",
               "| profile | native from t = 0 [ms a candidate] | whole run with reuse [ms an evaluation] | ratio |",
               "|---|---|---|---|"]
