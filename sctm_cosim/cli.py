@@ -64,18 +64,8 @@ def _profile_names(**_: object) -> list[str]:
     return list(PROFILES)
 
 
-def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description=__doc__, epilog=EXIT_STATUSES)
-    p.add_argument("--version", action=VersionAction, nargs=0,
-                   help="the versions of sctm-cosim, its libraries and its FMUs, and exit")
-    sub = p.add_subparsers(dest="command", required=True)
-    common = argparse.ArgumentParser(add_help=False)   # every command's: how much it says on stderr
-    talk = common.add_mutually_exclusive_group()
-    talk.add_argument("-q", "--quiet", action="store_true", help="only errors on stderr (no progress)")
-    talk.add_argument("-v", "--verbose", action="store_true", help="also the details (pool restarts, checkpoints)")
-    add = functools.partial(sub.add_parser, parents=[common])
-
-    r = add("run", help="search a switching sequence with the genetic algorithm")
+def _run_arguments(r: argparse.ArgumentParser) -> None:
+    """The `run` command's arguments."""
     r.add_argument("scenario", type=Path)
     r.add_argument("--generations", type=int, help="override the scenario's generation count")
     r.add_argument("--seed", type=_seed, help="override the scenario's seed (0 to 2**63 - 1)")
@@ -94,6 +84,20 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     r.add_argument("--no-prefix-reuse", action="store_true", help="simulate every candidate from t = 0, not from "
                    "a kept state of its longest prefix simulated before (same results; to measure or debug)")
     r.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
+
+
+def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=__doc__, epilog=EXIT_STATUSES)
+    p.add_argument("--version", action=VersionAction, nargs=0,
+                   help="the versions of sctm-cosim, its libraries and its FMUs, and exit")
+    sub = p.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)   # every command's: how much it says on stderr
+    talk = common.add_mutually_exclusive_group()
+    talk.add_argument("-q", "--quiet", action="store_true", help="only errors on stderr (no progress)")
+    talk.add_argument("-v", "--verbose", action="store_true", help="also the details (pool restarts, checkpoints)")
+    add = functools.partial(sub.add_parser, parents=[common])
+
+    _run_arguments(add("run", help="search a switching sequence with the genetic algorithm"))
 
     s = add("simulate", help="simulate one switching sequence (e.g. one law alone, Fig. 3)")
     s.add_argument("scenario", type=Path)

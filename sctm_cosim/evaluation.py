@@ -217,16 +217,16 @@ class Evaluator:
         if prefix_reuse is not False and self._master is not None:
             self._keep_prefixes(prefix_reuse if isinstance(prefix_reuse, PrefixSettings)
                                 else PrefixSettings.for_genes(scenario.gene_count))
-        self._to_free: list[int] = []
         self._whole_call = self.t_end / t.integrator_step <= MASTER_CHUNK_STEPS
+        self._resumed_at = 0.0   # the last candidate's start time (prefix reuse), for Evaluation.reused
+
+    def _keep_prefixes(self, settings: PrefixSettings) -> None:
+        self._to_free: list[int] = []
         # the reads still to do after a resume that has done the first k, and their buffer
         self._read_times_np = np.array(self._read_times)
         self._suffix_reads = [((ctypes.c_double * (len(self._read_times) - k))(*self._read_times[k:]),
                                (ctypes.c_double * (7 * (len(self._read_times) - k)))())
                               for k in range(len(self._read_times) + 1)]
-        self._resumed_at = 0.0   # the last candidate's start time (prefix reuse), for Evaluation.reused
-
-    def _keep_prefixes(self, settings: PrefixSettings) -> None:
         self.prefix = PrefixStore(settings, self.scenario.gene_count)
         self._fn_get_state = self.fmu.function_pointer("fmi2GetFMUstate")
         self._fn_free_state = self.fmu.function_pointer("fmi2FreeFMUstate")
@@ -469,7 +469,7 @@ class Evaluator:
 
     def close(self) -> None:
         """Free the FMU instance (and with it every kept state)."""
-        if self.prefix is not None:
+        if self.prefix is not None:   # the instance frees its states
             self.prefix.clear()
             self._to_free = []
         self.fmu.close()
