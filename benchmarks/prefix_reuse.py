@@ -22,7 +22,8 @@ sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
 from native import NativeEvaluator  # noqa: E402
-from run_benchmarks import CHOICES_HEADING, candidates, time_per_eval  # noqa: E402
+from run_benchmarks import CHOICES_HEADING, candidates, time_per_eval  # noqa: E402  (puts tests/ on the path)
+from ga_helpers import rows  # noqa: E402
 
 from sctm_cosim.evaluation import Evaluator, run_starts  # noqa: E402
 from sctm_cosim.ga import GAResult, run_ga  # noqa: E402
@@ -35,8 +36,7 @@ REUSE_HEADING = "## Prefix reuse"
 
 def same_run(a: GAResult, b: GAResult) -> bool:
     """Same logbook (but wall), best sequence and fitness."""
-    rows = [[{k: v for k, v in r.items() if k != "wall"} for r in x.logbook] for x in (a, b)]
-    return rows[0] == rows[1] and np.array_equal(a.best_genes, b.best_genes) and a.best == b.best
+    return rows(a) == rows(b) and np.array_equal(a.best_genes, b.best_genes) and a.best == b.best
 
 
 def full_runs(scenario: Scenario, generations: int | None) -> dict:

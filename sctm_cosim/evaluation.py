@@ -14,7 +14,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence, cast
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -193,7 +193,7 @@ class Evaluator:
         self._read_times = (ctypes.c_double * (2 if self.t_split > 0 else 1))(
             *([self.t_split] if self.t_split > 0 else []), self.t_end)
         self._reads_c = (ctypes.c_double * (7 * len(self._read_times)))()
-        self._reads: list[list[float]] = []
+        self._reads: Sequence[Sequence[float]] = []
         if master not in ("c", "python"):
             raise ValueError(f"master = {master!r}: choose 'c' (the C loop) or 'python'")
         self._master = load_master() if master == "c" else None
@@ -243,7 +243,7 @@ class Evaluator:
             if not np.all(np.isfinite(g)) or np.any(g != np.round(g)):
                 raise ValueError("genes must be whole law numbers 1, 2, 3 (0 = actuators off)")
             g = g.astype(np.int64)
-        if n and (g.min() < 0 or g.max() > 3):   # two reductions; the masks only to name the gene
+        if g.min() < 0 or g.max() > 3:   # two reductions; the masks only to name the gene
             bad = np.flatnonzero((g < 0) | (g > 3))
             raise ValueError(
                 f"gene {bad[0]} is {g[bad[0]]}: a gene is a law number 1 = (x, y), 2 = (y, theta), "
@@ -311,7 +311,8 @@ class Evaluator:
         key = g.astype(np.int8).tobytes()
         points = store.save_points(starts)
         hit = store.find(key, starts, points)
-        first, before = 0, cast("tuple[tuple[float, ...], ...]", ())
+        first = 0
+        before: tuple[tuple[float, ...], ...] = ()
         if hit is None:
             self._start()
         else:
@@ -332,7 +333,7 @@ class Evaluator:
                 self._free_states(store.add_all(key, [
                     KeptState(state, j, reads[:m]) for state, j, m in zip(states, starts[points].tolist(), made)
                     if state is not None]))
-        self._reads = [list(r) for r in reads]
+        self._reads = reads
 
     def _free_states(self, states: list[int], now: bool = False) -> None:
         """Free kept states, in batches of one C call."""

@@ -76,10 +76,10 @@ class PrefixStore:
         state; None if no prefix is kept."""
         kept = self._kept
         for i in range(len(points) - 1, -1, -1):
-            j = int(starts[points[i]])
-            hit = kept.get(genes[:j])
+            prefix = genes[:int(starts[points[i]])]
+            hit = kept.get(prefix)
             if hit is not None:
-                kept.move_to_end(genes[:j])
+                kept.move_to_end(prefix)
                 return i, hit
         return None
 

@@ -74,11 +74,6 @@ def _apply(genes: list[int], move: Move) -> list[int]:
     return c
 
 
-def _compass_moves(genes: list[int], step: int) -> list[list[int]]:
-    """All candidates one compass move away: each switch, and each inner run, by +/- step."""
-    return [_apply(genes, m) for m in _compass_move_list(genes, step)]
-
-
 def _random_move(genes: list[int], rng: random.Random) -> list[int]:
     """A small run-level mutation, biased towards switches and pulses late in the horizon."""
     c = list(genes)

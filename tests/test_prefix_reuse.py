@@ -90,6 +90,16 @@ def test_reuse_gives_the_same_evaluations_bit_for_bit(name, request):
     assert share > 0.2   # children share about half their parents' genes here
 
 
+@pytest.mark.parametrize("finer", [5, 10])
+def test_reuse_is_exact_at_the_convergence_checks_finer_steps(case1: Scenario, finer):
+    """The step variants of the convergence check (h/5, h/10) evaluate with reuse too: the same
+    evaluations there as from t = 0, so a result that is step-converged stays so with reuse."""
+    timing = dataclasses.replace(case1.timing, integrator_step=case1.timing.integrator_step / finer)
+    scenario = case1.with_overrides(timing=timing)
+    off, on = both_ways(scenario, lineage(scenario.gene_count, 30, seed=finer))
+    assert off == on and sum(e.reused for e in on) > 0
+
+
 def test_reuse_is_exact_with_the_twin_guards_energy_and_dwell(case2_exact: Scenario):
     """The parts of the FMU state a cut could disturb: the twin's own steps, the fragile-use
     watch, the energy sums, the dwell time; and candidates that fail mid-run."""

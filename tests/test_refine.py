@@ -9,7 +9,7 @@ import pytest
 
 from sctm_cosim import operators as ops
 
-from sctm_cosim.refine import _compass_moves, refine
+from sctm_cosim.refine import _apply, _compass_move_list, refine
 
 from test_operators import _seq, from_runs  # noqa: E402
 
@@ -104,4 +104,5 @@ def test_compass_moves_are_every_distinct_neighbour_in_order(seed):
         else:
             genes = np.repeat(rng.integers(0, 4, n), rng.integers(1, 12 if kind == 1 else 80, n))[:n].tolist()
         for step in (1, 2, 4, 16, 64):
-            assert _compass_moves(genes, step) == _every_compass_move(genes, step)
+            built = [_apply(genes, m) for m in _compass_move_list(genes, step)]
+            assert built == _every_compass_move(genes, step)
