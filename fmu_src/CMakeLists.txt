@@ -9,7 +9,7 @@ else()
   set(SCTM_VERSION "dev")
 endif()
 
-# Builds PPRPlant.fmu and PPRSCTM.fmu (binary + sources) and the native
+# Builds PPRPlant.fmu, PPRSCTM.fmu and PPRController.fmu (binary + sources) and the native
 # driver used by the benchmarks as the no-FMI limit.
 
 option(SCTM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
@@ -71,7 +71,7 @@ set(PLANT_SOURCES "${MODEL_DIR}/ppr.c")
 set(PLANT_HEADERS "${MODEL_DIR}/ppr.h" "${MODEL_DIR}/ppr_checks.h" "${MODEL_DIR}/ppr_variables.h"
                   "${MODEL_DIR}/integrate.h")
 set(MODEL_SOURCES ${PLANT_SOURCES} "${MODEL_DIR}/sctm.c")
-set(MODEL_HEADERS ${PLANT_HEADERS} "${MODEL_DIR}/psc.h" "${MODEL_DIR}/sctm.h")
+set(MODEL_HEADERS ${PLANT_HEADERS} "${MODEL_DIR}/psc.h" "${MODEL_DIR}/sctm.h" "${MODEL_DIR}/sctm_variables.h")
 set(FMI_HEADERS "${FMI_DIR}/model_api.h" "${FMI_DIR}/model_hooks.h")
 
 # add_fmu(NAME SOURCES HEADERS): an FMU from NAME/model.c and NAME/config.h, the FMI layer and
@@ -125,6 +125,8 @@ endfunction()
 
 add_fmu(PPRPlant "${PLANT_SOURCES}" "${PLANT_HEADERS}")
 add_fmu(PPRSCTM "${MODEL_SOURCES}" "${MODEL_HEADERS}")
+# The controller alone (no state), for a system that closes PPRPlant with it.
+add_fmu(PPRController "${MODEL_SOURCES}" "${MODEL_HEADERS}")
 
 # The native limit: the same model and controller sources, no FMI boundary.
 add_library(sctm_native SHARED "${CMAKE_CURRENT_SOURCE_DIR}/native/native_eval.c" ${MODEL_SOURCES})

@@ -118,7 +118,7 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     pl = add("plot", help="redraw the figures of a run folder")
     pl.add_argument("run_dir", type=Path)
 
-    e = add("export-fmu", help="write PPRPlant.fmu and PPRSCTM.fmu into a folder")
+    e = add("export-fmu", help="write PPRPlant.fmu, PPRSCTM.fmu and PPRController.fmu into a folder")
     e.add_argument("directory", type=Path)
     e.add_argument("--force", action="store_true", help="overwrite existing .fmu files")
 

@@ -51,6 +51,8 @@ class Evaluation:
     effort: float | None = None
     energy: float | None = None
     saturated_time: float | None = None
+    # how deep inside the ellipses the penalised obstacle centres were, summed (PPRSCTM's penalty_depth)
+    depth: float = 0.0
     # prefix reuse: the seconds of the horizon taken from a kept FMU state, not simulated
     reused: float = field(default=0.0, compare=False)
 
@@ -201,8 +203,8 @@ class Evaluator:
             self._fn_do_step = f.function_pointer("fmi2DoStep")
             self._fn_set_integer = f.function_pointer("fmi2SetInteger")
             self._fn_get_real = f.function_pointer("fmi2GetReal")
-        self._state_vr = f.vrs([*STATE_NAMES, "twin_deviation"])
-        self._state = (ctypes.c_double * 7)()
+        self._state_vr = f.vrs([*STATE_NAMES, "twin_deviation", "penalty_depth"])
+        self._state = (ctypes.c_double * 8)()
         self._counts_vr = f.vrs(["penalised_samples", "sample_count", "fragile_samples"])
         self._counts = (ctypes.c_int * 3)()
         self._energy_vr = f.vrs(["effort_sum", "energy_sum", "saturated_time"])
@@ -282,7 +284,7 @@ class Evaluator:
                     self._run_c(bounds, laws)
                 else:
                     self._run_python(bounds, laws)
-            f.check(f.get_real_raw(comp, self._state_vr, 7, self._state), "fmi2GetReal")
+            f.check(f.get_real_raw(comp, self._state_vr, 8, self._state), "fmi2GetReal")
             f.check(f.get_integer_raw(comp, self._counts_vr, 3, self._counts), "fmi2GetInteger")
             if self.energy:
                 f.check(f.get_real_raw(comp, self._energy_vr, 3, self._energy), "fmi2GetReal")
@@ -299,7 +301,8 @@ class Evaluator:
         return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state[:6]),
                           len(starts) - 1, fragile=int(self._counts[2]),
                           sensitivity=self._state[6] if twin > 0 else None,
-                          effort=effort, energy=energy, saturated_time=saturated, reused=self._resumed_at)
+                          effort=effort, energy=energy, saturated_time=saturated, depth=self._state[7],
+                          reused=self._resumed_at)
 
     def _run_reusing(self, g: np.ndarray, starts: np.ndarray, bounds: np.ndarray, laws: np.ndarray) -> None:
         """The C master run from the candidate's longest kept prefix (or from t = 0: the time it

@@ -25,7 +25,7 @@ from fmpy.fmi2 import (
     fmi2StepFinishedTYPE,
 )
 
-FMU_NAMES = ("PPRPlant", "PPRSCTM")
+FMU_NAMES = ("PPRPlant", "PPRSCTM", "PPRController")
 _FMU_DIR = Path(__file__).resolve().parent / "fmus"
 FMU_DIR_ENV = "SCTM_COSIM_FMU_DIR"
 """Environment variable naming another folder of FMUs (e.g. a sanitizer build)."""
@@ -61,7 +61,7 @@ def package_file(relative: str) -> Path | None:
 
 
 def fmu_path(name: str) -> Path:
-    """Path of a bundled FMU (``PPRPlant`` or ``PPRSCTM``)."""
+    """Path of a bundled FMU (``PPRPlant``, ``PPRSCTM`` or ``PPRController``)."""
     if name not in FMU_NAMES:
         raise ValueError(f"unknown FMU {name!r}: choose one of {', '.join(FMU_NAMES)}")
     override = os.environ.get(FMU_DIR_ENV)
@@ -80,7 +80,7 @@ def fmu_path(name: str) -> Path:
 
 
 def export_fmus(directory: str | Path, overwrite: bool = False) -> list[Path]:
-    """Copy both FMUs into ``directory`` for use in other FMI tools."""
+    """Copy the FMUs (FMU_NAMES) into ``directory`` for use in other FMI tools."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     targets = [out / f"{n}.fmu" for n in FMU_NAMES]

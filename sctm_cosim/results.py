@@ -256,14 +256,14 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Genes, evaluation:
     convergence report (``ConvergenceReport.to_json()``) of this scenario and sequence, or None.
     A stale ``convergence.json`` (from ``sctm-cosim check`` of earlier results) is removed.
 
-    summary.json keys: format, scenario, description, fitness {total, tracking, penalty},
-    collisions, fragile_samples, twin_deviation (the robustness measures of the scenario's
-    ``[penalty]`` guards; twin_deviation null without a twin), error, switches, genes, final_state {x..omega}, goal, final_position_error
-    {x, y, theta} = |q - q_d|, final_velocity {vx, vy, omega} = |q'|, clearance {min_clearance,
-    collision_free, time, link, obstacle, per_link}, min_clearance, collision_free,
-    convergence, wall_time_s, evaluations, evaluations_per_second, seed, versions, files, created
-    (``run`` adds resumed: null, or after a resume the resumed part's from_generation,
-    evaluations, wall_time_s, evaluations_per_second; the top-level figures are the whole run's).
+    summary.json keys: format, scenario, description, fitness {total, tracking, penalty}, collisions,
+    penalty_depth (``Evaluation.depth``), fragile_samples, twin_deviation (the robustness measures of
+    the scenario's ``[penalty]`` guards; twin_deviation null without a twin), error, switches, genes,
+    final_state {x..omega}, goal, final_position_error {x, y, theta} = |q - q_d|, final_velocity
+    {vx, vy, omega} = |q'|, clearance {min_clearance, collision_free, time, link, obstacle, per_link},
+    min_clearance, collision_free, convergence, wall_time_s, evaluations, evaluations_per_second,
+    seed, versions, files, created (``run`` adds resumed: null, or after a resume the resumed part's
+    from_generation, evaluations, wall_time_s, evaluations_per_second; the whole run's at the top).
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -340,7 +340,7 @@ def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Tr
         "description": scenario.description,
         "fitness": {"total": evaluation.total, "tracking": evaluation.tracking,
                     "penalty": evaluation.penalty},
-        "collisions": evaluation.collisions,
+        "collisions": evaluation.collisions, "penalty_depth": evaluation.depth,
         "fragile_samples": evaluation.fragile,
         "twin_deviation": evaluation.sensitivity,
         "error": evaluation.error,

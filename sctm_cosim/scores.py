@@ -15,7 +15,13 @@ if TYPE_CHECKING:   # evaluation imports this module
 FAILED_FITNESS = math.inf
 """Fitness of a candidate whose simulation failed (the worst possible)."""
 COLLISION_WEIGHT = 1e7
-"""The "sctm" ranking: added per penalised sample, so collision-free sequences rank first."""
+"""The "sctm" ranking: added per penalised sample, and DEPTH_FACTOR times per unit of their depth,
+so collision-free sequences rank first."""
+DEPTH_FACTOR = 10.0
+"""The "sctm" ranking: a unit of ``Evaluation.depth`` (an obstacle centre at an ellipse's centre
+for one sample) counts as this many penalised samples.  So among sequences that collide the
+shallower pass ranks first, and the search is led out of the obstacle rather than kept in it by
+a count that does not move (docs/FIDELITY.md, "Graded collisions")."""
 FRAGILE_WEIGHT = 1e6
 """The "sctm" ranking: added per fragile sample (the scenario's ``[penalty]`` guards), below a
 collision's weight, so robust sequences rank first among the collision-free."""
@@ -54,12 +60,14 @@ def fitness_of(evaluation: Evaluation) -> float:
 
 
 def selection_score(evaluation: Evaluation) -> float:
-    """The "sctm" ranking: eq. (30) + COLLISION_WEIGHT per penalised sample + FRAGILE_WEIGHT per
-    fragile one + the twin's ``sensitivity_penalty``."""
+    """The "sctm" ranking: eq. (30) + COLLISION_WEIGHT per penalised sample and DEPTH_FACTOR times
+    that per unit of their depth + FRAGILE_WEIGHT per fragile sample + the twin's
+    ``sensitivity_penalty``."""
     f = fitness_of(evaluation)
     if not math.isfinite(f):
         return FAILED_FITNESS
-    return (f + COLLISION_WEIGHT * int(evaluation.collisions) + FRAGILE_WEIGHT * int(evaluation.fragile)
+    collided = int(evaluation.collisions) + DEPTH_FACTOR * float(evaluation.depth)
+    return (f + COLLISION_WEIGHT * collided + FRAGILE_WEIGHT * int(evaluation.fragile)
             + sensitivity_penalty(evaluation.sensitivity))
 
 

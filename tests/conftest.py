@@ -14,7 +14,9 @@ import shutil
 import sys
 import tempfile
 import zipfile
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import pytest
 
@@ -383,3 +385,29 @@ def resealed(blob: bytes) -> bytes:
     b = bytearray(blob)
     b[SNAPSHOT_CHECKSUM_AT:SNAPSHOT_RUN_AT] = snapshot_checksum(blob).to_bytes(8, "little")
     return bytes(b)
+
+
+@contextmanager
+def fmpy_slave(name: str, values: dict | None = None) -> Iterator[tuple]:
+    """An initialised fmpy FMU2Slave of ``name`` and its value references by name."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu_file(name)))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    kind = {v.name: v.type for v in md.modelVariables}
+    d = extract(str(fmu_file(name)), unzipdir=tempfile.mkdtemp(prefix="test_fmpy_"))
+    f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
+    f.instantiate()
+    try:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        for k, v in (values or {}).items():
+            {"Real": f.setReal, "Integer": f.setInteger, "Boolean": f.setBoolean}[kind[k]]([vr[k]], [v])
+        f.exitInitializationMode()
+        yield f, vr
+        f.terminate()
+    finally:
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)

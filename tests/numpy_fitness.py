@@ -69,26 +69,41 @@ def _check_states(states: np.ndarray, scenario: Scenario) -> np.ndarray:
     return states
 
 
-def penalty_counts(states_at_samples, scenario: Scenario) -> np.ndarray:
-    """P_Total(k) for each sample: number of (obstacle, checked link) pairs with f_i(x_o, y_o) < 0."""
+def _levels(states_at_samples, scenario: Scenario):
+    """f_i(x_o, y_o) of eq. (29), an array over the samples, for each (checked link, obstacle)."""
     states = np.asarray(states_at_samples, dtype=float)
-    counts = np.zeros(states.shape[:-1], dtype=np.int64)
     if not scenario.obstacles:
-        return counts
+        return
     ellipses = link_ellipses(states, scenario)
     for link in scenario.links:
-        if not link.checked:
-            continue
-        coeffs = ellipse_coefficients(*ellipses[link.name])
-        for obstacle in scenario.obstacles:
-            counts += ellipse_value(coeffs, obstacle.x, obstacle.y) < 0
+        if link.checked:
+            coeffs = ellipse_coefficients(*ellipses[link.name])
+            for obstacle in scenario.obstacles:
+                yield ellipse_value(coeffs, obstacle.x, obstacle.y)
+
+
+def penalty_counts(states_at_samples, scenario: Scenario) -> np.ndarray:
+    """P_Total(k) for each sample: number of (obstacle, checked link) pairs with f_i(x_o, y_o) < 0."""
+    counts = np.zeros(np.shape(states_at_samples)[:-1], dtype=np.int64)
+    for level in _levels(states_at_samples, scenario):
+        counts += level < 0
     return counts
+
+
+def penalty_depths(states_at_samples, scenario: Scenario) -> np.ndarray:
+    """Per sample: the sum over (obstacle, checked link) pairs with f_i(x_o, y_o) < 0 of -f_i, how
+    deep the centre is (0 on the ellipse, 1 at its centre: f_i is normalised to -1 there)."""
+    depths = np.zeros(np.shape(states_at_samples)[:-1])
+    for level in _levels(states_at_samples, scenario):
+        depths += np.maximum(0.0, -level)
+    return depths
 
 
 def reference_fitness(states_at_samples, scenario: Scenario) -> dict:
     """Eq. (30) for states at samples k = 1..N ((N, 6): x, y, theta, vx, vy, omega).
 
-    Returns total, tracking, penalty (floats) and collisions (samples with P_Total > 0).
+    Returns total, tracking, penalty (floats), collisions (samples with P_Total > 0) and depth
+    (the sum of ``penalty_depths``).
     """
     states = _check_states(states_at_samples, scenario)
     desired = np.asarray(scenario.goal_q + scenario.goal_qd, dtype=float)
@@ -100,4 +115,5 @@ def reference_fitness(states_at_samples, scenario: Scenario) -> dict:
         "tracking": tracking,
         "penalty": penalty,
         "collisions": int(np.count_nonzero(counts)),
+        "depth": float(penalty_depths(states, scenario).sum()),
     }

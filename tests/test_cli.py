@@ -220,7 +220,7 @@ def test_export_fmu(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     from fmpy.validation import validate_fmu
 
-    for name in ["PPRPlant.fmu", "PPRSCTM.fmu"]:
+    for name in ["PPRPlant.fmu", "PPRSCTM.fmu", "PPRController.fmu"]:
         assert validate_fmu(str(tmp_path / "fmus" / name)) == []
     r = cli("export-fmu", str(tmp_path / "fmus"), cwd=tmp_path)
     assert r.returncode == 2 and "--force" in r.stderr

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from numpy_fitness import penalty_counts, reference_fitness, weight_matrix
+from numpy_fitness import penalty_counts, penalty_depths, reference_fitness, weight_matrix
 from sctm_cosim.scenario import Obstacle, Scenario, Weights, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -56,7 +56,7 @@ def test_goal_trajectory_has_zero_fitness():
     for name in ("case1", "case2", "psc"):
         s = load(name)
         assert reference_fitness(goal_states(s), s) == {
-            "total": 0.0, "tracking": 0.0, "penalty": 0.0, "collisions": 0}
+            "total": 0.0, "tracking": 0.0, "penalty": 0.0, "collisions": 0, "depth": 0.0}
 
 
 def test_constant_state_tracking_by_hand():
@@ -146,6 +146,18 @@ def test_penalty_switches_at_the_ellipse_boundary():
     states[2] = [0.25 - 0.2 - 0.34 - 1e-6, 0.25, 0.0, 0, 0, 0]  # just outside
     counts = penalty_counts(states[:3], s)
     assert counts[1] == 1 and counts[2] == 0
+
+
+def test_depth_is_one_at_the_ellipse_centre_and_falls_to_zero_at_its_edge():
+    s = load("case1").with_overrides(obstacles=(Obstacle(0.25, 0.25, 0.08),))
+    states = goal_states(s)[:4]
+    states[0] = arm_centre_on(0.25, 0.25, theta=0.7)             # the centre on the obstacle
+    states[1] = [0.25 - 0.2 - 0.34 * 0.5, 0.25, 0.0, 0, 0, 0]     # halfway out along the major axis
+    states[2] = [0.25 - 0.2 - 0.34 + 1e-9, 0.25, 0.0, 0, 0, 0]    # just inside the tip
+    depths = penalty_depths(states, s)
+    assert depths[0] == pytest.approx(1.0, abs=1e-12)
+    assert depths[1] == pytest.approx(0.75, abs=1e-12)           # 1 - (1/2)^2
+    assert 0.0 < depths[2] < 1e-8 and depths[3] == 0.0
 
 
 def test_zero_zeta_keeps_collisions_but_no_penalty():

@@ -25,13 +25,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import FMU_NAMES, ROOT, TESTS, RawFMU, bits, fmi2ModelExchange, resealed, run
+from conftest import FMU_NAMES as SHIPPED_BEFORE, ROOT, TESTS, RawFMU, bits, fmi2ModelExchange, resealed, run
+
+FMU_NAMES = (*SHIPPED_BEFORE, "PPRController")   # the misuse cases cover the controller FMU too
+INTEGRATING = ("PPRPlant", "PPRSCTM")              # the FMUs with a start state and an RK4 step
 
 fmi2Error = 3
 SWITCHES = {0: {"controller": 1}, 8: {"controller": 3}, 14: {"controller": 2}}
+CONTROLLER_INPUTS = {0: {"controller": 1}, 8: {"controller": 3, "theta": 0.4}, 14: {"controller": 2, "vx": -0.3}}
 
 
 def schedule_for(fmu: RawFMU):
+    if fmu.name == "PPRController":
+        return CONTROLLER_INPUTS
     return SWITCHES if fmu.name == "PPRSCTM" else {0: {"fx": 0.5}, 10: {"fy": -0.4}}
 
 
@@ -52,13 +58,14 @@ def recovers(inst, fmu: RawFMU) -> bool:
     return bits(run(inst, {}, 0.01, 20, schedule=schedule_for(fmu))) == reference(fmu)
 
 
-def refused(inst, status: int, *words: str) -> None:
-    """status is fmi2Error and the log names the problem (all words, case-insensitive)."""
+def refused(inst, status: int, *words: str) -> str:
+    """status is fmi2Error and the log names the problem (all words, case-insensitive); the log."""
     log = inst.take_log()
     assert status == fmi2Error, f"status {status}, log: {log!r}"
     assert log, "nothing was logged"
     for w in words:
         assert w.lower() in log.lower(), f"{w!r} not in the logged message {log!r}"
+    return log
 
 
 def check_refused_then_recovers(inst, fmu, status, *words):
@@ -215,6 +222,8 @@ def test_wrong_type_plant(plant):
 
 @pytest.mark.parametrize("var", ["x", "omega"])
 def test_setting_an_output(fmu, var):
+    if fmu.name == "PPRController":   # its state is an input: its outputs are the forces and det(Mc)
+        var = {"x": "fx", "omega": "det_Mc"}[var]
     with fmu.instantiate() as inst:
         inst.ok_setup()
         st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(var)), 1, reals(0.1))
@@ -228,13 +237,16 @@ def test_setting_sctm_integer_outputs(sctm):
         check_refused_then_recovers(inst, sctm, st, "'sample_count'", "output")
 
 
-@pytest.mark.parametrize("var", ["m_x", "step_size", "x0"])
-def test_setting_a_fixed_parameter_after_initialisation(fmu, var):
-    with fmu.instantiate() as inst:
-        inst.ok_setup()
-        inst.ok(inst.do_step(0.0, 0.01), "doStep")
-        st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(var)), 1, reals(0.3))
-        check_refused_then_recovers(inst, fmu, st, f"'{var}'", "fixed parameter")
+def test_setting_a_fixed_parameter_after_initialisation(fmu):
+    names = {v.name for v in fmu.md.modelVariables}
+    fixed = [v for v in ("m_x", "step_size", "x0", "Kp[1]") if v in names]   # the plant has no gains,
+    assert len(fixed) >= 2, fixed                                            # the controller no start
+    for var in fixed:
+        with fmu.instantiate() as inst:
+            inst.ok_setup()
+            inst.ok(inst.do_step(0.0, 0.01), "doStep")
+            st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(var)), 1, reals(0.3))
+            check_refused_then_recovers(inst, fmu, st, f"'{var}'", "fixed parameter")
 
 
 def test_refused_set_changes_nothing(sctm):
@@ -299,16 +311,21 @@ def test_every_declared_range_is_enforced(fmu):
     against them): just outside min or max, fmi2SetReal refuses naming the variable and its range;
     the bounds themselves are accepted."""
     ranges = _declared_ranges(fmu)
-    assert len(ranges) >= (15 if fmu.name == "PPRPlant" else 60), ranges
+    assert len(ranges) >= {"PPRPlant": 15, "PPRController": 26}.get(fmu.name, 60), ranges
     bounded = [r for r in ranges if math.isfinite(r[2])]
-    assert {"m_x", "I", "x0", "omega0", "step_size"} <= {n for n, _, _ in bounded}
+    required = {"x0", "omega0", "step_size"} if fmu.name in INTEGRATING else {"Kp[1]", "f_max", "x_d"}
+    assert {"m_x", "I"} | required <= {n for n, _, _ in bounded}
     with fmu.instantiate() as inst:
         for name, lo, hi in ranges:
             for bad in (math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf)):
                 if math.isinf(bad):
                     continue
                 st = inst.lib.fmi2SetReal(inst.c, vrs(fmu.vr(name)), 1, reals(bad))
-                refused(inst, st, f"'{name}'", "outside its range")
+                message = refused(inst, st, f"'{name}'", "outside its range")
+                # only the bounds that exist: no "nan" for a range open at one end
+                assert "nan" not in message, message
+                if math.isinf(hi):
+                    assert f"must be >= {lo:g}" in message, message
                 assert inst.reset() == 0   # a refusal leaves the instance in Error
             for good in (lo, hi):
                 if math.isfinite(good):
@@ -358,8 +375,8 @@ SUBPROCESS_CASES = {
     "deserialize_null_buffer": (FMU_NAMES, ["fmi2DeSerializeFMUstate", "NULL"]),
     "serialize_small_buffer": (FMU_NAMES, ["fmi2SerializeFMUstate", "too small"]),
     # bytes with a valid header but a corrupted payload (a tuple: any of these words)
-    "deserialize_zero_step_size": (FMU_NAMES, [("step_size", "corrupt", "invalid")]),
-    "deserialize_negative_step_size": (FMU_NAMES, [("step_size", "corrupt", "invalid")]),
+    "deserialize_zero_step_size": (INTEGRATING, [("step_size", "corrupt", "invalid")]),
+    "deserialize_negative_step_size": (INTEGRATING, [("step_size", "corrupt", "invalid")]),
     "deserialize_huge_n_obstacles": (("PPRSCTM",), [("n_obstacles", "corrupt", "invalid")]),
 }
 
@@ -421,7 +438,7 @@ def run_case(case: str, fmu_name: str) -> None:
     elif case == "setreal_null_vr":
         st = L.fmi2SetReal(c, None, 1, reals(0.0))
     elif case == "setreal_null_value":
-        st = L.fmi2SetReal(c, vrs(fmu.vr("vx0")), 1, None)
+        st = L.fmi2SetReal(c, vrs(fmu.vr("m_x")), 1, None)
     elif case == "getinteger_null_value":
         st = L.fmi2GetInteger(c, vrs(fmu.vr("controller")), 1, None)
     elif case == "setinteger_null_vr":
@@ -625,7 +642,7 @@ COMPONENT_CALLS = {
     "fmi2GetInteger": ("stepping", False, _int_call("Integer", setting=False)),
     "fmi2GetBoolean": ("stepping", False, _int_call("Boolean", setting=False)),
     "fmi2GetString": ("stepping", False, lambda fmu, fn, p, ctx: fn(p, None, 0, None)),
-    "fmi2SetReal": ("instantiated", False, lambda fmu, fn, p, ctx: fn(p, vrs(fmu.vr("vx0")), 1, reals(0.0))),
+    "fmi2SetReal": ("instantiated", False, lambda fmu, fn, p, ctx: fn(p, vrs(fmu.vr("m_x")), 1, reals(0.5))),
     "fmi2SetInteger": ("instantiated", False, _int_call("Integer", setting=True)),
     "fmi2SetBoolean": ("instantiated", False, _int_call("Boolean", setting=True)),
     "fmi2SetString": ("instantiated", False, lambda fmu, fn, p, ctx: fn(p, None, 0, None)),
@@ -876,7 +893,7 @@ def test_threads_instantiate_step_and_free_their_own_instances(name, tmp_path):
 def test_every_single_byte_change_of_a_serialised_state_is_refused(name, request):
     """A serialised state carries a checksum: each of its bytes changed (two ways) is refused with
     a reason, the instance keeps working, and the intact bytes still restore."""
-    fmu = request.getfixturevalue("plant" if name == "PPRPlant" else "sctm")
+    fmu = RawFMU(name) if name == "PPRController" else request.getfixturevalue("plant" if name == "PPRPlant" else "sctm")
     with fmu.instantiate() as inst:
         inst.ok_setup({})
         s = inst.get_state()
@@ -917,7 +934,7 @@ def test_thousands_of_live_states_stay_distinct_and_freed_ones_are_refused(name,
     different times each restore their own time, a freed one is refused (also after the table
     has grown and been rebuilt over its removed entries), and the states left live are freed by
     fmi2FreeInstance (the memory tests run this under ASan)."""
-    fmu = request.getfixturevalue("plant" if name == "PPRPlant" else "sctm")
+    fmu = RawFMU(name) if name == "PPRController" else request.getfixturevalue("plant" if name == "PPRPlant" else "sctm")
     rng = np.random.default_rng(8)
     with fmu.instantiate() as inst:
         inst.ok_setup({})

@@ -55,6 +55,31 @@ def test_refinement_improves_on_the_ga_best(tmp_path: Path, monkeypatch: pytest.
         assert r.logbook[-1]["best_collisions"] == r.best.collisions
 
 
+def test_the_pick_is_offered_the_refinement_s_earlier_incumbents(monkeypatch: pytest.MonkeyPatch):
+    """The candidates of the final pick: the refined sequence first, then the incumbents it
+    replaced, newest (best) first, each better by the refinement's objective than the one before
+    it on the trail, the oldest the GA's best (still in the hall of fame, which follows with the
+    population)."""
+    offered = []
+
+    def capture(scenario, candidates, *args, **kwargs):
+        offered.append(list(candidates))
+        return None, 0
+
+    monkeypatch.setattr(refinement_module, "pick_converged", capture)
+    s = small_scenario(elite=2)
+    r = run_ga(s, seed=1, profile="sctm")
+    (candidates,) = offered
+    assert list(candidates[0]) == list(r.best_genes)
+    objective = [refine_objective(c.evaluation, goal(s)) for c in candidates]
+    trail = 1
+    while objective[trail] > objective[trail - 1]:   # the trail: strictly worse going back
+        trail += 1
+    assert trail > 2, "the refinement improved on the GA's best at least twice"
+    start = list(candidates[trail - 1])   # the oldest: where the refinement began, the GA's best
+    assert start != list(r.best_genes) and start in [list(c) for c in candidates[trail:]]
+
+
 def test_interrupted_refinement_restarts_from_the_end_of_the_ga(tmp_path: Path):
     s = small_scenario(elite=2)  # 90 + 2 refinement rows: a signal can arrive between them
     uninterrupted = run_ga(s, seed=2, profile="sctm")

@@ -11,7 +11,7 @@ import pytest
 
 from sctm_cosim.convergence import TOLERANCE, FinalStateCheck, check_convergence, variants
 from sctm_cosim.evaluation import Evaluator, fmu_start_values
-from sctm_cosim.ga.pick import pick_converged
+from sctm_cosim.ga.pick import pick_converged, trail_sample
 from sctm_cosim.ga.toolbox import individual
 from sctm_cosim.scenario import ScenarioError, parse_scenario
 from sctm_cosim.scores import (COLLISION_WEIGHT, FRAGILE_WEIGHT, SENSITIVE_WEIGHT, SENSITIVITY_LIMIT,
@@ -198,6 +198,16 @@ def test_the_pick_skips_a_better_sequence_that_does_not_converge(case2):
     assert list(picked) == list(steady) and checked == 2
     none, checked = pick_converged(case2, [a])
     assert none is None and checked == 1
+
+
+def test_the_trail_offered_to_the_pick_is_newest_first_and_reaches_back_to_the_oldest():
+    assert trail_sample([]) == [] and trail_sample(["a", "b"]) == ["b", "a"]
+    trail = list(range(100))
+    sample = trail_sample(trail, limit=16)
+    assert len(sample) == 16 and sample[0] == 99 and sample[-1] == 0
+    assert sample == sorted(sample, reverse=True) and len(set(sample)) == 16
+    assert max(a - b for a, b in zip(sample, sample[1:])) <= 7   # evenly spread, not bunched
+    assert trail_sample(list(range(17)), limit=16)[0] == 16
 
 
 # ------------------------------------------------------------------ the damped-everywhere law

@@ -11,16 +11,17 @@ import pytest
 
 from sctm_cosim.evaluation import Evaluation, Evaluator
 from sctm_cosim.scenario import load_scenario
-from sctm_cosim.scores import (COLLISION_WEIGHT, FAILED_FITNESS, FINAL_TOLERANCE, FINAL_WEIGHT, fitness_of,
-                               refine_objective, selection_score, weighted_sums)
+from sctm_cosim.scores import (COLLISION_WEIGHT, DEPTH_FACTOR, FAILED_FITNESS, FINAL_TOLERANCE, FINAL_WEIGHT,
+                               fitness_of, refine_objective, selection_score, weighted_sums)
 
 from numpy_fitness import reference_fitness  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _evaluation(total: float = 10.0, collisions: int = 0, final_state=(0.0,) * 6, error=None) -> Evaluation:
-    return Evaluation(total, total, 0.0, collisions, tuple(final_state), 3, error)
+def _evaluation(total: float = 10.0, collisions: int = 0, final_state=(0.0,) * 6, error=None,
+                depth: float = 0.0) -> Evaluation:
+    return Evaluation(total, total, 0.0, collisions, tuple(final_state), 3, error, depth=depth)
 
 
 @pytest.mark.parametrize("case", ["case1", "case2"])
@@ -36,6 +37,10 @@ def test_eq30_from_the_running_sums_is_the_numpy_reference_on_the_trajectory(cas
     assert evaluation.total == pytest.approx(ref["total"], rel=1e-9)
     assert evaluation.tracking == pytest.approx(ref["tracking"], rel=1e-9)
     assert evaluation.penalty == pytest.approx(ref["penalty"], rel=1e-12, abs=0)
+    assert evaluation.collisions == ref["collisions"] > 0
+    # the graded penalty: the FMU's form of eq. (29) in the ellipse's frame against the conic
+    assert 0.0 < evaluation.depth <= ref["penalty"] / scenario.penalty.zeta
+    assert evaluation.depth == pytest.approx(ref["depth"], rel=1e-9)
 
 
 def test_weighted_sums_switch_the_weights_where_they_are_read():
@@ -56,7 +61,14 @@ def test_a_failed_or_non_finite_evaluation_gets_the_worst_fitness_everywhere():
 
 def test_collisions_rank_after_every_collision_free_sequence():
     assert selection_score(_evaluation(10.0, collisions=3)) == 10.0 + 3 * COLLISION_WEIGHT
-    assert selection_score(_evaluation(1e6, collisions=0)) < selection_score(_evaluation(1.0, collisions=1))
+    assert selection_score(_evaluation(10.0, collisions=3, depth=0.5)) == 10.0 + (3 + 0.5 * DEPTH_FACTOR) * COLLISION_WEIGHT
+    assert selection_score(_evaluation(1e6, collisions=0)) < selection_score(_evaluation(1.0, collisions=1,
+                                                                                         depth=1e-9))
+
+
+def test_among_equal_collision_counts_the_shallower_pass_ranks_first():
+    deep, shallow = _evaluation(1.0, collisions=5, depth=3.0), _evaluation(1e5, collisions=5, depth=0.2)
+    assert selection_score(shallow) < selection_score(deep)
 
 
 def test_the_refinement_objective_costs_only_final_errors_beyond_the_tolerance():

@@ -31,4 +31,8 @@ typedef struct {
     X(fy, "fy", VT_REAL, CA_INPUT, VA_CONTINUOUS, IN_NONE, 0.0, NONE, NONE, "N", F[1], "Force on the Y carriage") \
     PPR_STATE_OUTPUTS(X)
 
+/* <ModelStructure>: the (output, input) pairs in which setting the input changes the output at
+ * once, without a step.  The plant's outputs are its state: none. */
+#define MODEL_DIRECT_DEPENDENCIES(D)
+
 #endif

@@ -11,6 +11,7 @@
 #include "ppr.h"
 #include "ppr_variables.h"
 #include "sctm.h"
+#include "sctm_variables.h"
 
 #define MODEL_IDENTIFIER PPRSCTM
 #define MODEL_NAME "PPRSCTM"
@@ -49,31 +50,12 @@ typedef struct {
     X(ellipse_b_##n, "ellipse_b[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, b, 0.0, PPR_MAX_LENGTH, "m", set.ellipse_b[i], "Inflated minor semi-axis b of the " name " ellipse, eq. (28) plus the margin d") \
     X(check_link_##n, "check_link[" #n "]", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, check, NONE, NONE, "", set.check_link[i], "Whether the " name " ellipse is penalised, eq. (31)")
 
-#define SCTM_DLS(X, i, n, law) \
-    X(dls_lambda_##n, "dls_lambda[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 10.0, "", set.dls_lambda[i], "Damping of " law " solved by damped least squares at every state, F = Mc^T (Mc Mc^T + lambda^2 I)^-1 (s*'' + N h), continuous through its singularity (0: the exact law of eq. (6), damped only where |det(Mc)| < det_min)")
-
 #define SCTM_SQ_ERR(X, i, n, what, u) \
     X(sq_err_sum_##n, "sq_err_sum[" #n "]", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, u, cost.sq_err[i], "Sum over the sample instants so far of the squared error of " what)
 
 #define MODEL_VARIABLES(X) \
     PPR_ROBOT_VARIABLES(X, set.robot) \
-    X(Kp_1, "Kp[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, PPR_MAX_COEFF, "1/s2", set.Kp[0], "Position gain of x, eq. (7)") \
-    X(Kp_2, "Kp[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 8.0, 0.0, PPR_MAX_COEFF, "1/s2", set.Kp[1], "Position gain of y, eq. (7)") \
-    X(Kp_3, "Kp[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 15.0, 0.0, PPR_MAX_COEFF, "1/s2", set.Kp[2], "Position gain of theta, eq. (7)") \
-    X(Kv_1, "Kv[1]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, PPR_MAX_COEFF, "1/s", set.Kv[0], "Velocity gain of x, eq. (7)") \
-    X(Kv_2, "Kv[2]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 4.0, 0.0, PPR_MAX_COEFF, "1/s", set.Kv[1], "Velocity gain of y, eq. (7)") \
-    X(Kv_3, "Kv[3]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1.0, 0.0, PPR_MAX_COEFF, "1/s", set.Kv[2], "Velocity gain of theta, eq. (7)") \
-    X(x_d, "x_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.goal[0], "Goal X carriage position") \
-    X(y_d, "y_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.goal[1], "Goal Y carriage position") \
-    X(theta_d, "theta_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "rad", set.goal[2], "Goal arm angle") \
-    X(vx_d, "vx_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m/s", set.goal[3], "Goal X carriage velocity") \
-    X(vy_d, "vy_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m/s", set.goal[4], "Goal Y carriage velocity") \
-    X(omega_d, "omega_d", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "rad/s", set.goal[5], "Goal arm angular velocity") \
-    X(f_max, "f_max", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 50.0, 0.0, PPR_MAX_COEFF, "N", set.f_max, "Actuator force limit per carriage: each law's force is clipped to [-f_max, f_max]") \
-    X(det_min, "det_min", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1e-9, 0.0, NONE, "", set.det_min, "Singularity guard: where |det(Mc)| < det_min the law solves by damped least squares") \
-    SCTM_DLS(X, 0, 1, "law 1 (x, y)") SCTM_DLS(X, 1, 2, "law 2 (y, theta)") SCTM_DLS(X, 2, 3, "law 3 (x, theta)") \
-    X(dls_sigma, "dls_sigma", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, 10.0, "", set.dls_sigma, "With dls_lambda[k] > 0: the damping fades with Mc's smaller singular value sigma as dls_lambda[k] exp(-sigma^2 / (2 dls_sigma^2)), so that the law is nearly exact away from its singularity (0: the same damping at every state)") \
-    X(smooth_limit, "smooth_limit", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, NONE, NONE, "", set.smooth_limit, "Limit each force smoothly by F / sqrt(1 + (F / f_max)^2) instead of clipping it to [-f_max, f_max] (a clip's kink costs RK4 its order where a force enters or leaves the limit)") \
+    SCTM_LAW_VARIABLES(X) \
     X(energy_sums, "energy_sums", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, NONE, NONE, "", set.energy_sums, "Also sum, at the sample instants, the control effort, the mechanical energy and the time saturated (effort_sum, energy_sum, saturated_time; one more law evaluation a sample)") \
     X(det_guard, "det_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "", set.det_guard, "Fragile-use guard: a sample counts in fragile_samples if the active law's |det(Mc)| fell below det_guard since the previous sample (0: off)") \
     X(swing_guard, "swing_guard", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, NONE, "N", set.swing_guard, "Fragile-use guard: a sample counts in fragile_samples if a force of the active law swung over more than swing_guard since the previous sample, law switches aside (0: off)") \
@@ -99,6 +81,7 @@ typedef struct {
     SCTM_SQ_ERR(X, 0, 1, "x", "m2") SCTM_SQ_ERR(X, 1, 2, "y", "m2") SCTM_SQ_ERR(X, 2, 3, "theta", "rad2") \
     SCTM_SQ_ERR(X, 3, 4, "vx", "m2/s2") SCTM_SQ_ERR(X, 4, 5, "vy", "m2/s2") SCTM_SQ_ERR(X, 5, 6, "omega", "rad2/s2") \
     X(penalty_sum, "penalty_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "1", cost.penalty, "Sum over the sample instants so far of P_Total(k), eq. (31)") \
+    X(penalty_depth, "penalty_depth", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "1", cost.depth, "Sum over the sample instants so far of how deep the obstacle centres inside the checked ellipses are: 1 - the normalised eq. (29) level, 0 on the ellipse and 1 at its centre (a graded P_Total)") \
     X(penalised_samples, "penalised_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.penalised_samples, "Number of sample instants so far with P_Total(k) > 0") \
     X(twin_deviation, "twin_deviation", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", twin_deviation, "Max-norm distance of the twin state from the state (0 without a twin): the schedule's sensitivity to the step and to its start") \
     X(fragile_samples, "fragile_samples", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.fragile_samples, "Number of sample instants so far that close an interval of fragile law use (det_guard, swing_guard)") \
@@ -107,5 +90,10 @@ typedef struct {
     X(saturated_time, "saturated_time", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "s", cost.saturated_time, "With energy_sums: the time so far, in sample periods, in which a force reached f_max (the clip, or the smooth limit's knee)") \
     X(switch_count, "switch_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.switches, "Number of law changes so far between steps (chattering; the first law is not one)") \
     X(sample_count, "sample_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.samples, "Number of sample instants so far")
+
+/* <ModelStructure>: the (output, input) pairs in which setting the input changes the output at
+ * once, without a step.  The forces and det(Mc) are the active law's at the current state; the
+ * state, the flags of the last step and the running sums change only in steps. */
+#define MODEL_DIRECT_DEPENDENCIES(D) D(fx, controller) D(fy, controller) D(det_Mc, controller)
 
 #endif

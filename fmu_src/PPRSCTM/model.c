@@ -6,39 +6,10 @@
 #include <string.h>
 
 #include "model_hooks.h"
-#include "ppr_checks.h"
 #include "sctm.h"
 
 int model_validate(const ModelData *d, char *msg, size_t msg_len) {
-    if (ppr_check_params(&d->set.robot, msg, msg_len)) return -1;
-    for (int i = 0; i < PPR_N; i++) {
-        if (!(d->set.Kp[i] > 0.0) || !(d->set.Kv[i] > 0.0)) {
-            snprintf(msg, msg_len, "gains Kp[%d] = %g, Kv[%d] = %g are invalid: both must be > 0 "
-                     "for the PD servo of eq. (7) to be stable", i + 1, d->set.Kp[i], i + 1, d->set.Kv[i]);
-            return -1;
-        }
-    }
-    if (!(d->set.f_max > 0.0)) {
-        snprintf(msg, msg_len, "f_max = %g is invalid: the force limit must be > 0 N", d->set.f_max);
-        return -1;
-    }
-    if (!(d->set.det_min > 0.0)) {
-        snprintf(msg, msg_len, "det_min = %g is invalid: the singularity guard must be > 0 (e.g. 1e-9)",
-                 d->set.det_min);
-        return -1;
-    }
-    for (int k = 0; k < SCTM_N_LAWS; k++) {
-        if (!(d->set.dls_lambda[k] >= 0.0 && d->set.dls_lambda[k] <= 10.0)) {
-            snprintf(msg, msg_len, "dls_lambda[%d] = %g is invalid: use 0 (the exact law) or a damping in (0, 10]",
-                     k + 1, d->set.dls_lambda[k]);
-            return -1;
-        }
-    }
-    if (!(d->set.dls_sigma >= 0.0 && d->set.dls_sigma <= 10.0)) {
-        snprintf(msg, msg_len, "dls_sigma = %g is invalid: use 0 (no fading) or a singular value in (0, 10]",
-                 d->set.dls_sigma);
-        return -1;
-    }
+    if (sctm_check_laws(&d->set, msg, msg_len)) return -1;
     if (!(d->set.det_guard >= 0.0) || !(d->set.swing_guard >= 0.0) || !isfinite(d->set.det_guard) ||
         !isfinite(d->set.swing_guard)) {
         snprintf(msg, msg_len, "det_guard = %g, swing_guard = %g are invalid: each must be 0 (off) or a "
@@ -73,7 +44,7 @@ int model_check_state(const ModelData *d, char *msg, size_t msg_len) {
              c->fragile_samples >= 0 && c->fragile_samples <= c->samples &&
              c->watch_law >= 0 && c->watch_law <= SCTM_N_LAWS && (c->fragile_pending & ~1) == 0 &&
              !isnan(c->det_low) && c->det_low >= 0.0 &&
-             isfinite(c->penalty) && c->penalty >= 0.0 && isfinite(d->det) &&
+             isfinite(c->penalty) && c->penalty >= 0.0 && isfinite(c->depth) && c->depth >= 0.0 && isfinite(d->det) &&
              isfinite(c->effort) && c->effort >= 0.0 && isfinite(c->energy) && c->energy >= 0.0 &&
              isfinite(c->saturated_time) && c->saturated_time >= 0.0 && (c->sat_pending & ~1) == 0 &&
              c->switches >= 0 && c->last_law >= -1 && c->last_law <= SCTM_N_LAWS && isfinite(c->last_switch) &&

@@ -80,7 +80,7 @@ typedef struct {
 } Instance;
 
 #define SNAPSHOT_MAGIC "PPRFMUS"
-#define SNAPSHOT_VERSION 4u   /* 2: Run has outputs_stale; 3: a checksum; 4: the energy and switch sums */
+#define SNAPSHOT_VERSION 5u   /* 2: Run has outputs_stale; 3: a checksum; 4: the energy and switch sums; 5: the penalty depth */
 
 typedef struct {
     char magic[8];
@@ -276,11 +276,18 @@ static fmi2Status check_settable(Instance *c, const char *fname, const VarInfo *
     return fmi2OK;
 }
 
+/* Refuses x outside v's declared range, naming only the bounds that exist (NONE = no bound). */
 static fmi2Status check_range(Instance *c, const char *fname, const VarInfo *v, double x) {
-    REQUIRE(!(x < v->min) && !(x > v->max),
-            "%s: '%s' = %.17g is outside its range [%g, %g] (%s)", fname, v->name, x, v->min,
-            v->max, v->description);
-    return fmi2OK;
+    if (!(x < v->min) && !(x > v->max)) return fmi2OK;
+    char range[64];
+    if (isnan(v->max))
+        snprintf(range, sizeof range, ": it must be >= %g", v->min);
+    else if (isnan(v->min))
+        snprintf(range, sizeof range, ": it must be <= %g", v->max);
+    else
+        snprintf(range, sizeof range, " [%g, %g]", v->min, v->max);
+    return fail(c, "%s: '%s' = %.17g is outside its range%s (%s)", fname, v->name, x, range,
+                v->description);
 }
 
 /* Outputs in initialisation mode follow from the parameters set so far; after a step or

@@ -12,7 +12,10 @@
 #define PPR_MAX_LENGTH 1e3   /* lengths, semi-axes [m] */
 #define PPR_MAX_STATE 1e3    /* |start state|, |goal|, |obstacle centre| [m, rad, m/s, rad/s] */
 
-#define PPR_ROBOT_VARIABLES(X, R) \
+#define PPR_ROBOT_VARIABLES(X, R) PPR_MASS_VARIABLES(X, R) PPR_START_VARIABLES(X)
+
+/* The robot's masses, inertia and damping (Table 1), in the settings struct R. */
+#define PPR_MASS_VARIABLES(X, R) \
     X(m_x, "m_x", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.5, 0.0, PPR_MAX_COEFF, "kg", R.m_x, "Mass of the X carriage") \
     X(m_y, "m_y", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.8, 0.0, PPR_MAX_COEFF, "kg", R.m_y, "Mass of the Y carriage") \
     X(m, "m", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.5, 0.0, PPR_MAX_COEFF, "kg", R.m, "Mass of the arm") \
@@ -20,7 +23,10 @@
     X(I, "I", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 6.7e-3, 0.0, PPR_MAX_COEFF, "kg.m2", R.I, "Moment of inertia of the arm about its centre of mass") \
     X(d_x, "d_x", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.001, 0.0, PPR_MAX_COEFF, "N.s/m", R.d_x, "Viscous damping of the X carriage") \
     X(d_y, "d_y", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.001, 0.0, PPR_MAX_COEFF, "N.s/m", R.d_y, "Viscous damping of the Y carriage") \
-    X(d_theta, "d_theta", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.01, 0.0, PPR_MAX_COEFF, "N.m.s/rad", R.d_theta, "Viscous damping of the arm joint") \
+    X(d_theta, "d_theta", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.01, 0.0, PPR_MAX_COEFF, "N.m.s/rad", R.d_theta, "Viscous damping of the arm joint")
+
+/* The start state and the internal step: the models that integrate (z0, step_size). */
+#define PPR_START_VARIABLES(X) \
     X(x0, "x0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.5, -PPR_MAX_STATE, PPR_MAX_STATE, "m", z0[0], "Initial X carriage position") \
     X(y0, "y0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.5, -PPR_MAX_STATE, PPR_MAX_STATE, "m", z0[1], "Initial Y carriage position") \
     X(theta0, "theta0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1.0, -PPR_MAX_STATE, PPR_MAX_STATE, "rad", z0[2], "Initial arm angle from the X axis") \

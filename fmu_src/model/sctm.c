@@ -2,8 +2,10 @@
 #include "sctm.h"
 #include "psc.h"
 #include "integrate.h"
+#include "ppr_checks.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 const PSCLaw SCTM_LAWS[SCTM_N_LAWS] = {
@@ -102,18 +104,26 @@ static double ellipse_value(double xc, double yc, double s, double c, double a, 
     return u * u + v * v - 1.0;
 }
 
-int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ]) {
+/* One ellipse-obstacle term of P_Total: 1 inside, with its depth -value added to *depth. */
+static int inside(double value, double *depth) {
+    if (!(value < 0.0)) return 0;
+    *depth -= value;
+    return 1;
+}
+
+int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ], double *depth) {
     /* Link poses: X carriage at (x, 0), Y carriage at (x, y), both at angle
      * 0; the arm's ellipse sits at the bar's midpoint, along theta. */
     const double half = 0.5 * s->arm_length;
     int p = 0;
+    *depth = 0.0;
     for (int i = 0; i < SCTM_LINKS; i++) {
         if (!s->check_link[i]) continue;
         const double a = s->ellipse_a[i], b = s->ellipse_b[i];
         if (i < 2) {
             const double yc = (i == 0) ? 0.0 : z[1];
             for (int o = 0; o < s->n_obstacles; o++)
-                p += ellipse_value(z[0], yc, 0.0, 1.0, a, b, s->obstacle_x[o], s->obstacle_y[o]) < 0.0;
+                p += inside(ellipse_value(z[0], yc, 0.0, 1.0, a, b, s->obstacle_x[o], s->obstacle_y[o]), depth);
             continue;
         }
         /* The arm's ellipse lies within half + max(a, b) of the pivot: an obstacle
@@ -127,8 +137,8 @@ int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ]) {
         if (!near) continue;
         const double sn = sin(z[2]), cs = cos(z[2]);
         for (int o = 0; o < s->n_obstacles; o++)
-            p += ellipse_value(z[0] + half * cs, z[1] + half * sn, sn, cs, a, b, s->obstacle_x[o],
-                               s->obstacle_y[o]) < 0.0;
+            p += inside(ellipse_value(z[0] + half * cs, z[1] + half * sn, sn, cs, a, b, s->obstacle_x[o],
+                                      s->obstacle_y[o]), depth);
     }
     return p;
 }
@@ -157,8 +167,10 @@ void sctm_sample(void *vctx, long k, const double z[PPR_NZ]) {
         const double e = ctx->set->goal[i] - z[i];
         c->sq_err[i] += e * e;
     }
-    const int p = sctm_penalty(ctx->set, z);
+    double depth;
+    const int p = sctm_penalty(ctx->set, z, &depth);
     c->penalty += p;
+    c->depth += depth;
     c->penalised_samples += (p > 0);
     c->fragile_samples += c->fragile_pending || watch_fragile(ctx->set, c);
     c->fragile_pending = 0;
@@ -171,4 +183,37 @@ void sctm_sample(void *vctx, long k, const double z[PPR_NZ]) {
 int sctm_integrate(SCTMContext *ctx, double z[PPR_NZ], double *t, double t_end, double h_max,
                    Sampler *sampler, char *msg, size_t msg_len) {
     return rk4_integrate(sctm_derivative, ctx, z, t, t_end, h_max, sampler, sctm_sample, msg, msg_len);
+}
+
+int sctm_check_laws(const SCTMSettings *s, char *msg, size_t msg_len) {
+    if (ppr_check_params(&s->robot, msg, msg_len)) return -1;
+    for (int i = 0; i < PPR_N; i++) {
+        if (!(s->Kp[i] > 0.0) || !(s->Kv[i] > 0.0)) {
+            snprintf(msg, msg_len, "gains Kp[%d] = %g, Kv[%d] = %g are invalid: both must be > 0 "
+                     "for the PD servo of eq. (7) to be stable", i + 1, s->Kp[i], i + 1, s->Kv[i]);
+            return -1;
+        }
+    }
+    if (!(s->f_max > 0.0)) {
+        snprintf(msg, msg_len, "f_max = %g is invalid: the force limit must be > 0 N", s->f_max);
+        return -1;
+    }
+    if (!(s->det_min > 0.0)) {
+        snprintf(msg, msg_len, "det_min = %g is invalid: the singularity guard must be > 0 (e.g. 1e-9)",
+                 s->det_min);
+        return -1;
+    }
+    for (int k = 0; k < SCTM_N_LAWS; k++) {
+        if (!(s->dls_lambda[k] >= 0.0 && s->dls_lambda[k] <= 10.0)) {
+            snprintf(msg, msg_len, "dls_lambda[%d] = %g is invalid: use 0 (the exact law) or a damping in (0, 10]",
+                     k + 1, s->dls_lambda[k]);
+            return -1;
+        }
+    }
+    if (!(s->dls_sigma >= 0.0 && s->dls_sigma <= 10.0)) {
+        snprintf(msg, msg_len, "dls_sigma = %g is invalid: use 0 (no fading) or a singular value in (0, 10]",
+                 s->dls_sigma);
+        return -1;
+    }
+    return 0;
 }

@@ -49,6 +49,7 @@ typedef struct {
 typedef struct {
     double sq_err[PPR_NZ];   /* sum_k (x_d,i - x_i(k))^2 */
     double penalty;          /* sum_k P_Total(k) */
+    double depth;            /* sum_k of how deep the obstacle centres are in the ellipses (sctm_penalty) */
     int penalised_samples;   /* samples with P_Total(k) > 0 */
     int fragile_samples;     /* samples closing an interval of fragile law use (guards above) */
     int samples;
@@ -88,8 +89,14 @@ void sctm_derivative(void *ctx, const double z[PPR_NZ], double dz[PPR_NZ]);
 /* Adds sample k to the running sums (a SampleFn). */
 void sctm_sample(void *ctx, long k, const double z[PPR_NZ]);
 
-/* P_Total at state z: obstacle centres inside the checked links' ellipses. */
-int sctm_penalty(const SCTMSettings *set, const double z[PPR_NZ]);
+/* P_Total at state z: obstacle centres inside the checked links' ellipses.  *depth gets the sum,
+ * over those, of 1 - eq. (29)'s normalised level (0 on the ellipse, 1 at its centre): a graded
+ * measure, so that a search can tell a grazing pass from one through the middle. */
+int sctm_penalty(const SCTMSettings *set, const double z[PPR_NZ], double *depth);
+
+/* Checks the robot and the laws' settings (masses, gains, f_max, det_min, the damping); 0 if
+ * valid, else writes the reason, naming the parameter and the fix, to msg. */
+int sctm_check_laws(const SCTMSettings *set, char *msg, size_t msg_len);
 
 /* rk4_integrate of the closed loop with the sampled cost (inlined RHS). */
 int sctm_integrate(SCTMContext *ctx, double z[PPR_NZ], double *t, double t_end, double h_max,

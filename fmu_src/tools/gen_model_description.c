@@ -21,6 +21,11 @@
 
 static const VarInfo VARIABLES[] = {MODEL_VARIABLES(MODEL_VAR_INFO)};
 #define N_VARIABLES ((int)(sizeof VARIABLES / sizeof VARIABLES[0]))
+enum { MODEL_VARIABLES(MODEL_VR_ENUM) N_VR };
+
+/* The config's direct feedthrough, as value references (a sentinel ends the list). */
+#define MODEL_DEPENDENCY(out, in) {VR_##out, VR_##in},
+static const struct { int output, input; } DEPENDENCIES[] = {MODEL_DIRECT_DEPENDENCIES(MODEL_DEPENDENCY) {-1, -1}};
 
 /* SI base-unit exponents of every unit the tables use. */
 static const struct { const char *name; int kg, m, s, rad; } UNITS[] = {
@@ -151,8 +156,17 @@ int main(int argc, char **argv) {
         fprintf(f, "/>\n    </ScalarVariable>\n");
     }
     fprintf(f, "  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n");
-    for (int i = 0; i < N_VARIABLES; i++)
-        if (VARIABLES[i].causality == CA_OUTPUT) fprintf(f, "      <Unknown index=\"%d\"/>\n", i + 1);
+    for (int i = 0; i < N_VARIABLES; i++) {   /* each output's direct dependencies ("": none) */
+        if (VARIABLES[i].causality != CA_OUTPUT) continue;
+        fprintf(f, "      <Unknown index=\"%d\" dependencies=\"", i + 1);
+        const char *sep = "";
+        for (int k = 0; DEPENDENCIES[k].output >= 0; k++) {
+            if (DEPENDENCIES[k].output != i) continue;
+            fprintf(f, "%s%d", sep, DEPENDENCIES[k].input + 1);
+            sep = " ";
+        }
+        fprintf(f, "\"/>\n");
+    }
     fprintf(f, "    </Outputs>\n    <InitialUnknowns>\n");
     for (int i = 0; i < N_VARIABLES; i++)
         if (VARIABLES[i].causality == CA_OUTPUT) fprintf(f, "      <Unknown index=\"%d\"/>\n", i + 1);

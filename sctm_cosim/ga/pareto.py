@@ -92,7 +92,8 @@ def front(individuals: list[Any]) -> list[Any]:
 
 class ParetoGA(Algorithm):
     """NSGA-II (module docstring). The individuals' scalar fitness is the "sctm" ranking (eq. 30
-    + 1e7 per penalised sample), so the hall of fame's best is the best collision-free one."""
+    + 1e7 per penalised sample and 1e8 per unit of their depth), so the hall of fame's best is the
+    best collision-free one."""
 
     energy = True
     score = staticmethod(selection_score)

@@ -40,8 +40,8 @@ PROFILES: dict[str, GAProfile] = {
                                 "1/1000, best 10)"),
     "quick": GAProfile("quick", "population 20, elite 4, 20 generations, other settings from the "
                                 "scenario: for trying a scenario out", population=20, elite=4, generations=20),
-    "sctm": GAProfile("sctm", "(mu + lambda) GA ranked by eq. 30 + 1e7 per penalised sample (+ the scenario's "
-                              "robustness measures): 3-tournaments, uniform "
+    "sctm": GAProfile("sctm", "(mu + lambda) GA ranked by eq. 30 + 1e7 per penalised sample and 1e8 per unit of "
+                              "their depth (+ the scenario's robustness measures): 3-tournaments, uniform "
                               "crossover, gene-wise + run-level mutation (switch shift/flip/insert/delete; after 20 % "
                               "of the generations also: hold one law to the end), duplicates not re-evaluated, a fresh "
                               "population when the best's collisions stall;\n"

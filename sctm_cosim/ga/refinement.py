@@ -17,7 +17,7 @@ from ..refine import refine
 from ..scenario import Scenario
 from ..scores import fitness_of, refine_objective, selection_score
 from .algorithm import Hooks, RunConfig, Step
-from .pick import pick_converged
+from .pick import pick_converged, trail_sample
 from .records import record_row
 from .state import RunState, Snapshot
 from .toolbox import individual
@@ -43,6 +43,7 @@ class _Refinement:
     nevals: int = 0
     failed: int = 0
     totals: list[float] = field(default_factory=list)
+    trail: list[Any] = field(default_factory=list)   # each incumbent the search replaced, oldest first
 
     def emit(self, gen: int) -> None:
         """Record the row of generation ``gen`` (the evaluations since the last row)."""
@@ -59,6 +60,7 @@ class _Refinement:
             f = refine_objective(ev, self.goal)
             values.append(f)
             if f < self.incumbent_f:  # the first minimum of a batch, as refine takes it
+                self.trail.append(self.incumbent)
                 self.incumbent, self.incumbent_f = individual(genes, ev, selection_score), f
             total = fitness_of(ev)
             self.totals.append(total)
@@ -95,7 +97,8 @@ def refine_best(state: RunState, mapper: Mapper, scenario: Scenario, config: Run
         raise RuntimeError("sctm_cosim.ga: the refinement's result does not match its evaluations")
     if run.incumbent is not start:
         state.hall_of_fame.update([run.incumbent])
-    picked, _ = pick_converged(scenario, [run.incumbent, *state.hall_of_fame, *state.population])
+    picked, _ = pick_converged(scenario, [run.incumbent, *trail_sample(run.trail), *state.hall_of_fame,
+                                          *state.population])
     state.best = run.incumbent if picked is None else picked
     state.refined = True
     return Step(config.target, Snapshot.take(state), save=True)

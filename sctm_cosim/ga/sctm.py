@@ -20,11 +20,12 @@ Restart: a population whose best still has penalised samples, their number uncha
 ``restart_after`` of the GA's generations (at least 2), is replaced by a fresh random one
 (logbook ``phase`` "restart"; the hall of fame is kept), in the GA's first half only; the
 hold's delay counts from the restart.  Such a population has converged on a path through an
-obstacle and does not leave it: the penalty counts samples, not how deep they are.  (Fragile
+obstacle and does not leave it (the ranking's depth term, ``scores.DEPTH_FACTOR``, makes that
+rarer; the restart still counts samples).  (Fragile
 samples are not counted here: restarting on them too lost the converged results, docs/FIDELITY.md.)
 
-The result: the refinement's, or the best of it, the hall of fame and the last population that
-passes the convergence check's final-state test (``pick.pick_converged``).
+The result: the refinement's, or the best of it, its earlier incumbents, the hall of fame and the
+last population that passes the convergence check's final-state test (``pick.pick_converged``).
 
 Budget: ``population * generations`` evaluations.  The GA runs the largest number of
 generations G < target whose evaluations cannot exceed ``ga_share`` of the budget even without
