@@ -15,6 +15,7 @@ import pytest
 
 import numpy_model as nm
 from conftest import RawFMU, fmi2Error, fmpy_slave, fmu_file
+from test_importers import TOOLS   # the importers' folder, one place
 
 STATE = ["x", "y", "theta", "vx", "vy", "omega"]
 START = ["x0", "y0", "theta0", "vx0", "vy0", "omega0"]
@@ -24,7 +25,6 @@ CASE1 = {"dls_lambda[1]": 0.0, "dls_lambda[2]": 0.25, "dls_lambda[3]": 0.25, "dl
 """scenarios/case1.toml's controller settings beside the defaults (Kp, Kv, f_max, goal 0)."""
 SETTINGS = {"default": ({}, nm.Servo()),
             "case1": (CASE1, nm.Servo(dls_lambda=(0.0, 0.25, 0.25), dls_sigma=0.2, smooth_limit=True))}
-TOOLS = Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmi"
 
 
 def random_states(n: int, seed: int) -> np.ndarray:

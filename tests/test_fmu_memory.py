@@ -72,7 +72,8 @@ def asan_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
     subprocess.run([cmake, "-S", str(ROOT / "fmu_src"), "-B", str(build), "-DSCTM_SANITIZE=ON",
                     "-DCMAKE_BUILD_TYPE=Debug", f"-DFMI2_HEADERS_DIR={_fmi_headers()}"],
                    check=True, capture_output=True)
-    subprocess.run([cmake, "--build", str(build), "--target", "PPRPlant_fmu", "PPRSCTM_fmu"],
+    subprocess.run([cmake, "--build", str(build), "--target", "PPRPlant_fmu", "PPRSCTM_fmu",
+                    "PPRController_fmu"],
                    check=True, capture_output=True)
     return build
 

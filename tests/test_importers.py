@@ -5,6 +5,7 @@ must load and run both FMUs with no warning and no error, and give fmpy's trajec
 from __future__ import annotations
 
 import csv
+import os
 import re
 import subprocess
 from pathlib import Path
@@ -14,11 +15,14 @@ import pytest
 
 from conftest import fmu_file
 
-TOOLS = Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmi"
+TOOLS = Path(os.environ.get("SCTM_COSIM_FMI_TOOLS")
+             or Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmi")
+"""The importers' folder: $SCTM_COSIM_FMI_TOOLS, or ../shared/tools/fmi beside the project."""
 FMU_CHECK, FMUSIM = TOOLS / "fmuCheck.linux64", TOOLS / "fmusim"
 pytestmark = pytest.mark.skipif(
     not (FMU_CHECK.is_file() and FMUSIM.is_file()),
-    reason=f"the independent FMI importers are not at {TOOLS} (a clone outside the project's machines)")
+    reason=f"the independent FMI importers are not at {TOOLS} (a clone outside the project's machines; "
+           "set SCTM_COSIM_FMI_TOOLS to their folder)")
 
 STOP, STEP = 2.0, 0.01
 STATE = ["x", "y", "theta", "vx", "vy", "omega"]

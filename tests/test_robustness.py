@@ -161,7 +161,8 @@ def test_sensitivity_penalty_is_zero_below_the_limit_and_a_weight_per_decade():
 
 def test_a_robust_sequence_ranks_before_a_fragile_or_sensitive_one(case1):
     e = evaluate(case1, held(case1, 1))
-    robust = dataclasses.replace(e, total=5e4, collisions=0, fragile=0, sensitivity=SENSITIVITY_LIMIT / 2)
+    robust = dataclasses.replace(e, total=5e4, collisions=0, depth=0.0, fragile=0,
+                                 sensitivity=SENSITIVITY_LIMIT / 2)
     fragile = dataclasses.replace(robust, total=1e4, fragile=1)
     sensitive = dataclasses.replace(robust, total=1e4, sensitivity=1.0)
     colliding = dataclasses.replace(robust, collisions=1)
