@@ -36,6 +36,8 @@ from sctm_cosim.ga import GAResult  # noqa: E402
 from sctm_cosim.scenario import Scenario, load_scenario  # noqa: E402
 
 FMU_NAMES = ("PPRPlant", "PPRSCTM")
+"""The FMUs that integrate the robot (a start state, an RK4 step); ``sctm_cosim.fmus.FMU_NAMES``
+lists every shipped FMU, the controller too."""
 
 fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal = 0, 1, 2, 3, 4
 fmi2ModelExchange, fmi2CoSimulation = 0, 1

@@ -6,8 +6,6 @@ Compliance Checker and fmpy's validator accept it; bad inputs are refused with a
 
 from __future__ import annotations
 
-import re
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +13,7 @@ import pytest
 
 import numpy_model as nm
 from conftest import RawFMU, fmi2Error, fmpy_slave, fmu_file
-from test_importers import TOOLS   # the importers' folder, one place
+from test_importers import fmu_check, needs_tools   # the importers, found in one place
 
 STATE = ["x", "y", "theta", "vx", "vy", "omega"]
 START = ["x0", "y0", "theta0", "vx0", "vy0", "omega0"]
@@ -230,24 +228,15 @@ def test_libcosim_runs_the_coupled_system_as_a_jacobi_master(runs: dict):
 
 # ------------------------------------------------------------------ importers and validation
 
-@pytest.mark.skipif(not (TOOLS / "fmuCheck.linux64").is_file(), reason=f"no fmuCheck in {TOOLS}")
+@needs_tools
 def test_the_compliance_checker_passes(tmp_path: Path):
     """fmuCheck -h 0.01 -s 2 at the default inputs (PPRSCTM's start state, law 1): 0 warnings,
     0 errors, and every output row is the controller's value there."""
-    out, log = tmp_path / "out.csv", tmp_path / "log.txt"
-    done = subprocess.run([str(TOOLS / "fmuCheck.linux64"), "-h", "0.01", "-s", "2", "-e", str(log), "-o",
-                           str(out), str(fmu_file("PPRController"))], capture_output=True, text=True, timeout=120)
-    text = log.read_text()
-    assert done.returncode == 0, text[-2000:]
-    summary = text[text.index("FMU check summary:"):]
-    assert re.search(r"FMU reported:\s+0 warning\(s\) and error\(s\)", summary), summary
-    assert re.search(r"Checker reported:\s+0 Warning\(s\)\s+0 Error\(s\)", summary), summary
-    lines = out.read_text().splitlines()
-    assert [h.strip('"') for h in lines[0].split(",")] == ["time", *OUT]
-    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:] if line])
-    assert len(rows) == 201
+    out = fmu_check("PPRController", tmp_path)
+    assert list(out) == ["time", *OUT]
+    assert len(out["time"]) == 201
     expected = nm.law_force(nm.Robot(), nm.Servo(), np.array([0.5, 0.5, 1.0, 0.0, 0.0, 0.0]), 1)
-    np.testing.assert_allclose(rows[:, 1:3], np.tile(expected, (len(rows), 1)), rtol=1e-12)
+    np.testing.assert_allclose(np.column_stack([out["fx"], out["fy"]]), np.tile(expected, (201, 1)), rtol=1e-12)
 
 
 def test_fmpy_s_validator_accepts_it_and_the_structure_is_declared():

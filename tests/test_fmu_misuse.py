@@ -25,10 +25,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import FMU_NAMES as SHIPPED_BEFORE, ROOT, TESTS, RawFMU, bits, fmi2ModelExchange, resealed, run
-
-FMU_NAMES = (*SHIPPED_BEFORE, "PPRController")   # the misuse cases cover the controller FMU too
-INTEGRATING = ("PPRPlant", "PPRSCTM")              # the FMUs with a start state and an RK4 step
+from conftest import FMU_NAMES as INTEGRATING, ROOT, TESTS, RawFMU, bits, fmi2ModelExchange, resealed, run
+from sctm_cosim.fmus import FMU_NAMES   # every shipped FMU: the misuse cases cover the controller too
 
 fmi2Error = 3
 SWITCHES = {0: {"controller": 1}, 8: {"controller": 3}, 14: {"controller": 2}}

@@ -19,10 +19,11 @@ TOOLS = Path(os.environ.get("SCTM_COSIM_FMI_TOOLS")
              or Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmi")
 """The importers' folder: $SCTM_COSIM_FMI_TOOLS, or ../shared/tools/fmi beside the project."""
 FMU_CHECK, FMUSIM = TOOLS / "fmuCheck.linux64", TOOLS / "fmusim"
-pytestmark = pytest.mark.skipif(
+needs_tools = pytest.mark.skipif(
     not (FMU_CHECK.is_file() and FMUSIM.is_file()),
     reason=f"the independent FMI importers are not at {TOOLS} (a clone outside the project's machines; "
            "set SCTM_COSIM_FMI_TOOLS to their folder)")
+pytestmark = needs_tools
 
 STOP, STEP = 2.0, 0.01
 STATE = ["x", "y", "theta", "vx", "vy", "omega"]
@@ -69,18 +70,24 @@ def _agrees(tool: dict[str, np.ndarray], name: str) -> None:
         np.testing.assert_allclose(tool[n], ref[n], rtol=0, atol=1e-12, err_msg=f"{name}: {n}")
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_the_compliance_checker_passes_and_agrees_with_fmpy(name: str, tmp_path: Path):
+def fmu_check(name: str, tmp_path: Path, *options: str) -> dict[str, np.ndarray]:
+    """Runs the Compliance Checker on ``name`` for STOP s at steps of STEP, asserts it exits 0 with
+    no warning and no error, and returns its output columns."""
     out, log = tmp_path / "out.csv", tmp_path / "log.txt"
-    inputs = [a for f in _input_file(name, tmp_path) for a in ("-i", f)]
-    done = subprocess.run([str(FMU_CHECK), "-h", str(STEP), "-s", str(STOP), *inputs, "-o", str(out),
+    done = subprocess.run([str(FMU_CHECK), "-h", str(STEP), "-s", str(STOP), *options, "-o", str(out),
                            "-e", str(log), str(fmu_file(name))], capture_output=True, text=True, timeout=120)
     text = log.read_text()
     assert done.returncode == 0, text[-2000:]
     summary = text[text.index("FMU check summary:"):]
     assert re.search(r"FMU reported:\s+0 warning\(s\) and error\(s\)", summary), summary
     assert re.search(r"Checker reported:\s+0 Warning\(s\)\s+0 Error\(s\)", summary), summary
-    _agrees(_read_csv(out), name)
+    return _read_csv(out)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_compliance_checker_passes_and_agrees_with_fmpy(name: str, tmp_path: Path):
+    inputs = [a for f in _input_file(name, tmp_path) for a in ("-i", f)]
+    _agrees(fmu_check(name, tmp_path, *inputs), name)
 
 
 @pytest.mark.parametrize("name", NAMES)

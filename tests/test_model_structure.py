@@ -7,6 +7,7 @@ from __future__ import annotations
 import pytest
 
 from conftest import fmpy_slave, fmu_file
+from sctm_cosim.fmus import FMU_NAMES
 
 # Inputs set between steps, two values each, the second different from the first.
 INPUT_CHANGES = {"PPRPlant": {"fx": (1.5, -4.0), "fy": (-2.0, 3.0)}, "PPRSCTM": {"controller": (1, 2)},
@@ -21,7 +22,7 @@ def _structure(name: str):
     return md, {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
 
 
-@pytest.mark.parametrize("name", ["PPRPlant", "PPRSCTM", "PPRController"])
+@pytest.mark.parametrize("name", FMU_NAMES)
 def test_declared_output_dependencies(name: str):
     md, deps = _structure(name)
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
@@ -32,7 +33,7 @@ def test_declared_output_dependencies(name: str):
         assert deps[output] == inputs
 
 
-@pytest.mark.parametrize("name", ["PPRPlant", "PPRSCTM", "PPRController"])
+@pytest.mark.parametrize("name", FMU_NAMES)
 def test_outputs_move_between_steps_only_where_declared(name: str):
     """After a few steps, each input change is made with no step: the outputs read before and
     after differ exactly for those the model structure says depend on that input."""

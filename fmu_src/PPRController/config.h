@@ -31,10 +31,10 @@ typedef struct {
     double det;
 } ModelData;
 
-/* The measured state: PPRPlant's output names, PPRSCTM's start state (Table 1) as start values.
- * The range is that of a start state or goal: within it the law's arithmetic stays finite. */
+/* The measured state: PPRPlant's output names, Table 1's start state as start values.  The range
+ * is that of a start state or goal: within it the law's arithmetic stays finite. */
 #define CTRL_STATE_INPUT(X, id, i, start, u, desc) \
-    X(id, #id, VT_REAL, CA_INPUT, VA_CONTINUOUS, IN_NONE, start, -PPR_MAX_STATE, PPR_MAX_STATE, u, z[i], "Measured " desc)
+    X(id, #id, VT_REAL, CA_INPUT, VA_CONTINUOUS, IN_NONE, start, -PPR_MAX_STATE, PPR_MAX_STATE, u, z[i], "Measured state: " desc)
 
 /* The robot's masses and the laws' parameters: the same rows as PPRSCTM's (no start state or
  * step: nothing is integrated). */
@@ -42,12 +42,7 @@ typedef struct {
     PPR_MASS_VARIABLES(X, set.robot) \
     SCTM_LAW_VARIABLES(X) \
     X(controller, "controller", VT_INTEGER, CA_INPUT, VA_DISCRETE, IN_NONE, 1, 0, SCTM_N_LAWS, "", controller, "Active law: 1 = (x, y), 2 = (y, theta), 3 = (x, theta) controlled; 0 = actuators off") \
-    CTRL_STATE_INPUT(X, x, 0, 0.5, "m", "X carriage position") \
-    CTRL_STATE_INPUT(X, y, 1, 0.5, "m", "Y carriage position") \
-    CTRL_STATE_INPUT(X, theta, 2, 1.0, "rad", "arm angle from the X axis") \
-    CTRL_STATE_INPUT(X, vx, 3, 0.0, "m/s", "X carriage velocity") \
-    CTRL_STATE_INPUT(X, vy, 4, 0.0, "m/s", "Y carriage velocity") \
-    CTRL_STATE_INPUT(X, omega, 5, 0.0, "rad/s", "arm angular velocity") \
+    PPR_STATE_ROWS(CTRL_STATE_INPUT, X) \
     X(fx, "fx", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "N", F[0], "Force on the X carriage of the active law at the measured state") \
     X(fy, "fy", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "N", F[1], "Force on the Y carriage of the active law at the measured state") \
     X(det_Mc, "det_Mc", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "", det, "det(Mc) of the active law at the measured state (0 for law 0)")

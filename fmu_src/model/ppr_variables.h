@@ -27,20 +27,24 @@
 
 /* The start state and the internal step: the models that integrate (z0, step_size). */
 #define PPR_START_VARIABLES(X) \
-    X(x0, "x0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.5, -PPR_MAX_STATE, PPR_MAX_STATE, "m", z0[0], "Initial X carriage position") \
-    X(y0, "y0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.5, -PPR_MAX_STATE, PPR_MAX_STATE, "m", z0[1], "Initial Y carriage position") \
-    X(theta0, "theta0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1.0, -PPR_MAX_STATE, PPR_MAX_STATE, "rad", z0[2], "Initial arm angle from the X axis") \
-    X(vx0, "vx0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m/s", z0[3], "Initial X carriage velocity") \
-    X(vy0, "vy0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m/s", z0[4], "Initial Y carriage velocity") \
-    X(omega0, "omega0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "rad/s", z0[5], "Initial arm angular velocity") \
+    PPR_STATE_ROWS(PPR_START_ROW, X) \
     X(step_size, "step_size", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.01, 1e-6, 1.0, "s", step_size, "Largest internal RK4 step; steps are cut to land on every communication point")
 
-#define PPR_STATE_OUTPUTS(X) \
-    X(x, "x", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "m", z[0], "X carriage position") \
-    X(y, "y", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "m", z[1], "Y carriage position") \
-    X(theta, "theta", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "rad", z[2], "Arm angle from the X axis") \
-    X(vx, "vx", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "m/s", z[3], "X carriage velocity") \
-    X(vy, "vy", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "m/s", z[4], "Y carriage velocity") \
-    X(omega, "omega", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, "rad/s", z[5], "Arm angular velocity")
+/* The six state variables: R(X, id, index, Table 1 start, unit, description) for each, so that
+ * the state is declared once whether a model outputs it (the plants) or reads it (a controller). */
+#define PPR_STATE_ROWS(R, X) \
+    R(X, x, 0, 0.5, "m", "X carriage position") \
+    R(X, y, 1, 0.5, "m", "Y carriage position") \
+    R(X, theta, 2, 1.0, "rad", "Arm angle from the X axis") \
+    R(X, vx, 3, 0.0, "m/s", "X carriage velocity") \
+    R(X, vy, 4, 0.0, "m/s", "Y carriage velocity") \
+    R(X, omega, 5, 0.0, "rad/s", "Arm angular velocity")
+
+#define PPR_START_ROW(X, id, i, start, u, desc) \
+    X(id##0, #id "0", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, start, -PPR_MAX_STATE, PPR_MAX_STATE, u, z0[i], \
+      "Start state: " desc)
+#define PPR_STATE_OUTPUT(X, id, i, start, u, desc) \
+    X(id, #id, VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, u, z[i], desc)
+#define PPR_STATE_OUTPUTS(X) PPR_STATE_ROWS(PPR_STATE_OUTPUT, X)
 
 #endif
