@@ -72,61 +72,100 @@ set(PLANT_HEADERS "${MODEL_DIR}/ppr.h" "${MODEL_DIR}/ppr_checks.h" "${MODEL_DIR}
                   "${MODEL_DIR}/integrate.h")
 set(MODEL_SOURCES ${PLANT_SOURCES} "${MODEL_DIR}/sctm.c")
 set(MODEL_HEADERS ${PLANT_HEADERS} "${MODEL_DIR}/psc.h" "${MODEL_DIR}/sctm.h" "${MODEL_DIR}/sctm_variables.h")
-set(FMI_HEADERS "${FMI_DIR}/model_api.h" "${FMI_DIR}/model_hooks.h")
+set(FMI_HEADERS "${FMI_DIR}/model_api.h" "${FMI_DIR}/model_hooks.h" "${FMI_DIR}/fmi_core.h")
 
-# add_fmu(NAME SOURCES HEADERS): an FMU from NAME/model.c and NAME/config.h, the FMI layer and
-# the listed model sources and headers (the ones its sources/ ships; <SourceFiles> lists the .c).
-function(add_fmu name model_sources model_headers)
+# FMI 3.0 names the platform by architecture and system.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  set(_arch "x86_64")
+elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "^(aarch64|arm64|ARM64)$")
+  set(_arch "aarch64")
+else()
+  set(_arch "x86")
+endif()
+if(WIN32)
+  set(FMI3_PLATFORM "${_arch}-windows")
+elseif(APPLE)
+  set(FMI3_PLATFORM "${_arch}-darwin")
+else()
+  set(FMI3_PLATFORM "${_arch}-linux")
+endif()
+if(NOT EXISTS "${FMI2_HEADERS_DIR}/fmi3Functions.h")
+  message(FATAL_ERROR "no fmi3Functions.h in ${FMI2_HEADERS_DIR} (fmpy ships both versions' headers)")
+endif()
+
+# add_fmu(NAME VERSION SOURCES HEADERS): an FMU for FMI VERSION (2 or 3) from NAME/model.c and
+# NAME/config.h, that version's layer on the shared core, and the listed model sources and
+# headers (the ones its sources/ ships).  FMI 2.0 FMUs go to the build folder, FMI 3.0 ones to
+# fmi3/ in it; the model description comes from the same config.h as the binary.
+function(add_fmu name version model_sources model_headers)
   set(dir "${CMAKE_CURRENT_SOURCE_DIR}/${name}")
-  set(srcs "${FMI_DIR}/fmi2_layer.c" "${dir}/model.c" ${model_sources})
-
-  add_library(${name} SHARED ${srcs})
-  set_target_properties(${name} PROPERTIES PREFIX "")
-  target_include_directories(${name} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}" "${FMI2_HEADERS_DIR}")
-  target_compile_options(${name} PRIVATE ${SCTM_WARNINGS})
-  if(NOT WIN32)
-    target_link_libraries(${name} PRIVATE m)
+  set(srcs "${FMI_DIR}/fmi${version}_layer.c" "${FMI_DIR}/fmi_core.c" "${dir}/model.c" ${model_sources})
+  if(version EQUAL 3)
+    set(target "${name}_fmi3")
+    set(out "${CMAKE_CURRENT_BINARY_DIR}/fmi3")
+    set(platform "${FMI3_PLATFORM}")
+    set(gen_args --fmi3 "${out}/${name}_fmu/modelDescription.xml" "${out}/${name}_fmu/sources/buildDescription.xml")
+    set(install_dir sctm_cosim/fmus/fmi3)
+  else()
+    set(target "${name}")
+    set(out "${CMAKE_CURRENT_BINARY_DIR}")
+    set(platform "${FMI_PLATFORM}")
+    set(gen_args "${out}/${name}_fmu/modelDescription.xml")
+    set(install_dir sctm_cosim/fmus)
   endif()
 
-  # modelDescription.xml comes from the same config.h as the binary.
+  add_library(${target} SHARED ${srcs})
+  set_target_properties(${target} PROPERTIES PREFIX "" OUTPUT_NAME "${name}"
+                        LIBRARY_OUTPUT_DIRECTORY "${out}/lib" RUNTIME_OUTPUT_DIRECTORY "${out}/lib")
+  target_include_directories(${target} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}")
+  # The standard's headers as system headers: fmi3FunctionTypes.h declares two callbacks
+  # without a prototype, which our -Wstrict-prototypes would refuse.
+  target_include_directories(${target} SYSTEM PRIVATE "${FMI2_HEADERS_DIR}")
+  target_compile_options(${target} PRIVATE ${SCTM_WARNINGS})
+  if(NOT WIN32)
+    target_link_libraries(${target} PRIVATE m)
+  endif()
+
   set(file_names "")
   foreach(s ${srcs})
     get_filename_component(n "${s}" NAME)
     string(APPEND file_names "${n} ")
   endforeach()
   string(STRIP "${file_names}" file_names)
-  add_executable(gen_${name} "${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_model_description.c")
-  target_include_directories(gen_${name} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}")
-  target_compile_definitions(gen_${name} PRIVATE "SOURCE_FILES=\"${file_names}\""
+  add_executable(gen_${target} "${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_model_description.c")
+  target_include_directories(gen_${target} PRIVATE "${dir}" "${FMI_DIR}" "${MODEL_DIR}")
+  target_compile_definitions(gen_${target} PRIVATE "SOURCE_FILES=\"${file_names}\""
                              "SCTM_VERSION=\"${SCTM_VERSION}\"")
-  target_compile_options(gen_${name} PRIVATE ${SCTM_WARNINGS})
+  target_compile_options(gen_${target} PRIVATE ${SCTM_WARNINGS})
   if(NOT WIN32)
-    target_link_libraries(gen_${name} PRIVATE m)
+    target_link_libraries(gen_${target} PRIVATE m)
   endif()
 
-  set(stage "${CMAKE_CURRENT_BINARY_DIR}/${name}_fmu")
-  set(fmu "${CMAKE_CURRENT_BINARY_DIR}/${name}.fmu")
+  set(stage "${out}/${name}_fmu")
+  set(fmu "${out}/${name}.fmu")
   add_custom_command(
     OUTPUT "${fmu}"
     COMMAND "${CMAKE_COMMAND}" -E rm -rf "${stage}"
-    COMMAND "${CMAKE_COMMAND}" -E make_directory "${stage}/binaries/${FMI_PLATFORM}" "${stage}/sources"
-    COMMAND gen_${name} "${stage}/modelDescription.xml"
-    COMMAND "${CMAKE_COMMAND}" -E copy "$<TARGET_FILE:${name}>" "${stage}/binaries/${FMI_PLATFORM}/"
+    COMMAND "${CMAKE_COMMAND}" -E make_directory "${stage}/binaries/${platform}" "${stage}/sources"
+    COMMAND gen_${target} ${gen_args}
+    COMMAND "${CMAKE_COMMAND}" -E copy "$<TARGET_FILE:${target}>" "${stage}/binaries/${platform}/"
     COMMAND "${CMAKE_COMMAND}" -E copy ${srcs} "${dir}/config.h" ${model_headers} ${FMI_HEADERS} "${stage}/sources/"
     COMMAND "${CMAKE_COMMAND}" -E rm -f "${fmu}"
     COMMAND "${CMAKE_COMMAND}" -E chdir "${stage}" "${CMAKE_COMMAND}" -E tar cf "${fmu}" --format=zip
             modelDescription.xml binaries sources
-    DEPENDS ${name} gen_${name} ${srcs} "${dir}/config.h" ${model_headers} ${FMI_HEADERS}
-    COMMENT "Packaging ${name}.fmu"
+    DEPENDS ${target} gen_${target} ${srcs} "${dir}/config.h" ${model_headers} ${FMI_HEADERS}
+    COMMENT "Packaging ${name}.fmu (FMI ${version}.0)"
     VERBATIM)
-  add_custom_target(${name}_fmu ALL DEPENDS "${fmu}")
-  install(FILES "${fmu}" DESTINATION sctm_cosim/fmus)
+  add_custom_target(${target}_fmu ALL DEPENDS "${fmu}")
+  install(FILES "${fmu}" DESTINATION ${install_dir})
 endfunction()
 
-add_fmu(PPRPlant "${PLANT_SOURCES}" "${PLANT_HEADERS}")
-add_fmu(PPRSCTM "${MODEL_SOURCES}" "${MODEL_HEADERS}")
-# The controller alone (no state), for a system that closes PPRPlant with it.
-add_fmu(PPRController "${MODEL_SOURCES}" "${MODEL_HEADERS}")
+foreach(version 2 3)
+  add_fmu(PPRPlant ${version} "${PLANT_SOURCES}" "${PLANT_HEADERS}")
+  add_fmu(PPRSCTM ${version} "${MODEL_SOURCES}" "${MODEL_HEADERS}")
+  # The controller alone (no state), for a system that closes PPRPlant with it.
+  add_fmu(PPRController ${version} "${MODEL_SOURCES}" "${MODEL_HEADERS}")
+endforeach()
 
 # The native limit: the same model and controller sources, no FMI boundary.
 add_library(sctm_native SHARED "${CMAKE_CURRENT_SOURCE_DIR}/native/native_eval.c" ${MODEL_SOURCES})

@@ -118,9 +118,11 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     pl = add("plot", help="redraw the figures of a run folder")
     pl.add_argument("run_dir", type=Path)
 
-    e = add("export-fmu", help="write PPRPlant.fmu, PPRSCTM.fmu and PPRController.fmu into a folder")
+    e = add("export-fmu", help="write PPRPlant.fmu, PPRSCTM.fmu, PPRController.fmu and PPRSystem.ssp into a folder")
     e.add_argument("directory", type=Path)
-    e.add_argument("--force", action="store_true", help="overwrite existing .fmu files")
+    e.add_argument("--force", action="store_true", help="overwrite existing .fmu and .ssp files")
+    e.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="the FMI version of the FMUs: 2 (default) or 3 (the same models, FMI 3.0 Co-Simulation)")
 
     an = add("animate", help="an animation of a run folder's robot (GIF, or MP4 with ffmpeg)")
     an.add_argument("run_dir", type=Path)

@@ -106,11 +106,21 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from .fmus import export_fmus
+    """The FMUs (of --fmi-version), then PPRSystem.ssp built from the exported PPRPlant.fmu and
+    PPRController.fmu. An existing PPRSystem.ssp is refused before anything is written (as
+    existing FMUs are)."""
+    from pathlib import Path
 
+    from .fmus import export_fmus
+    from .ssp import SSP_NAME, write_system_ssp
+
+    out = Path(args.directory)
     try:
-        for p in export_fmus(args.directory, overwrite=args.force):
+        if (out / SSP_NAME).exists() and not args.force:
+            raise FileExistsError(f"{out / SSP_NAME} already exists; pass --force to overwrite")
+        for p in export_fmus(out, overwrite=args.force, fmi_version=args.fmi_version):
             print(p)
+        print(write_system_ssp(out, out / "PPRPlant.fmu", out / "PPRController.fmu", overwrite=args.force))
     except FileExistsError as exc:
         raise CLIError(str(exc)) from None
     return 0

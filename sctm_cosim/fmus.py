@@ -60,27 +60,42 @@ def package_file(relative: str) -> Path | None:
     return installed if installed.is_file() else None
 
 
-def fmu_path(name: str) -> Path:
-    """Path of a bundled FMU (``PPRPlant``, ``PPRSCTM`` or ``PPRController``)."""
+FMI_VERSIONS = (2, 3)
+"""The FMI versions every FMU is built for: FMI 2.0 (the default, which the package itself runs)
+and FMI 3.0 (the same model code and variable table; in a subfolder ``fmi3``)."""
+
+
+def _check_version(fmi_version: int) -> str:
+    """The FMUs' subfolder for ``fmi_version`` ("" for 2.0)."""
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"FMI version {fmi_version!r} is not built: choose one of "
+                         f"{', '.join(map(str, FMI_VERSIONS))}")
+    return "" if fmi_version == 2 else "fmi3/"
+
+
+def fmu_path(name: str, fmi_version: int = 2) -> Path:
+    """Path of a bundled FMU (``PPRPlant``, ``PPRSCTM`` or ``PPRController``) for FMI 2.0 or 3.0."""
     if name not in FMU_NAMES:
         raise ValueError(f"unknown FMU {name!r}: choose one of {', '.join(FMU_NAMES)}")
+    sub = _check_version(fmi_version)
     override = os.environ.get(FMU_DIR_ENV)
     if override:
-        path = Path(override) / f"{name}.fmu"
+        path = Path(override) / f"{sub}{name}.fmu"
         if not path.is_file():
             raise FileNotFoundError(f"{path} is missing ({FMU_DIR_ENV} = {override})")
         return path
-    bundled = package_file(f"fmus/{name}.fmu")
+    bundled = package_file(f"fmus/{sub}{name}.fmu")
     if bundled is None:
         raise FileNotFoundError(
-            f"{_FMU_DIR / (name + '.fmu')} is missing: the FMUs are built by CMake when the package is "
+            f"{_FMU_DIR / (sub + name + '.fmu')} is missing: the FMUs are built by CMake when the package is "
             "installed; run `pip install .` in the repository"
         )
     return bundled
 
 
-def export_fmus(directory: str | Path, overwrite: bool = False) -> list[Path]:
-    """Copy the FMUs (FMU_NAMES) into ``directory`` for use in other FMI tools."""
+def export_fmus(directory: str | Path, overwrite: bool = False, fmi_version: int = 2) -> list[Path]:
+    """Copy the FMUs (FMU_NAMES) of one FMI version into ``directory`` for use in other FMI tools."""
+    _check_version(fmi_version)
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     targets = [out / f"{n}.fmu" for n in FMU_NAMES]
@@ -90,7 +105,7 @@ def export_fmus(directory: str | Path, overwrite: bool = False) -> list[Path]:
             f"{', '.join(map(str, existing))} already exist; pass --force to overwrite"
         )
     for name, target in zip(FMU_NAMES, targets):
-        shutil.copyfile(fmu_path(name), target)
+        shutil.copyfile(fmu_path(name, fmi_version), target)
     return targets
 
 

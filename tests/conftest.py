@@ -89,10 +89,10 @@ _SIGNATURES = {
 }
 
 
-def fmu_file(name: str) -> Path:
-    """The FMU under test: the package's copy, or the one in the folder named
+def fmu_file(name: str, fmi_version: int = 2) -> Path:
+    """The FMU under test (FMI 2.0 or 3.0): the package's copy, or the one in the folder named
     by $SCTM_COSIM_FMU_DIR (e.g. a fresh or sanitized CMake build)."""
-    return fmu_path(name)
+    return fmu_path(name, fmi_version)
 
 
 _UNZIPPED: dict[str, Path] = {}
@@ -372,7 +372,7 @@ SNAPSHOT_RUN_AT = 64        # ... and before its Run
 
 
 def snapshot_checksum(blob: bytes) -> int:
-    """fmi2_layer.c's FNV-1a of a serialised state, its checksum field taken as 0 (written here
+    """fmi_core.c's FNV-1a of a serialised state, its checksum field taken as 0 (written here
     again, so that a test can forge a state whose checksum is right and whose values are not)."""
     b = bytearray(blob)
     b[SNAPSHOT_CHECKSUM_AT:SNAPSHOT_RUN_AT] = bytes(8)

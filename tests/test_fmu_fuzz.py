@@ -717,7 +717,7 @@ def test_accepted_corrupted_states_are_valid_states(name, part, data):
             t = struct.unpack_from("<d", data_b, OFF_TIME)[0]
             if word not in VALID_STATES:
                 fz.fail(f"fmi2DeSerializeFMUstate accepted the state word {word:#x}, which is no state of the "
-                        f"FMI state machine (fmi2_layer.c checks only 'state & ST_ANY')")
+                        f"FMI state machine (fmi_core.c checks only 'state & ST_ANY')")
             if fz.call("fmi2SetFMUstate", q) != 0:
                 fz.fail("fmi2SetFMUstate refused an accepted state")
             fz.state, fz.time, fz.stop, fz.tainted = word, t, None, True

@@ -1,6 +1,7 @@
 """Our FMUs in two FMI importers that we did not write (issue #19): the FMI Compliance Checker
 (FMI Library) and Reference-FMUs' fmusim, from ../shared/tools/fmi/ beside the project.  Each
-must load and run both FMUs with no warning and no error, and give fmpy's trajectory."""
+must load and run both FMUs with no warning and no error, and give fmpy's trajectory; fmusim runs
+the FMI 3.0 variants too."""
 
 from __future__ import annotations
 
@@ -90,14 +91,16 @@ def test_the_compliance_checker_passes_and_agrees_with_fmpy(name: str, tmp_path:
     _agrees(fmu_check(name, tmp_path, *inputs), name)
 
 
+@pytest.mark.parametrize("fmi_version", [2, 3])
 @pytest.mark.parametrize("name", NAMES)
-def test_fmusim_runs_without_a_message_and_agrees_with_fmpy(name: str, tmp_path: Path):
+def test_fmusim_runs_without_a_message_and_agrees_with_fmpy(name: str, fmi_version: int, tmp_path: Path):
+    """fmusim runs the FMI 2.0 and the FMI 3.0 FMU; both give fmpy's FMI 2.0 trajectory."""
     out = tmp_path / "out.csv"
     starts = ["--start-value", "controller", "1"] if name == "PPRSCTM" else []
     starts += [a for f in _input_file(name, tmp_path) for a in ("--input-file", f)]
     done = subprocess.run([str(FMUSIM), "--interface-type", "cs", "--stop-time", str(STOP),
                            "--output-interval", str(STEP), *starts, "--output-file", str(out),
-                           str(fmu_file(name))], capture_output=True, text=True, timeout=120)
+                           str(fmu_file(name, fmi_version))], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     assert not re.search(r"warning|error", done.stdout + done.stderr, re.IGNORECASE), done.stdout + done.stderr
     _agrees(_read_csv(out), name)

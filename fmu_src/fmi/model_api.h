@@ -1,4 +1,4 @@
-/* What a model gives the shared FMI 2.0 layer (fmi2_layer.c) and the
+/* What a model gives the shared FMI layer (fmi_core.c under fmi2_layer.c and fmi3_layer.c) and the
  * modelDescription generator.  A model is a config.h (ModelData, the
  * variable table, identity, and PPR_TIME_EPS, the layer's tolerance on the
  * communication point) plus a model.c implementing the hooks of
