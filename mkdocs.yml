@@ -1,6 +1,6 @@
 # The user guide and API reference: `mkdocs build --strict` (tests/test_docs.py runs it in CI).
 site_name: sctm-cosim
-site_description: The switching computed torque method for underactuated manipulators, as FMI 2.0 co-simulation FMUs and a DEAP genetic algorithm
+site_description: The switching computed torque method for underactuated manipulators, as FMI 2.0 and 3.0 co-simulation FMUs and a DEAP genetic algorithm
 docs_dir: docs
 site_dir: site
 strict: true
@@ -17,6 +17,7 @@ nav:
   - Energy and chattering: PARETO.md
   - Reliability: RELIABILITY.md
   - Benchmarks: BENCHMARKS.md
+  - How far from optimal: BOUND.md
 plugins:
   - search
   - mkdocstrings:

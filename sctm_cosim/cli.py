@@ -14,6 +14,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .cli_bound import bound_arguments, cmd_bound
 from .cli_folders import cmd_animate, cmd_check, cmd_export, cmd_plot, cmd_profiles, cmd_report
 from .cli_output import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_STATUSES,
                          CLIError, VersionAction, os_error_text, report, silence_stdout)
@@ -74,6 +75,9 @@ def _run_arguments(r: argparse.ArgumentParser) -> None:
     r.add_argument("--out", type=Path, help="run folder (default: runs/<scenario>-<date>-<time>)")
     r.add_argument("--resume", action="store_true", help="continue the interrupted run in --out from its checkpoint")
     r.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
+    r.add_argument("--init-from", type=Path, action="append", metavar="FILE",
+                   help="a schedule (a best_sequence.csv) that replaces a member of the random initial "
+                        "population, for every profile; repeat for several (not with --resume)")
     r.add_argument("--profile", default=None,
                    help="GA profile (default: sctm; `--profile paper` for the paper's Table 2; see `sctm-cosim profiles`)"
                    ).completer = _profile_names  # type: ignore[attr-defined]
@@ -123,6 +127,8 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     e.add_argument("--force", action="store_true", help="overwrite existing .fmu and .ssp files")
     e.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                    help="the FMI version of the FMUs: 2 (default) or 3 (the same models, FMI 3.0 Co-Simulation)")
+
+    bound_arguments(add("bound", help="the relaxed optimal-control bound (CasADi, IPOPT) and its rounding to schedules"))
 
     an = add("animate", help="an animation of a run folder's robot (GIF, or MP4 with ffmpeg)")
     an.add_argument("run_dir", type=Path)
@@ -255,7 +261,8 @@ def _run_folder(args: argparse.Namespace, scenario: Scenario) -> tuple[Path, int
 
     if not args.resume:
         generations = resolve_run(scenario, args.profile, args.generations).target
-        return _run_dir(args.out, Path("runs"), scenario.name, args.force, inputs=(args.scenario,)), generations, None
+        inputs = (args.scenario, *(args.init_from or ()))   # --force must not delete a seed file
+        return _run_dir(args.out, Path("runs"), scenario.name, args.force, inputs=inputs), generations, None
     if args.out is None:
         raise CLIError("--resume needs --out RUN_DIR: the folder of the interrupted run")
     if not (args.out / "checkpoint.pkl").is_file():
@@ -266,12 +273,32 @@ def _run_folder(args: argparse.Namespace, scenario: Scenario) -> tuple[Path, int
                                    "wall_time_s": stored.wall_time}
 
 
+def _run_record(args: argparse.Namespace, result: Any, wall: float, before: dict[str, Any] | None) -> dict[str, Any]:
+    """What `run` adds to summary.json (``write_run``'s ``summary_extra``)."""
+    from .cli_seeds import seeds_summary
+
+    return {
+        "seed": result.seed,
+        "generations": result.generations,
+        "evaluations": result.evaluations,
+        "failed_evaluations": result.failed,
+        "profile": result.profile,
+        "workers": args.workers,
+        "prefix_reuse": {"enabled": not args.no_prefix_reuse, "reused_share": result.reused_share},
+        "init_from": seeds_summary(result.init_from),
+        **_run_time(result.evaluations, wall, before),
+    }
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from .backends import WorkerCrashed, check_backend
     from .ga import GAInterrupted, run_ga
 
     scenario = load_scenario(args.scenario)
     check_backend(args.workers if args.workers is not None else 0, args.dask_scheduler, args.dask_local)
+    from .cli_seeds import seeds_of_args
+
+    seeds = seeds_of_args(args, scenario)   # checked before the run folder is made
     run_dir, generations, before = _run_folder(args, scenario)
     checkpoint = run_dir / "checkpoint.pkl"
     progress, close_progress = _progress(scenario.name, generations, args.quiet)
@@ -282,7 +309,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         workers=workers if workers is not None else 0,
                         dask_scheduler=args.dask_scheduler, dask_local_workers=args.dask_local,
                         checkpoint=checkpoint, resume=args.resume, progress=progress, profile=args.profile,
-                        prefix_reuse=not args.no_prefix_reuse)
+                        prefix_reuse=not args.no_prefix_reuse, init_from=seeds)
     except (KeyboardInterrupt, GAInterrupted, WorkerCrashed) as exc:
         close_progress()
         if not args.resume:
@@ -304,18 +331,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     finally:
         close_progress()
-    wall = time.perf_counter() - start
     rows = [dict(r) for r in result.logbook]
-    extra = {
-        "seed": result.seed,
-        "generations": result.generations,
-        "evaluations": result.evaluations,
-        "failed_evaluations": result.failed,
-        "profile": result.profile,
-        "workers": workers,
-        "prefix_reuse": {"enabled": not args.no_prefix_reuse, "reused_share": result.reused_share},
-        **_run_time(result.evaluations, wall, before),
-    }
+    extra = _run_record(args, result, time.perf_counter() - start, before)
     try:
         _write_front(run_dir, scenario, result, extra)
         summary = _finish(run_dir, scenario, result.best_genes, rows, extra, not args.no_plots)
@@ -404,7 +421,7 @@ def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, 
 
 
 COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "check": cmd_check, "plot": cmd_plot, "export-fmu": cmd_export,
-            "animate": cmd_animate, "report": cmd_report, "profiles": cmd_profiles}
+            "animate": cmd_animate, "report": cmd_report, "profiles": cmd_profiles, "bound": cmd_bound}
 
 
 def _configure_logging(quiet: bool, verbose: bool) -> None:

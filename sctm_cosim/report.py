@@ -75,12 +75,16 @@ def _summary_rows(s: dict[str, Any]) -> list[tuple[str, str]]:
 
 def reproduce_command(run_dir: Path, summary: dict[str, Any]) -> str:
     """The command that makes this folder's result again from its own scenario.toml: `run` with
-    the stored profile, seed and generations, or `simulate` of its best_sequence.csv."""
+    the stored profile, seed, generations and seed schedules' files (``init_from``: the same files
+    give the same run; their ``laws_sha256`` says whether they still hold the same schedules), or
+    `simulate` of its best_sequence.csv."""
     scenario = str(run_dir / "scenario.toml")
     if summary.get("profile") is not None and summary.get("seed") is not None:
         args = ["sctm-cosim", "run", scenario, "--profile", str(summary["profile"]), "--seed", str(summary["seed"])]
         if summary.get("generations") is not None:
             args += ["--generations", str(summary["generations"])]
+        for seed in summary.get("init_from") or []:
+            args += ["--init-from", str(seed.get("file"))]
         return shlex.join(args)
     return shlex.join(["sctm-cosim", "simulate", scenario, "--sequence", str(run_dir / "best_sequence.csv")])
 

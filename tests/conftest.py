@@ -89,6 +89,20 @@ _SIGNATURES = {
 }
 
 
+def compile_shared(out_dir: Path, name: str, sources: list[Path], *flags: str) -> ctypes.CDLL:
+    """C ``sources`` compiled with the system compiler into ``out_dir/lib<name>.so`` (with
+    ``fmu_src/model`` on the include path and libm linked), loaded."""
+    import subprocess
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.fail("no C compiler on PATH (cc/gcc): this test compiles C code")
+    lib = out_dir / f"lib{name}.so"
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", *flags, f"-I{ROOT / 'fmu_src' / 'model'}",
+                    *map(str, sources), "-o", str(lib), "-lm"], check=True)
+    return ctypes.CDLL(str(lib))
+
+
 def fmu_file(name: str, fmi_version: int = 2) -> Path:
     """The FMU under test (FMI 2.0 or 3.0): the package's copy, or the one in the folder named
     by $SCTM_COSIM_FMU_DIR (e.g. a fresh or sanitized CMake build)."""

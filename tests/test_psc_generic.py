@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import ctypes
 import itertools
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import compile_shared
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_N = 6   # PSC_MAX_N in fmu_src/model/psc.h
@@ -25,14 +25,8 @@ MAX_N = 6   # PSC_MAX_N in fmu_src/model/psc.h
 
 @pytest.fixture(scope="module")
 def psc(tmp_path_factory: pytest.TempPathFactory):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.fail("no C compiler on PATH (cc/gcc): the generic-law checks need one")
-    lib = tmp_path_factory.mktemp("psc") / "libpsc_wrapper.so"
-    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-Wall", "-Wextra", "-Werror",
-                    f"-I{ROOT / 'fmu_src' / 'model'}", str(ROOT / "tests" / "c" / "psc_wrapper.c"),
-                    "-o", str(lib), "-lm"], check=True)
-    f = ctypes.CDLL(str(lib)).psc_control_export
+    f = compile_shared(tmp_path_factory.mktemp("psc"), "psc_wrapper", [ROOT / "tests" / "c" / "psc_wrapper.c"],
+                       "-Wall", "-Wextra", "-Werror").psc_control_export
     dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     f.argtypes = [ctypes.c_int, ctypes.c_int, ip, dp, ctypes.c_double, dp, dp, ctypes.c_double,
                   ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int, dp, dp, dp, ip]

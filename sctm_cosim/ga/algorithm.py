@@ -4,7 +4,9 @@ An ``Algorithm`` owns how generations are made and evaluated; the loop (``loop.r
 everything else: the back-end's lifetime, signals, checkpoints and progress.  The loop calls
 ``step`` until ``finished``; each step records one or more logbook rows in the run state and
 returns the ``Step`` of the last one, whose snapshot the loop checkpoints.  A new algorithm is
-a module with a subclass and a profile in ``profiles.py``; the loop does not change.
+a module with a subclass and a profile in ``profiles.py``; the loop does not change.  Its
+generation 0 comes from ``Algorithm.initial_population`` (the run's seed schedules in place,
+``seeds.py``); the loop refuses one that leaves them out.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import random
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from deap import base
 
@@ -22,8 +24,9 @@ from ..checkpoint import CheckpointError
 from ..evaluation import Evaluation
 from ..scenario import GASettings, Scenario
 from ..scores import fitness_of
+from .seeds import Seed
 from .state import RunState, Snapshot
-from .toolbox import make_toolbox
+from .toolbox import Individual, make_toolbox
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,9 @@ class RunConfig:
     """The run's last generation (logbook row)."""
     last_ga: int
     """The last generation of the GA itself (less than ``target`` if a final phase follows)."""
+    init_from: tuple[Seed, ...] = ()
+    """The seed schedules of the initial population (``seeds.py``); a resumed run's: those its
+    checkpoint records."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +119,15 @@ class Algorithm(ABC):
     def finished(self) -> bool:
         """Whether the run is complete."""
         return self.state.generation is not None and self.state.generation >= self.config.last_ga
+
+    def initial_population(self) -> list[Any]:
+        """Generation 0's unevaluated individuals, what every algorithm starts from: the
+        toolbox's random population with its first members replaced by the seed schedules
+        (``config.init_from``); the generator's draws are the same with or without them."""
+        population: list[Any] = self.toolbox.population(n=self.config.settings.population)
+        for k, seed in enumerate(self.config.init_from):
+            population[k] = Individual(seed.genes)
+        return population
 
     def recorded(self, step: Step) -> Step:
         self.last = step

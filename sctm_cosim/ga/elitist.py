@@ -152,7 +152,7 @@ class ElitistGA(Algorithm):
         """Send generation ``gen`` (0: the random population), then draw the next one's plan."""
         state, settings, n = self.state, self.config.settings, self.scenario.gene_count
         if gen == 0:
-            genes = np.stack([ops.as_genes(ind) for ind in self.toolbox.population(n=settings.population)])
+            genes = np.stack([ops.as_genes(ind) for ind in self.initial_population()])
             elite = Generation([], genes[:0], np.zeros(0))
         else:
             population = self._parents if self._parents is not None else Generation.of(state.population)

@@ -13,7 +13,7 @@ import dataclasses
 import logging
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 from ..backends import make_mapper
 from ..backends.counting import ReuseCounter
@@ -23,6 +23,7 @@ from ..scores import fitness_of
 from .algorithm import Algorithm, Hooks, RunConfig
 from .profiles import resolve_run
 from .result import GAResult
+from .seeds import SeedLike
 from .signals import Abandon, GAInterrupted, SignalGuard
 from .state import RunState, Snapshot, identity, restore
 
@@ -45,6 +46,17 @@ def _check_not_all_failed(state: RunState, scenario: Scenario) -> None:
            "turn the errors into overflow; use smaller weights")
     raise AllCandidatesFailed(f"{scenario.source}: every one of the {state.evaluations} candidates of "
                               f"generation 0 failed, so the scenario cannot run; {why}")
+
+
+def _check_seeded(algorithm: Algorithm, generation: int) -> None:
+    """Refuse (RuntimeError) an algorithm whose generation 0 left out the run's seed schedules:
+    it must start from ``Algorithm.initial_population``."""
+    if generation != 0 or not algorithm.config.init_from:
+        return
+    members = {tuple(ind) for ind in algorithm.state.population}
+    if any(seed.genes not in members for seed in algorithm.config.init_from):
+        raise RuntimeError(f"profile '{algorithm.config.profile}' ({type(algorithm).__name__}) did not seed its "
+                           "initial population: its generation 0 must start from Algorithm.initial_population()")
 
 
 def _lap_timer() -> Callable[[], float]:
@@ -111,6 +123,7 @@ class _Run:
             if step is None:
                 return
             _check_not_all_failed(state, self.algorithm.scenario)
+            _check_seeded(algorithm, step.generation)
             if step.save or step.generation % every == 0:
                 self.save(step.snapshot)
             if progress is not None:
@@ -131,11 +144,31 @@ def _mapper(algorithm: Algorithm, workers: int, dask_scheduler: str | None, dask
         yield ReuseCounter(mapper, algorithm.scenario.timing.t_end)
 
 
+def _start(scenario: Scenario, generations: int | None, seed: int | None, checkpoint: Path | None, resume: bool,
+           progress: Callable[[int, float], None] | None, profile: str | None,
+           init_from: Iterable[SeedLike]) -> _Run:
+    """``run_ga``'s set-up: the run's configuration, its algorithm on the fresh or restored
+    state, and the ``_Run`` that steps and checkpoints it (nothing is evaluated yet)."""
+    if seed is not None:
+        seed = valid_seed(seed)
+    path = Path(checkpoint) if checkpoint is not None else None
+    if resume and path is None:
+        raise ValueError("resume=True needs the checkpoint path to resume from")
+    stored = read_checkpoint(path) if resume else None  # type: ignore[arg-type]
+    config = resolve_run(scenario, profile, generations, stored, path, init_from)
+    state = _initial_state(config, scenario, stored, path, seed)
+    guard = SignalGuard()
+    algorithm = config.algorithm(config, scenario, state, Hooks(progress, guard.stop_requested, _lap_timer()))
+    return _Run(algorithm, guard, path, identity(scenario, config.profile, config.settings, config.target,
+                                                 config.init_from) if path is not None else {}, resumed=resume)
+
+
 def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | None = None,
            workers: int = 1, dask_scheduler: str | None = None, dask_local_workers: int | None = None,
            checkpoint: Path | None = None, resume: bool = False,
            progress: Callable[[int, float], None] | None = None,
-           profile: str | None = None, prefix_reuse: bool = True) -> GAResult:
+           profile: str | None = None, prefix_reuse: bool = True,
+           init_from: Iterable[SeedLike] = ()) -> GAResult:
     """Evolve switching sequences for ``scenario``; returns the best one and the run's records.
 
     ``profile`` (``PROFILES``; default: the checkpoint's when resuming, else DEFAULT_PROFILE)
@@ -149,21 +182,13 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
     continues from it (``CheckpointError`` if it is missing, damaged, of another scenario,
     profile or seed, or beyond ``generations``).  ``progress(gen, best_fitness)`` is called after
     every logbook row.  ``prefix_reuse=False`` simulates every candidate from t = 0 (the same
-    results bit for bit; ``GAResult.reused_share`` says what reuse saved).  Raises
+    results bit for bit; ``GAResult.reused_share`` says what reuse saved).  ``init_from``: seed
+    schedules (``seeds.Seed``s or laws) that replace the first members of the random initial
+    population, for every profile (``seeds.py``; not with ``resume``).  Raises
     ``GAInterrupted`` (a KeyboardInterrupt) on SIGINT/SIGTERM after writing the checkpoint of the
     last complete generation."""
-    if seed is not None:
-        seed = valid_seed(seed)
-    path = Path(checkpoint) if checkpoint is not None else None
-    if resume and path is None:
-        raise ValueError("resume=True needs the checkpoint path to resume from")
-    stored = read_checkpoint(path) if resume else None  # type: ignore[arg-type]
-    config = resolve_run(scenario, profile, generations, stored, path)
-    state = _initial_state(config, scenario, stored, path, seed)
-    guard = SignalGuard()
-    algorithm = config.algorithm(config, scenario, state, Hooks(progress, guard.stop_requested, _lap_timer()))
-    run = _Run(algorithm, guard, path, identity(scenario, config.profile, config.settings, config.target)
-               if path is not None else {}, resumed=resume)
+    run = _start(scenario, generations, seed, checkpoint, resume, progress, profile, init_from)
+    algorithm, state, guard, path, config = run.algorithm, run.state, run.guard, run.path, run.algorithm.config
     abandoned = False
     counter: ReuseCounter | None = None
     with guard:
@@ -189,4 +214,5 @@ def run_ga(scenario: Scenario, *, generations: int | None = None, seed: int | No
             raise GAInterrupted(guard.received, None if run.snapshot is None else run.snapshot.generation,
                                 path if run.snapshot is not None else None)
     return dataclasses.replace(GAResult.of(state, config.profile, scenario.min_dwell_genes),
-                               reused_share=counter.share if counter is not None else None)
+                               reused_share=counter.share if counter is not None else None,
+                               init_from=config.init_from)

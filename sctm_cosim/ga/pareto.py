@@ -121,7 +121,7 @@ class ParetoGA(Algorithm):
         state, settings = self.state, self.config.settings
         gen = 0 if state.generation is None else state.generation + 1
         if gen == 0:
-            children = self.toolbox.population(n=settings.population)
+            children = self.initial_population()
         else:
             children = self.toolbox.vary(self._parents(), self.toolbox, settings.crossover_rate, 1.0)
             for child in children:   # sctm's run-level moves: they change switches, not single genes

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterable
 
 from ..checkpoint import CheckpointData, CheckpointError
 from ..scenario import GASettings, Scenario
@@ -12,6 +13,7 @@ from .algorithm import Algorithm, RunConfig
 from .elitist import ElitistGA
 from .pareto import ParetoGA
 from .sctm import SCTMGA
+from .seeds import SeedLike, check_seeds, stored_seeds
 
 
 @dataclass(frozen=True)
@@ -68,12 +70,15 @@ def profile_named(name: str) -> GAProfile:
 
 
 def resolve_run(scenario: Scenario, profile: str | None = None, generations: int | None = None,
-                stored: CheckpointData | None = None, path: Path | None = None) -> RunConfig:
+                stored: CheckpointData | None = None, path: Path | None = None,
+                init_from: Iterable[SeedLike] = ()) -> RunConfig:
     """A run's configuration: the profile (default: the checkpoint's when resuming from
-    ``stored``, else DEFAULT_PROFILE), its settings over the scenario's, and the generations
+    ``stored``, else DEFAULT_PROFILE), its settings over the scenario's, the generations
     (default: the checkpoint's target, else the profile's or scenario's; a fixed-budget run
-    cannot change them, another can be extended).  Raises ValueError for impossible settings
-    and CheckpointError for generations the checkpoint's budget forbids."""
+    cannot change them, another can be extended) and the seed schedules (``init_from``, checked
+    by ``seeds.check_seeds``; when resuming: the checkpoint's, and others are refused).  Raises
+    ValueError for impossible settings or seeds and CheckpointError for generations the
+    checkpoint's budget forbids."""
     name = profile if profile is not None else stored.profile if stored is not None else DEFAULT_PROFILE
     prof = profile_named(name)
     settings = prof.apply(scenario.ga)
@@ -91,4 +96,11 @@ def resolve_run(scenario: Scenario, profile: str | None = None, generations: int
                                                       f"not {target}",
                               f"resume with generations={budget} (or without generations): an "
                               f"'{name}' run's budget, hold schedule and refinement are fixed when it starts")
-    return RunConfig(name, algorithm, settings, target, algorithm.last_ga_generation(settings, target))
+    init_from = tuple(init_from)
+    if stored is not None and init_from:
+        raise ValueError(f"init_from seeds a fresh run's initial population, but the run resumed from "
+                         f"{path or '<checkpoint>'} has its population already: resume without init_from, "
+                         f"or start a fresh run")
+    seeds = stored_seeds(stored.settings, path or "<checkpoint>") if stored is not None else \
+        check_seeds(init_from, scenario.gene_count, settings.population)
+    return RunConfig(name, algorithm, settings, target, algorithm.last_ga_generation(settings, target), seeds)

@@ -11,6 +11,7 @@ from deap import tools
 from ..dwell import hold_min_dwell
 from ..evaluation import Evaluation
 from .profiles import DEFAULT_PROFILE
+from .seeds import Seed
 from .state import RunState
 
 
@@ -47,6 +48,9 @@ class GAResult:
     reused_share: float | None = None
     """The share of this call's evaluated horizon taken from kept FMU states (prefix reuse;
     None: nothing was evaluated)."""
+    init_from: tuple[Seed, ...] = ()
+    """The seed schedules of the run's initial population (``seeds.py``; after a resume: those
+    its checkpoint records)."""
 
     @classmethod
     def of(cls, state: RunState, profile: str, min_dwell_genes: int = 1) -> GAResult:

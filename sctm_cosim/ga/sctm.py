@@ -211,8 +211,9 @@ class SCTMGA(Algorithm):
         gen = 0 if state.generation is None else state.generation + 1
         start = epoch_start(state.logbook)
         restart = gen > 0 and stuck(state.logbook, gen, start, last_ga)
-        if gen == 0 or restart:
-            state.population = self.toolbox.population(n=settings.population)
+        if gen == 0 or restart:   # a restart's population is random, without the seeds
+            state.population = self.initial_population() if gen == 0 else \
+                self.toolbox.population(n=settings.population)
             _, nevals, failed = evaluate_unique(mapper, [], [state.population])
             return gen, nevals, failed, "restart" if restart else "ga"
         hold = gen - start > SCTM_SETTINGS.hold_after * last_ga

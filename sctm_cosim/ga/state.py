@@ -7,7 +7,7 @@ import dataclasses
 import random
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from deap import tools
@@ -17,6 +17,7 @@ from ..evaluation import Evaluation
 from ..scenario import GASettings, Scenario
 from ..scores import fitness_of
 from .records import new_hall_of_fame, new_logbook
+from .seeds import Seed, seeds_data
 from .toolbox import individual
 
 
@@ -107,17 +108,19 @@ class Snapshot:
         )
 
 
-def identity(scenario: Scenario, profile: str, settings: GASettings, target: int) -> dict[str, Any]:
+def identity(scenario: Scenario, profile: str, settings: GASettings, target: int,
+             init_from: Sequence[Seed] = ()) -> dict[str, Any]:
     """The checkpoint fields that name the run's scenario and settings; ``target``: the
     generations the run was started with (a resume without generations runs to them; a
-    fixed-budget run's resume needs the same)."""
+    fixed-budget run's resume needs the same); ``init_from``: its seed schedules, recorded
+    only if there are some (``seeds.seeds_data``)."""
     toml = normalised_toml(scenario)
     return dict(
         fingerprint=fingerprint_of(toml),
         scenario_toml=toml,
         scenario_name=scenario.name,
         profile=profile,
-        settings=dataclasses.asdict(settings) | {"target_generations": target},
+        settings=dataclasses.asdict(settings) | {"target_generations": target} | seeds_data(init_from),
     )
 
 
