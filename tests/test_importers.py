@@ -104,3 +104,25 @@ def test_fmusim_runs_without_a_message_and_agrees_with_fmpy(name: str, fmi_versi
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     assert not re.search(r"warning|error", done.stdout + done.stderr, re.IGNORECASE), done.stdout + done.stderr
     _agrees(_read_csv(out), name)
+
+
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_fmusim_runs_the_controller_and_gives_fmpy_s_forces(fmi_version: int, tmp_path: Path):
+    """PPRController (no state) in fmusim, its inputs given as start values: every output row is
+    the force fmpy's FMI 2.0 instance gives at that state and law (to 1e-12), and not zero."""
+    from conftest import fmpy_slave
+
+    inputs = {"x": 0.3, "theta": 0.7, "vy": -0.4, "controller": 2}
+    out = tmp_path / "out.csv"
+    starts = [a for k, v in inputs.items() for a in ("--start-value", k, str(v))]
+    done = subprocess.run([str(FMUSIM), "--interface-type", "cs", "--stop-time", "0.05", "--output-interval",
+                           "0.01", *starts, "--output-file", str(out), str(fmu_file("PPRController", fmi_version))],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert not re.search(r"warning|error", done.stdout + done.stderr, re.IGNORECASE), done.stdout + done.stderr
+    got = _read_csv(out)
+    with fmpy_slave("PPRController", inputs) as (slave, vrs):
+        want = slave.getReal([vrs[n] for n in ("fx", "fy", "det_Mc")])
+    assert min(abs(w) for w in want) > 1e-3
+    for name, w in zip(("fx", "fy", "det_Mc"), want):
+        np.testing.assert_allclose(got[name], w, rtol=0, atol=1e-12 * max(1.0, abs(w)), err_msg=name)
