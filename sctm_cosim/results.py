@@ -163,13 +163,10 @@ def _num(value: float | np.floating[Any]) -> str:
     return format(float(value), ".17g")
 
 
-def _csv_text(header: Sequence[str] | None, rows: Iterable[Sequence[Any]]) -> str:
+def csv_text(header: Sequence[str] | None, rows: Iterable[Sequence[Any]]) -> str:
     """CSV text of ``rows`` under ``header`` (None: rows only, a continuation)."""
     buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    if header is not None:
-        writer.writerow(header)
-    writer.writerows(rows)
+    csv.writer(buffer, lineterminator="\n").writerows(rows if header is None else [header, *rows])
     return buffer.getvalue()
 
 
@@ -244,6 +241,12 @@ def _clearance_dict(clearance: Any) -> dict[str, Any] | None:
 # --------------------------------------------------------------------------- writing
 
 
+def sequence_text(genes: Genes, duration: float) -> str:
+    """A schedule as best_sequence.csv holds it (SEQUENCE_COLUMNS), genes of ``duration`` s."""
+    rows = ((i, _num(i * duration), _num((i + 1) * duration), int(k)) for i, k in enumerate(np.ravel(genes)))
+    return csv_text(SEQUENCE_COLUMNS, rows)
+
+
 def write_run(run_dir: str | Path, scenario: Scenario, genes: Genes, evaluation: Evaluation,
               trajectory: Trajectory, logbook_rows: list[dict[str, Any]] | None, summary_extra: dict[str, Any],
               clearance: Any, convergence: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -277,11 +280,7 @@ def write_run(run_dir: str | Path, scenario: Scenario, genes: Genes, evaluation:
     if g.shape[0] != scenario.gene_count:
         raise ValueError(f"{g.shape[0]} genes given but scenario {scenario.name} has {scenario.gene_count}")
     atomic_write_text(run_dir / SCENARIO_FILE, scenario.to_toml())
-    duration = scenario.gene_duration
-    atomic_write_text(run_dir / SEQUENCE_FILE, _csv_text(
-        SEQUENCE_COLUMNS,
-        ((i, _num(i * duration), _num((i + 1) * duration), int(law)) for i, law in enumerate(g)),
-    ))
+    atomic_write_text(run_dir / SEQUENCE_FILE, sequence_text(g, scenario.gene_duration))
     atomic_write_chunks(run_dir / TRAJECTORY_FILE, _trajectory_csv(trajectory))
     atomic_write_text(run_dir / LOGBOOK_FILE, _logbook_csv(list(logbook_rows or [])))
     safe: dict[str, Any] = json_safe(_summary(scenario, int(g.shape[0]), evaluation, trajectory, clearance,
@@ -312,7 +311,7 @@ def _trajectory_csv(tr: Trajectory, rows_per_chunk: int = 10_000) -> Iterator[by
             for t, state, force, law, sat, smp in zip(tr.time[part], tr.states[part], tr.forces[part],
                                                        tr.law[part], tr.saturated[part], tr.sample[part])
         )
-        yield _csv_text(TRAJECTORY_COLUMNS if start == 0 else None, rows).encode("utf-8")
+        yield csv_text(TRAJECTORY_COLUMNS if start == 0 else None, rows).encode("utf-8")
 
 
 def _logbook_csv(rows: list[dict[str, Any]]) -> str:
@@ -324,7 +323,7 @@ def _logbook_csv(rows: list[dict[str, Any]]) -> str:
         for key in row:
             if key not in header:
                 header.append(str(key))
-    return _csv_text(header, ([_cell(row.get(key, "")) for key in header] for row in rows))
+    return csv_text(header, ([_cell(row.get(key, "")) for key in header] for row in rows))
 
 
 def _summary(scenario: Scenario, gene_count: int, evaluation: Evaluation, tr: Trajectory, clearance: Any,

@@ -38,7 +38,8 @@ static void release_fmi2(const Instance *c, void *p) { ((const Fmi2Instance *)c)
 
 static const Layer FMI2 = {
     "fmi2", {"Real", "Integer", "Boolean"}, "fmi2SetupExperiment",
-    "Error (call fmi2Reset or fmi2SetFMUstate to recover)", -1, log_fmi2, alloc_fmi2, release_fmi2,
+    "Error (call fmi2Reset or fmi2SetFMUstate to recover)", "StepComplete", -1, log_fmi2, alloc_fmi2,
+    release_fmi2,
 };
 
 /* ------------------------------------------------------------------ */

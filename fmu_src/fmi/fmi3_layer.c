@@ -36,7 +36,8 @@ static void release_fmi3(const Instance *c, void *p) {
 
 static const Layer FMI3 = {
     "fmi3", {"Float64", "Int32", "Boolean"}, "fmi3EnterInitializationMode",
-    "Error (call fmi3Reset or fmi3SetFMUState to recover)", N_VARIABLES, log_fmi3, alloc_fmi3, release_fmi3,
+    "Error (call fmi3Reset or fmi3SetFMUState to recover)", "StepMode", N_VARIABLES, log_fmi3, alloc_fmi3,
+    release_fmi3,
 };
 
 /* Every variable is a scalar: one value per value reference. */
@@ -171,47 +172,24 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 /* ------------------------------------------------------------------ */
 /* Values: Float64, Int32 and Boolean scalars                          */
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    BEGIN("fmi3GetFloat64", ST_GET);
-    SCALARS("fmi3GetFloat64");
-    return ST3(core_get(c, "fmi3GetFloat64", valueReferences, nValueReferences, values, VT_REAL, sizeof *values));
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, fmi3Int32 values[], size_t nValues) {
-    BEGIN("fmi3GetInt32", ST_GET);
-    SCALARS("fmi3GetInt32");
-    return ST3(core_get(c, "fmi3GetInt32", valueReferences, nValueReferences, values, VT_INTEGER, sizeof *values));
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
-    BEGIN("fmi3GetBoolean", ST_GET);
-    SCALARS("fmi3GetBoolean");
-    return ST3(core_get(c, "fmi3GetBoolean", valueReferences, nValueReferences, values, VT_BOOLEAN, sizeof *values));
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
-    BEGIN("fmi3SetFloat64", ST_SET);
-    SCALARS("fmi3SetFloat64");
-    return ST3(core_set(c, "fmi3SetFloat64", valueReferences, nValueReferences, values, VT_REAL, sizeof *values));
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                        size_t nValueReferences, const fmi3Int32 values[], size_t nValues) {
-    BEGIN("fmi3SetInt32", ST_SET);
-    SCALARS("fmi3SetInt32");
-    return ST3(core_set(c, "fmi3SetInt32", valueReferences, nValueReferences, values, VT_INTEGER, sizeof *values));
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                          size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
-    BEGIN("fmi3SetBoolean", ST_SET);
-    SCALARS("fmi3SetBoolean");
-    return ST3(core_set(c, "fmi3SetBoolean", valueReferences, nValueReferences, values, VT_BOOLEAN, sizeof *values));
-}
+/* Get and Set of a type this FMU has (T, the core's VarType VT): scalars only, as the core does
+ * them for FMI 2.0; the width of T tells the core an int from the 1-byte fmi3Boolean. */
+#define SCALAR_TYPE(T, VT)                                                                           \
+    fmi3Status fmi3Get##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
+                          size_t nValueReferences, fmi3##T values[], size_t nValues) {               \
+        BEGIN("fmi3Get" #T, ST_GET);                                                                 \
+        SCALARS("fmi3Get" #T);                                                                       \
+        return ST3(core_get(c, "fmi3Get" #T, valueReferences, nValueReferences, values, VT, sizeof *values)); \
+    }                                                                                                \
+    fmi3Status fmi3Set##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
+                          size_t nValueReferences, const fmi3##T values[], size_t nValues) {         \
+        BEGIN("fmi3Set" #T, ST_SET);                                                                 \
+        SCALARS("fmi3Set" #T);                                                                       \
+        return ST3(core_set(c, "fmi3Set" #T, valueReferences, nValueReferences, values, VT, sizeof *values)); \
+    }
+SCALAR_TYPE(Float64, VT_REAL)
+SCALAR_TYPE(Int32, VT_INTEGER)
+SCALAR_TYPE(Boolean, VT_BOOLEAN)
 
 /* The types this FMU has no variable of: an empty call is valid, any value reference is not. */
 #define NO_SUCH_TYPE(T)                                                                              \

@@ -164,7 +164,7 @@ const char *core_state_name(const Instance *c) {
     switch (c->run.state) {
     case ST_INSTANTIATED: return "Instantiated";
     case ST_INIT: return "InitializationMode";
-    case ST_STEP_COMPLETE: return c->layer->time_vr >= 0 ? "StepMode" : "StepComplete";
+    case ST_STEP_COMPLETE: return c->layer->step_state;
     case ST_STEP_FAILED: return "StepFailed";
     case ST_TERMINATED: return "Terminated";
     case ST_ERROR: return c->layer->reset_hint;
@@ -481,15 +481,23 @@ static void fill_snapshot(Snapshot *s, const Run *run) {
     s->checksum = snapshot_checksum(s);
 }
 
+/* Where a Get or Deserialize call writes: the live state *FMUstate names, or a new one where it
+ * is NULL; NULL (the reason logged) if it names something else or memory is out. */
+static Snapshot *state_slot(Instance *c, const char *fname, void *given) {
+    if (given) {
+        Snapshot *s = as_snapshot(c, given);
+        if (!s) core_fail(c, "%s: *FMUstate is neither NULL nor a live state of this instance", fname);
+        return s;
+    }
+    Snapshot *s = new_snapshot(c);
+    if (!s) core_fail(c, "%s: out of memory", fname);
+    return s;
+}
+
 CoreStatus core_get_state(Instance *c, const char *fname, void **state) {
     REQUIRE(state, "%s: FMUstate must not be NULL", fname);
-    Snapshot *s = (Snapshot *)*state;
-    if (s) {
-        REQUIRE(as_snapshot(c, s), "%s: *FMUstate is neither NULL nor a live state of this instance", fname);
-    } else {
-        s = new_snapshot(c);
-        REQUIRE(s, "%s: out of memory", fname);
-    }
+    Snapshot *s = state_slot(c, fname, *state);
+    if (!s) return CORE_ERROR;
     fill_snapshot(s, &c->run);
     *state = s;
     return CORE_OK;
@@ -542,13 +550,8 @@ CoreStatus core_deserialize(Instance *c, const char *fname, const unsigned char 
             "damaged (checksum mismatch): serialise it again from a live state", fname);
     char why[256];
     REQUIRE(check_run(&tmp.run, why, sizeof why) == 0, "%s: the serialised state is corrupt: %s", fname, why);
-    Snapshot *s = (Snapshot *)*state;
-    if (s) {
-        REQUIRE(as_snapshot(c, s), "%s: *FMUstate is neither NULL nor a live state of this instance", fname);
-    } else {
-        s = new_snapshot(c);
-        REQUIRE(s, "%s: out of memory", fname);
-    }
+    Snapshot *s = state_slot(c, fname, *state);
+    if (!s) return CORE_ERROR;
     memcpy(s, &tmp, sizeof tmp);
     *state = s;
     return CORE_OK;

@@ -48,6 +48,7 @@ typedef struct {
     const char *type_names[3];       /* of VT_REAL, VT_INTEGER, VT_BOOLEAN in Get/Set names */
     const char *setup_call;          /* the call that takes the stop time */
     const char *reset_hint;          /* how to leave the error state */
+    const char *step_state;          /* the name of ST_STEP_COMPLETE: StepComplete, or Step Mode's */
     int time_vr;                     /* the value reference of time (FMI 3.0), or -1 */
     void (*log)(const Instance *c, CoreStatus status, const char *category, const char *message);
     void *(*alloc)(const Instance *c, size_t size);   /* zeroed; NULL when out of memory */

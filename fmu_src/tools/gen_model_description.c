@@ -156,6 +156,13 @@ static void dependencies(FILE *f, int i, int base) {
     fprintf(f, "\"");
 }
 
+/* One line per C file of SOURCE_FILES, from ``line`` (a format with one %s): <SourceFiles> of
+ * FMI 2.0 and buildDescription.xml of FMI 3.0 list the same files. */
+static void source_files(FILE *f, const char *line) {
+    char list[] = SOURCE_FILES;
+    for (char *tok = strtok(list, " "); tok; tok = strtok(NULL, " ")) fprintf(f, line, tok);
+}
+
 static int write_fmi2(FILE *f) {
     header(f, "2.0", "guid");
     fprintf(f, "\n  numberOfEventIndicators=\"0\">\n");
@@ -165,11 +172,7 @@ static int write_fmi2(FILE *f) {
     fprintf(f, "    canInterpolateInputs=\"false\" maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\"\n");
     fprintf(f, "    canBeInstantiatedOnlyOncePerProcess=\"false\" providesDirectionalDerivative=\"false\">\n");
     fprintf(f, "    <SourceFiles>\n");
-    {
-        char list[] = SOURCE_FILES;
-        for (char *tok = strtok(list, " "); tok; tok = strtok(NULL, " "))
-            fprintf(f, "      <File name=\"%s\"/>\n", tok);
-    }
+    source_files(f, "      <File name=\"%s\"/>\n");
     fprintf(f, "    </SourceFiles>\n  </CoSimulation>\n");
     units_categories_experiment(f, "fmi2Error");
     fprintf(f, "  <ModelVariables>\n");
@@ -242,9 +245,7 @@ static int write_build_description(FILE *f) {
     fprintf(f, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<fmiBuildDescription fmiVersion=\"3.0\">\n");
     fprintf(f, "  <BuildConfiguration modelIdentifier=\"%s\">\n    <SourceFileSet language=\"C99\">\n",
             STR(MODEL_IDENTIFIER));
-    char list[] = SOURCE_FILES;
-    for (char *tok = strtok(list, " "); tok; tok = strtok(NULL, " "))
-        fprintf(f, "      <SourceFile name=\"%s\"/>\n", tok);
+    source_files(f, "      <SourceFile name=\"%s\"/>\n");
     fprintf(f, "    </SourceFileSet>\n    <Library name=\"m\"/>\n  </BuildConfiguration>\n</fmiBuildDescription>\n");
     return 0;
 }

@@ -8,8 +8,6 @@ given), and ``bound.json`` last, which marks the folder complete.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import time
 from dataclasses import dataclass, field
@@ -19,7 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..atomic import atomic_write_text
-from ..results import json_safe, package_versions
+from ..results import csv_text, json_safe, package_versions
 from ..scenario import Scenario
 from .problem import RelaxedProblem, Solution
 
@@ -99,23 +97,11 @@ def best_solution(solutions: list[Solution]) -> tuple[Solution, bool]:
     return min(solutions, key=lambda s: (s.max_violation, s.value)), False
 
 
-def sequence_csv(genes: np.ndarray, duration: float) -> str:
-    """A schedule in the best_sequence.csv format (gene, t_start, t_end, law)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(("gene", "t_start", "t_end", "law"))
-    w.writerows((i, format(i * duration, ".17g"), format((i + 1) * duration, ".17g"), int(law))
-                for i, law in enumerate(genes))
-    return buf.getvalue()
-
-
 def alpha_csv(alpha: np.ndarray, duration: float) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(("gene", "t_start", "alpha_1", "alpha_2", "alpha_3"))
-    w.writerows((i, format(i * duration, ".17g"), *(format(float(a), ".17g") for a in row))
-                for i, row in enumerate(alpha))
-    return buf.getvalue()
+    """relaxed_alpha.csv: gene, its start time, and the three weights."""
+    return csv_text(("gene", "t_start", "alpha_1", "alpha_2", "alpha_3"),
+                    ((i, format(i * duration, ".17g"), *(format(float(a), ".17g") for a in row))
+                     for i, row in enumerate(alpha)))
 
 
 def write_bound(folder: Path, record: dict[str, Any]) -> Path:

@@ -20,9 +20,10 @@ LAWS = (1, 2, 3)
 
 
 def robot_parameters(s: Scenario) -> list[float]:
-    """The plant function's parameter vector (m_x, m_y, m, l_g, I, d_x, d_y, d_theta)."""
-    r = s.robot
-    return [r.m_x, r.m_y, r.m, r.l_g, r.I, r.d_x, r.d_y, r.d_theta]
+    """The plant function's parameter vector, in its order (``modelica.PARAMETER_NAMES``)."""
+    from ..modelica import PARAMETER_NAMES
+
+    return [float(getattr(s.robot, name)) for name in PARAMETER_NAMES]
 
 
 def _solve2(A: Any, b: Any) -> Any:

@@ -13,10 +13,11 @@ import numpy as np
 
 from ..atomic import atomic_write_text
 from ..evaluation import Evaluation, Evaluator
+from ..results import sequence_text
 from ..scenario import Scenario
 from . import rounding
 from .command import (ALPHA_FILE, FIGURE_FILE, NOT_CONVERGED, WORDING, BoundSettings, alpha_csv, best_solution,
-                      ipopt_options, sequence_csv, solution_record, solve_all, start_points, write_bound)
+                      ipopt_options, solution_record, solve_all, start_points, write_bound)
 from .problem import RelaxedProblem
 from .tracking import PRESETS, tracking_rounding
 
@@ -86,7 +87,7 @@ def run_bound(s: Scenario, folder: Path, settings: BoundSettings, ga_genes: np.n
                         "proven_optimal": None, "genes": tracking_rounding(problem, relaxed_states, weights)})
     with Evaluator(s) as ev:
         for r in rounded:
-            atomic_write_text(folder / f"{r['name']}.csv", sequence_csv(r["genes"], duration))
+            atomic_write_text(folder / f"{r['name']}.csv", sequence_text(r["genes"], duration))
             r.update(evaluation_record(s, ev.evaluate(r["genes"])))
             r["file"] = f"{r.pop('name')}.csv"
             del r["genes"]
