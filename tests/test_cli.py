@@ -117,9 +117,22 @@ def test_the_printed_resume_command_gives_the_uninterrupted_result(small: Path, 
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(CHECKOUT), os.environ.get("PYTHONPATH")])))
     p = subprocess.Popen([sys.executable, "-m", "sctm_cosim.cli", "run", str(small), *args, "--out", str(out)],
                          cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not (out / "checkpoint.pkl").is_file() and p.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)
+    def checkpoint() -> tuple[int, int] | None:
+        try:
+            st = (out / "checkpoint.pkl").stat()
+        except FileNotFoundError:
+            return None
+        return st.st_ino, st.st_mtime_ns
+
+    # SIGINT once the checkpoint has been written a second time (after generation 1), so the
+    # resume starts mid-run whenever the signal lands; the first write is generation 0's
+    deadline, first = time.monotonic() + 60, None
+    while p.poll() is None and time.monotonic() < deadline:
+        now = checkpoint()
+        first = first or now
+        if now is not None and now != first:
+            break
+        time.sleep(0.005)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, f"the run was not interrupted (exit {p.returncode}): {err}"
