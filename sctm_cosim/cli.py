@@ -1,5 +1,5 @@
 # PYTHON_ARGCOMPLETE_OK
-"""The `sctm-cosim` command line: run, simulate, check, plot, export-fmu."""
+"""The `sctm-cosim` command line: run, simulate, check, plot, export-fmu, study, ..."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from .cli_bound import bound_arguments, cmd_bound
 from .cli_folders import cmd_animate, cmd_check, cmd_export, cmd_plot, cmd_profiles, cmd_report
+from .cli_study import cmd_plot_study, cmd_study, plot_study_arguments, study_arguments
 from .cli_output import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_STATUSES,
                          CLIError, VersionAction, os_error_text, report, silence_stdout)
 from .scenario import Scenario, ScenarioError, load_scenario, valid_seed
@@ -127,6 +128,9 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     e.add_argument("--force", action="store_true", help="overwrite existing .fmu and .ssp files")
     e.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                    help="the FMI version of the FMUs: 2 (default) or 3 (the same models, FMI 3.0 Co-Simulation)")
+
+    study_arguments(add("study", help="many runs over axes of scenario fields (start poses, obstacles, weights)"))
+    plot_study_arguments(add("plot-study", help="redraw the figures of a study folder"))
 
     bound_arguments(add("bound", help="the relaxed optimal-control bound (CasADi, IPOPT) and its rounding to schedules"))
 
@@ -421,7 +425,8 @@ def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, 
 
 
 COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "check": cmd_check, "plot": cmd_plot, "export-fmu": cmd_export,
-            "animate": cmd_animate, "report": cmd_report, "profiles": cmd_profiles, "bound": cmd_bound}
+            "animate": cmd_animate, "report": cmd_report, "profiles": cmd_profiles, "bound": cmd_bound,
+            "study": cmd_study, "plot-study": cmd_plot_study}
 
 
 def _configure_logging(quiet: bool, verbose: bool) -> None:
