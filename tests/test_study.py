@@ -89,12 +89,14 @@ def test_pool_and_local_dask_give_the_serial_table(study_file: Path, serial_rows
     assert without_wall(read_table(tmp_path / "out" / "study.csv")[1]) == serial_rows
 
 
+@pytest.mark.parametrize("workers", ["1", "2"])
 def test_an_interrupted_study_resumes_to_the_same_table(study_file: Path, serial_rows: list[dict[str, str]],
-                                                        tmp_path: Path):
+                                                        tmp_path: Path, workers: str):
+    """SIGINT to the study's process alone (a pool's runs are interrupted by the study itself)."""
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
     proc = subprocess.Popen([sys.executable, "-m", "sctm_cosim", "study", str(study_file), "--out", str(out),
-                             "--no-plots"], env=env, stderr=subprocess.PIPE, text=True)
+                             "--no-plots", "--workers", workers], env=env, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not list(out.glob("runs/*/summary.json")) and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -180,3 +182,29 @@ def test_a_real_cluster_survives_a_killed_worker(tmp_path: Path, serial_rows: li
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_figures_and_the_completion_mark(study_file: Path, tmp_path: Path):
+    """A start-pose axis gives the start map, a parameter axis its own figure; plot-study redraws
+    them from the folder alone; study.json counts what study.csv holds."""
+    import json
+
+    text = STUDY.format(generations=1).replace('seeds = [1, 2]', 'seeds = [3]') + \
+        '\n[[axis]]\nfield = "initial.q[0]"\nvalues = [0.5, 0.6]\n'
+    path = _write(study_file.parent, text, "figures.toml")
+    out = tmp_path / "out"
+    assert run_study(load_study(path), out).finished
+    figures = sorted(p.name for p in out.glob("study_*.png"))
+    assert figures == ["study_penalty_margin.png", "study_start_poses.png"]
+    summary = json.loads((out / "study.json").read_text())
+    rows = read_table(out / "study.csv")[1]
+    assert summary["runs"] == len(rows) == 4 and sorted(summary["figures"]) == figures
+    assert summary["successes"] == sum(r["success"] == "true" for r in rows)
+    for f in figures:
+        (out / f).unlink()
+    res = run_cli("plot-study", str(out), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in out.glob("study_*.png")) == figures
+    assert all((out / f).stat().st_size > 10_000 for f in figures)
+    bad = run_cli("plot-study", str(tmp_path), cwd=tmp_path)
+    assert bad.returncode == 2 and "not a study folder" in bad.stderr

@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
+import signal
+import uuid
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Iterator, Sequence
 
@@ -33,8 +36,7 @@ def run_serial(tasks: Sequence[PointTask]) -> Iterator[Outcome]:
 def run_pool(tasks: Sequence[PointTask], workers: int) -> Iterator[Outcome]:
     """At most ``workers`` runs at a time, each in its own process (forkserver: no inherited
     threads or FMU instances).  On an interruption of this process the waiting runs are dropped
-    and the running ones finish (a Ctrl-C on a terminal interrupts them too: they keep their
-    checkpoints)."""
+    and the running ones are interrupted too: they keep their checkpoints for --resume."""
     ctx = multiprocessing.get_context("forkserver")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         pending: dict[Future[tuple[str, str]], PointTask] = {pool.submit(run_point, t): t for t in tasks}
@@ -46,7 +48,18 @@ def run_pool(tasks: Sequence[PointTask], workers: int) -> Iterator[Outcome]:
         except BaseException:
             for fut in pending:
                 fut.cancel()
+            _interrupt(pool)
             raise
+
+
+def _interrupt(pool: ProcessPoolExecutor) -> None:
+    """SIGINT to the pool's processes: their runs save a checkpoint and stop, so leaving the pool
+    does not wait for whole runs (a Ctrl-C on a terminal has reached them already)."""
+    for proc in list(getattr(pool, "_processes", {}).values()):   # the executor keeps no public list
+        try:
+            os.kill(proc.pid, signal.SIGINT)
+        except (OSError, AttributeError):
+            pass
 
 
 def _client(scheduler: str | None, local_workers: int | None) -> tuple[Any, Any]:
@@ -70,7 +83,7 @@ def run_dask(tasks: Sequence[PointTask], scheduler: str | None = None,
 
     client, cluster = _client(scheduler, local_workers)
     try:
-        futures = {client.submit(run_point, t, key=f"sctm-study-{t.run_dir}", pure=False): t for t in tasks}
+        futures = {client.submit(run_point, t, key=f"sctm-study-{t.key}-{uuid.uuid4().hex[:8]}", pure=False): t for t in tasks}
         try:
             for fut in as_completed(futures):
                 yield _outcome(futures[fut], fut)
