@@ -10,8 +10,10 @@ import numpy as np
 
 from sctm_cosim.fmus import package_file
 from sctm_cosim.scenario import Scenario
+from sctm_cosim.scenario_fmu import obstacle_values
 
-MAX_OBSTACLES = 8
+MAX_OBSTACLES = 32
+MAX_VERTICES = 128
 
 
 class PPRParams(ctypes.Structure):
@@ -27,6 +29,9 @@ class SCTMSettings(ctypes.Structure):
         ("f_max", ctypes.c_double), ("det_min", ctypes.c_double),
         ("n_obstacles", ctypes.c_int),
         ("obstacle_x", ctypes.c_double * MAX_OBSTACLES), ("obstacle_y", ctypes.c_double * MAX_OBSTACLES),
+        ("obstacle_kind", ctypes.c_int * MAX_OBSTACLES), ("obstacle_first", ctypes.c_int * MAX_OBSTACLES),
+        ("obstacle_count", ctypes.c_int * MAX_OBSTACLES),
+        ("vertex_x", ctypes.c_double * MAX_VERTICES), ("vertex_y", ctypes.c_double * MAX_VERTICES),
         ("ellipse_a", ctypes.c_double * 3), ("ellipse_b", ctypes.c_double * 3),
         ("check_link", ctypes.c_int * 3),
         ("arm_length", ctypes.c_double),
@@ -66,8 +71,9 @@ class NativeEvaluator:
         st.goal[:] = [*s.goal_q, *s.goal_qd]
         st.f_max, st.det_min = s.controller.f_max, s.controller.det_min
         st.n_obstacles = len(s.obstacles)
-        for i, o in enumerate(s.obstacles):
-            st.obstacle_x[i], st.obstacle_y[i] = o.x, o.y
+        for name, value in obstacle_values(s).items():   # "vertex_x[3]" -> st.vertex_x[2]
+            field, index = name.rstrip("]").split("[")
+            getattr(st, field)[int(index) - 1] = value
         for i, link in enumerate(s.links):
             st.ellipse_a[i], st.ellipse_b[i] = link.semi_axes(s.penalty.margin)
             st.check_link[i] = int(link.checked)

@@ -50,6 +50,11 @@ def cmd_bound(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    from .bound.grid import extended_obstacles_message
+
+    refusal = extended_obstacles_message(scenario)
+    if refusal is not None:
+        raise CLIError(refusal)
     if args.starts < 1:
         raise CLIError(f"--starts {args.starts}: give at least 1")
     limits = tuple(args.max_switches or (10, 20, 40, 80))

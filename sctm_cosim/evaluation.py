@@ -23,13 +23,13 @@ from .dwell import hold_min_dwell
 from .fmus import FMUError, FMUInstance, SetCall, fmu_path, package_file
 from .prefix import KeptState, PrefixSettings, PrefixStore
 from .scenario import Scenario
+from .scenario_fmu import obstacle_values
 from .scores import FAILED_FITNESS, weighted_sums
 
 STATE_NAMES = ("x", "y", "theta", "vx", "vy", "omega")
 SQ_ERR_NAMES = tuple(f"sq_err_sum[{i}]" for i in range(1, 7))
 LAWS = (1, 2, 3)
 """Gene values: law numbers exactly as the FMU's `controller` input takes them."""
-MAX_OBSTACLES = 8
 Genes = Sequence[int] | npt.NDArray[np.integer[Any]]
 """A candidate's genes (one law number per gene): a list, or an int array as the GA keeps them."""
 
@@ -76,8 +76,6 @@ class Trajectory:
 def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
     """The PPRSCTM parameters and start values that a scenario sets."""
     r, c = s.robot, s.controller
-    if len(s.obstacles) > MAX_OBSTACLES:
-        raise ValueError(f"{s.source}: {len(s.obstacles)} obstacles; PPRSCTM.fmu takes at most {MAX_OBSTACLES}")
     v: dict[str, float | int | bool] = {
         "m_x": r.m_x, "m_y": r.m_y, "m": r.m, "l_g": r.l_g, "I": r.I,
         "d_x": r.d_x, "d_y": r.d_y, "d_theta": r.d_theta,
@@ -100,8 +98,7 @@ def fmu_start_values(s: Scenario) -> dict[str, float | int | bool]:
         a, b = link.semi_axes(s.penalty.margin)
         v[f"ellipse_a[{i + 1}]"], v[f"ellipse_b[{i + 1}]"] = a, b
         v[f"check_link[{i + 1}]"] = bool(link.checked)
-    for i, o in enumerate(s.obstacles):
-        v[f"obstacle_x[{i + 1}]"], v[f"obstacle_y[{i + 1}]"] = o.x, o.y
+    v.update(obstacle_values(s))
     return v
 
 

@@ -2,7 +2,8 @@
 
 The ellipses are what the paper's penalty (eq. 30-31) uses (the FMU evaluates it; eq. 29's conic
 in numpy is the tests' reference, tests/numpy_fitness.py); the rectangles are the links'
-actual shapes and give the exact clearance check.  The placement of each link follows the
+actual shapes and give the exact clearance check against each obstacle's disc or convex polygon
+(a rectangle obstacle is its 4-corner polygon).  The placement of each link follows the
 convention documented in ``sctm_cosim.scenario``:
 
 * ``x_carriage``: centre (x, 0), angle 0;
@@ -22,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from .obstacles import AnyObstacle, Obstacle, polygon_of
 from .scenario import Scenario
 
 class LinkEllipse(NamedTuple):
@@ -102,6 +104,77 @@ def rectangle_disc_distance(centre: npt.ArrayLike, angle: npt.ArrayLike, half_l:
     return distance
 
 
+def rectangle_corners_array(centre: npt.ArrayLike, angle: npt.ArrayLike, half_l: float, half_w: float) -> np.ndarray:
+    """The corners (..., 4, 2) of rotated rectangles, counter-clockwise; ``centre`` has a last axis of 2."""
+    centre = np.asarray(centre, dtype=float)
+    angle = np.asarray(angle, dtype=float)
+    c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
+    u = np.array([-half_l, half_l, half_l, -half_l])
+    v = np.array([-half_w, -half_w, half_w, half_w])
+    return np.stack([centre[..., 0, None] + c * u - s * v, centre[..., 1, None] + s * u + c * v], axis=-1)
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p to segments a-b (last axis 2, everything broadcasts)."""
+    ab, ap = b - a, p - a
+    t = np.clip(np.sum(ap * ab, axis=-1) / np.sum(ab * ab, axis=-1), 0.0, 1.0)
+    gap: np.ndarray = np.linalg.norm(ap - t[..., None] * ab, axis=-1)
+    return gap
+
+
+def convex_polygon_distance(p: npt.ArrayLike, q: npt.ArrayLike) -> np.ndarray:
+    """Signed distance between convex polygons p (..., n, 2) and q (..., m, 2), vertices in order
+    (either orientation): > 0 gap, 0 touching, < 0 overlap, minus the penetration depth.
+
+    Apart, the nearest points are a vertex of one and an edge of the other.  Overlapping, the
+    shortest move that separates them is along an edge normal of one of them (separating axes),
+    by the least overlap of their projections on those normals."""
+    p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+    batch = np.broadcast_shapes(p.shape[:-2], q.shape[:-2])
+    p, q = np.broadcast_to(p, batch + p.shape[-2:]), np.broadcast_to(q, batch + q.shape[-2:])
+    gap = np.minimum(
+        _point_segment_distance(q[..., None, :, :], p[..., :, None, :], np.roll(p, -1, axis=-2)[..., :, None, :]).min(
+            axis=(-1, -2)),
+        _point_segment_distance(p[..., None, :, :], q[..., :, None, :], np.roll(q, -1, axis=-2)[..., :, None, :]).min(
+            axis=(-1, -2)))
+    edges = np.concatenate([np.roll(p, -1, axis=-2) - p, np.roll(q, -1, axis=-2) - q], axis=-2)
+    normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)               # (..., n + m, 2)
+    on_p = np.einsum("...ad,...vd->...av", normals, p)
+    on_q = np.einsum("...ad,...vd->...av", normals, q)
+    overlap = np.minimum(on_p.max(-1) - on_q.min(-1), on_q.max(-1) - on_p.min(-1)).min(-1)
+    distance: np.ndarray = np.where(overlap > 0.0, -overlap, gap)
+    return distance
+
+
+def nearest_points(p: npt.ArrayLike, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """For two apart convex polygons (n, 2) and (m, 2): the nearest point of each (a vertex of one and
+    the foot of its perpendicular on an edge of the other); touching or overlapping, such a pair at
+    the least vertex-edge distance."""
+    p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+    best: tuple[float, np.ndarray, np.ndarray] = (math.inf, p[0], q[0])
+    for first, second, swap in ((p, q, False), (q, p, True)):
+        for vertex in first:
+            for a, b in zip(second, np.roll(second, -1, axis=0)):
+                ab = b - a
+                foot = a + float(np.clip(np.dot(vertex - a, ab) / np.dot(ab, ab), 0.0, 1.0)) * ab
+                gap = float(np.hypot(*(vertex - foot)))
+                if gap < best[0]:
+                    best = (gap, foot, vertex) if swap else (gap, vertex, foot)
+    return best[1], best[2]
+
+
+def obstacle_distance(rect: LinkRectangle, obstacle: AnyObstacle) -> np.ndarray:
+    """Signed distance (see ``rectangle_disc_distance``) of a link's rectangle(s) to one obstacle."""
+    centre = np.stack([np.asarray(rect.xc, dtype=float), np.asarray(rect.yc, dtype=float)], axis=-1)
+    vertices = polygon_of(obstacle)
+    if vertices is None:
+        assert isinstance(obstacle, Obstacle)
+        return rectangle_disc_distance(centre, rect.angle, rect.half_l, rect.half_w, obstacle.centre, obstacle.r)
+    corners = rectangle_corners_array(centre, rect.angle, rect.half_l, rect.half_w)
+    return convex_polygon_distance(corners, np.array(vertices, dtype=float))
+
+
 @dataclass(frozen=True)
 class LinkClearance:
     """Smallest clearance of one link to any obstacle, when it happens and to which obstacle."""
@@ -124,7 +197,7 @@ class Clearance:
 
 
 def clearance(times: npt.ArrayLike, states: npt.ArrayLike, scenario: Scenario) -> Clearance:
-    """Minimum distance between each link's rectangle and each obstacle disc over the trajectory.
+    """Minimum distance between each link's rectangle and each obstacle (any shape) over the trajectory.
 
     ``times`` is (N,), ``states`` (N, >=3).  The headline fields cover the checked links only;
     ``collision_free`` is True when that minimum is > 0 (inf with no obstacles or checked links).
@@ -138,11 +211,7 @@ def clearance(times: npt.ArrayLike, states: npt.ArrayLike, scenario: Scenario) -
     for name, rect in rects.items():
         best = LinkClearance(math.inf, None, None)
         if scenario.obstacles and times.size:
-            centre = np.stack([rect.xc, rect.yc], axis=-1)[:, None, :]          # (N, 1, 2)
-            discs = np.array([[o.x, o.y] for o in scenario.obstacles])[None]    # (1, M, 2)
-            radii = np.array([o.r for o in scenario.obstacles])[None]           # (1, M)
-            dist = rectangle_disc_distance(centre, rect.angle[:, None], rect.half_l, rect.half_w,
-                                           discs, radii)                       # (N, M)
+            dist = np.stack([obstacle_distance(rect, o) for o in scenario.obstacles], axis=-1)   # (N, M)
             k, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
             best = LinkClearance(float(dist[k, j]), float(times[k]), int(j))
         per_link[name] = best

@@ -25,13 +25,14 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Ellipse, Polygon
+from matplotlib.patches import Circle, Ellipse, Patch, Polygon
 
 from .evaluation import Genes, Trajectory
-from .geometry import LinkRectangle, link_ellipses, link_rectangles
+from .geometry import LinkRectangle, link_ellipses, link_rectangles, nearest_points
 from .atomic import atomic_write_bytes
 from .results import read_run
-from .scenario import Obstacle, Scenario
+from .obstacles import AnyObstacle, Obstacle, polygon_of
+from .scenario import Scenario
 
 if TYPE_CHECKING:   # matplotlib.colors is imported where used
     from matplotlib.colors import Colormap, ListedColormap
@@ -143,9 +144,13 @@ def _rect_corners(xc: float, yc: float, angle: float, half_l: float, half_w: flo
     return corners
 
 
-def _closest_points(rect: LinkRectangle, obstacle: Obstacle) -> tuple[np.ndarray, np.ndarray]:
-    """Closest point on a rectangle (LinkRectangle of one state) and on the obstacle's circle."""
+def _closest_points(rect: LinkRectangle, obstacle: AnyObstacle) -> tuple[np.ndarray, np.ndarray]:
+    """Closest point on a rectangle (LinkRectangle of one state) and on the obstacle's outline."""
     xc, yc, angle = float(rect.xc), float(rect.yc), float(rect.angle)
+    vertices = polygon_of(obstacle)
+    if vertices is not None:
+        return nearest_points(_rect_corners(xc, yc, angle, rect.half_l, rect.half_w), np.array(vertices))
+    assert isinstance(obstacle, Obstacle)
     c, s = math.cos(angle), math.sin(angle)
     dx, dy = obstacle.x - xc, obstacle.y - yc
     u = np.clip(c * dx + s * dy, -rect.half_l, rect.half_l)
@@ -158,14 +163,28 @@ def _closest_points(rect: LinkRectangle, obstacle: Obstacle) -> tuple[np.ndarray
     return on_rect, on_circle
 
 
+def obstacle_patch(obstacle: AnyObstacle, **style: Any) -> Patch:
+    """A disc's Circle or a rectangle's or polygon's Polygon, drawn with ``style``."""
+    vertices = polygon_of(obstacle)
+    if vertices is None:
+        assert isinstance(obstacle, Obstacle)
+        return Circle(obstacle.centre, obstacle.r, **style)
+    return Polygon(np.array(vertices), closed=True, **style)
+
+
 def _draw_obstacles(ax: Axes, scenario: Scenario) -> None:
-    """Grey discs with a "+" at the centre (the point the penalty tests against the ellipses)."""
+    """Grey obstacles; a disc has a "+" at its centre (the point the penalty tests against the
+    ellipses), a rectangle or polygon is tested whole (docs/OBSTACLES.md)."""
+    centre_labelled = False
     for j, o in enumerate(scenario.obstacles):
-        ax.add_patch(Circle((o.x, o.y), o.r, facecolor="0.55", edgecolor="k", lw=1.0, alpha=0.85,
-                            zorder=3, label="obstacle (radius r)" if j == 0 else None))
-        ax.plot(o.x, o.y, "k+", ms=10, mew=1.5, zorder=4,
-                label="obstacle centre (tested by the penalty)" if j == 0 else None)
-        ax.annotate(f"O{j}", (o.x, o.y), xytext=(6, 6), textcoords="offset points", fontsize=8, zorder=4)
+        ax.add_patch(obstacle_patch(o, facecolor="0.55", edgecolor="k", lw=1.0, alpha=0.85, zorder=3,
+                                    label=(("obstacle (radius r)" if o.shape == "disc" else "obstacle")
+                                           if j == 0 else None)))
+        if isinstance(o, Obstacle):
+            ax.plot(o.x, o.y, "k+", ms=10, mew=1.5, zorder=4,
+                    label=None if centre_labelled else "obstacle centre (tested by the penalty)")
+            centre_labelled = True
+        ax.annotate(f"O{j}", o.centre, xytext=(6, 6), textcoords="offset points", fontsize=8, zorder=4)
 
 
 def _draw_ellipses(ax: Axes, traj: Trajectory, scenario: Scenario, every: float, cmap: Any) -> bool:

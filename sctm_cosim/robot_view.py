@@ -26,12 +26,12 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Ellipse, Polygon
+from matplotlib.patches import Ellipse, Patch, Polygon
 
 from .atomic import atomic_write_bytes
 from .evaluation import Trajectory
 from .geometry import link_ellipses, link_rectangles
-from .plotting import LAW_LABELS
+from .plotting import LAW_LABELS, obstacle_patch
 from .results import TRAJECTORY_FILE, RunData, RunDirError
 from .scenario import Scenario
 
@@ -58,7 +58,7 @@ class RobotArtists:
     ellipses: dict[str, Ellipse]
     x_rail: Line2D | None = None
     y_rail: Line2D | None = None
-    obstacles: list[Circle] = field(default_factory=list)
+    obstacles: list[Patch] = field(default_factory=list)
 
     def artists(self) -> list[Artist]:
         """Every artist, for FuncAnimation's return value."""
@@ -92,15 +92,15 @@ def _link_corners(q: Sequence[float] | np.ndarray, scenario: Scenario) -> dict[s
             for name, r in link_rectangles(np.asarray(q, dtype=float)[:3], scenario).items()}
 
 
-def draw_obstacles(ax: Axes, scenario: Scenario, alpha: float = 0.85) -> list[Circle]:
-    """The obstacle discs in plot_xy's grey (the first one labelled for a legend)."""
-    discs = []
+def draw_obstacles(ax: Axes, scenario: Scenario, alpha: float = 0.85) -> list[Patch]:
+    """The obstacles (discs, rectangles, polygons) in plot_xy's grey (the first one labelled for a legend)."""
+    patches = []
     for j, o in enumerate(scenario.obstacles):
-        disc = Circle((o.x, o.y), o.r, facecolor="0.55", edgecolor="k", lw=1.0, alpha=alpha, zorder=3,
-                      label="obstacle" if j == 0 else None)
-        ax.add_patch(disc)
-        discs.append(disc)
-    return discs
+        patch = obstacle_patch(o, facecolor="0.55", edgecolor="k", lw=1.0, alpha=alpha, zorder=3,
+                               label="obstacle" if j == 0 else None)
+        ax.add_patch(patch)
+        patches.append(patch)
+    return patches
 
 
 def draw_robot(ax: Axes, q: Sequence[float] | np.ndarray, scenario: Scenario, law: int | None = None,
@@ -209,8 +209,9 @@ def view_limits(traj: Trajectory, scenario: Scenario, margin: float = 0.05) -> t
             xs += [np.atleast_1d(e.xc - e.a), np.atleast_1d(e.xc + e.a)]
             ys += [np.atleast_1d(e.yc - e.a), np.atleast_1d(e.yc + e.a)]
     for o in scenario.obstacles:
-        xs += [np.array([o.x - o.r, o.x + o.r])]
-        ys += [np.array([o.y - o.r, o.y + o.r])]
+        x0, x1, y0, y1 = o.bounds()
+        xs += [np.array([x0, x1])]
+        ys += [np.array([y0, y1])]
     gx, gy, gth = scenario.goal_q
     length = scenario.link("arm").length
     xs += [np.array([gx, gx + length * math.cos(gth)])]

@@ -30,6 +30,14 @@ from typing import Any
 
 import tomli_w
 
+from .obstacles import AnyObstacle, Obstacle, PolygonObstacle, RectangleObstacle
+
+__all__ = [   # the obstacle shapes live in obstacles.py and are re-exported here
+    "LINK_NAMES", "MAX_SCENARIO_BYTES", "MAX_SEED", "AnyObstacle", "Controller", "GASettings", "Link", "Obstacle",
+    "Penalty", "PolygonObstacle", "RectangleObstacle", "Robot", "Scenario", "ScenarioError", "Timing", "Vec3", "Vec6",
+    "Weights", "load_scenario", "parse_scenario", "valid_seed",
+]
+
 LINK_NAMES = ("x_carriage", "y_carriage", "arm")
 
 Vec3 = tuple[float, float, float]
@@ -140,15 +148,6 @@ class Link:
         )
 
 
-@dataclass(frozen=True)
-class Obstacle:
-    """A circular obstacle of radius r centred at (x, y)."""
-
-    x: float
-    y: float
-    r: float
-
-
 MAX_SEED = 2**63 - 1
 """The largest seed: the largest integer a TOML file (a run folder's scenario.toml) holds."""
 
@@ -194,7 +193,7 @@ class Scenario:
     weights: Weights
     penalty: Penalty
     links: tuple[Link, Link, Link]
-    obstacles: tuple[Obstacle, ...]
+    obstacles: tuple[AnyObstacle, ...]   # discs, rectangles, convex polygons (obstacles.py)
     ga: GASettings
     min_dwell: float = 0.0   # [genes] min_dwell: the shortest time a law holds between switches (0: any)
     source: str = field(default="<string>", compare=False)
@@ -260,7 +259,7 @@ class Scenario:
         if self.controller.smooth_limit:
             data["controller"]["smooth_limit"] = True
         if self.obstacles:
-            data["obstacles"] = [dataclasses.asdict(o) for o in self.obstacles]
+            data["obstacles"] = [o.to_dict() for o in self.obstacles]
         return data
 
     def to_toml(self) -> str:

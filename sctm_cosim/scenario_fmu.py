@@ -12,7 +12,13 @@ import re
 from functools import lru_cache
 from typing import Any
 
+from .obstacles import polygon_of
 from .scenario import Scenario, ScenarioError
+
+MAX_OBSTACLES = 32
+MAX_VERTICES = 128
+"""PPRSCTM's obstacle slots and its shared pool of polygon vertices (SCTM_MAX_OBSTACLES and
+SCTM_MAX_VERTICES of fmu_src/model/sctm.h): 32 obstacles, as many as 32 rectangles."""
 
 _STATE = ("x", "y", "theta")
 _NAMED = {
@@ -29,9 +35,40 @@ _NAMED = {
 _INDEXED = {
     "Kp": "controller.Kp[{i}]", "Kv": "controller.Kv[{i}]", "dls_lambda": "controller.dls_lambda[{i}]",
     "obstacle_x": "obstacles[{i}].x", "obstacle_y": "obstacles[{i}].y", "check_link": "links[{i}].checked",
+    "obstacle_kind": "obstacles[{i}].shape", "obstacle_first": "obstacles[{i}] (its vertices)",
+    "obstacle_count": "obstacles[{i}] (its vertices)",
     "ellipse_a": "links[{i}] (its ellipse's semi-axis a = length / 2 (1 + alpha) + penalty.margin)",
     "ellipse_b": "links[{i}] (its ellipse's semi-axis b = width / 2 (1 + beta) + penalty.margin)",
 }
+
+
+def obstacle_values(s: Scenario) -> dict[str, float | int | bool]:
+    """PPRSCTM's obstacle parameters for the scenario's obstacles: a disc is the point of its centre
+    (obstacle_kind 0), a rectangle or polygon (kind 1) the run of its vertices in the vertex pool;
+    ValueError if there are more obstacles or vertices than the FMU has."""
+    if len(s.obstacles) > MAX_OBSTACLES:
+        raise ValueError(f"{s.source}: {len(s.obstacles)} obstacles; PPRSCTM.fmu takes at most {MAX_OBSTACLES}")
+    v: dict[str, float | int | bool] = {}
+    used = 0
+    for i, o in enumerate(s.obstacles, start=1):
+        vertices = polygon_of(o)
+        v[f"obstacle_x[{i}]"], v[f"obstacle_y[{i}]"] = o.centre
+        v[f"obstacle_kind[{i}]"] = 0 if vertices is None else 1
+        if vertices is None:
+            continue
+        if used + len(vertices) > MAX_VERTICES:
+            raise ValueError(f"{s.source}: the rectangles and polygons have {vertex_count(s)} vertices in all; "
+                             f"PPRSCTM.fmu takes at most {MAX_VERTICES} (a rectangle has 4)")
+        v[f"obstacle_first[{i}]"], v[f"obstacle_count[{i}]"] = used + 1, len(vertices)
+        for k, (x, y) in enumerate(vertices, start=used + 1):
+            v[f"vertex_x[{k}]"], v[f"vertex_y[{k}]"] = x, y
+        used += len(vertices)
+    return v
+
+
+def vertex_count(s: Scenario) -> int:
+    """The polygon vertices the scenario's obstacles take from PPRSCTM's pool."""
+    return sum(len(polygon_of(o) or ()) for o in s.obstacles)
 
 
 def scenario_field(variable: str) -> str | None:
@@ -41,6 +78,25 @@ def scenario_field(variable: str) -> str | None:
         pattern = _INDEXED.get(m.group(1))
         return pattern.format(i=int(m.group(2)) - 1) if pattern else None
     return _NAMED.get(variable)
+
+
+def _vertex_field(scenario: Scenario, variable: str) -> str | None:
+    """The scenario field of PPRSCTM's pool vertex ``variable`` (``vertex_y[6]``): a polygon's
+    ``obstacles[i].vertices[k][1]``, or the rectangle ``obstacles[i]`` whose corner it is."""
+    m = re.fullmatch(r"vertex_([xy])\[(\d+)\]", variable)
+    if not m:
+        return None
+    left = int(m.group(2)) - 1
+    for i, o in enumerate(scenario.obstacles):
+        vertices = polygon_of(o)
+        if vertices is None:
+            continue
+        if left < len(vertices):
+            if o.shape == "polygon":
+                return f"obstacles[{i}].vertices[{left}][{'xy'.index(m.group(1))}]"
+            return f"obstacles[{i}] (a corner of the rectangle)"
+        left -= len(vertices)
+    return None
 
 
 def _named_variable(message: str, values: dict[str, Any]) -> str | None:
@@ -78,7 +134,7 @@ def check_with_fmu(scenario: Scenario) -> None:
     if message is None:
         return
     variable = _named_variable(message, values)
-    where = scenario_field(variable) if variable else None
+    where = (scenario_field(variable) or _vertex_field(scenario, variable)) if variable else None
     if variable is not None and where is not None and " " not in where:
         where = f"{where} = {values[variable]!r}"
     raise ScenarioError(scenario.source, where or "", f"PPRSCTM.fmu refuses it: {message}")

@@ -9,7 +9,8 @@ import difflib
 import math
 from typing import Any, Callable
 
-from .scenario import (LINK_NAMES, MAX_SEED, Controller, GASettings, Link, Obstacle, Penalty, Robot, Scenario, ScenarioError,
+from .obstacles import SHAPES, AnyObstacle, Obstacle, PolygonObstacle, RectangleObstacle, convexity_problem
+from .scenario import (LINK_NAMES, MAX_SEED, Controller, GASettings, Link, Penalty, Robot, Scenario, ScenarioError,
                        Timing, Vec3, Weights)
 
 
@@ -64,6 +65,14 @@ GUARDS = (
 )
 """The optional robustness fields of [penalty] (docs/FIDELITY.md): name, meaning.  Their ranges are
 PPRSCTM's own (``scenario_fmu``)."""
+
+
+_OBSTACLE_KEYS = {
+    "disc": ("shape", "x", "y", "r"),
+    "rectangle": ("shape", "x", "y", "width", "height", "angle"),
+    "polygon": ("shape", "vertices"),
+}
+"""The keys of an [[obstacles]] table for each shape."""
 
 
 class ScenarioParser:
@@ -311,20 +320,60 @@ class ScenarioParser:
             ))
         return tuple(links)  # type: ignore[return-value]
 
-    def obstacles(self, data: dict[str, Any]) -> tuple[Obstacle, ...]:
+    def obstacles(self, data: dict[str, Any]) -> tuple[AnyObstacle, ...]:
         items = data.get("obstacles", [])
         if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
             raise self.fail_value("obstacles", items, "must be an array of tables ([[obstacles]])")
-        out = []
+        out: list[AnyObstacle] = []
         for i, item in enumerate(items):
             p = f"obstacles[{i}]"
-            self.no_unknown(item, p, ("x", "y", "r"))
-            out.append(Obstacle(
-                x=self.number(item, "x", f"{p}.x", "the centre's x in m"),
-                y=self.number(item, "y", f"{p}.y", "the centre's y in m"),
-                r=self.number(item, "r", f"{p}.r", "a radius in m", lambda v: v > 0, "> 0"),
-            ))
+            shape = item.get("shape", "disc")
+            if shape not in SHAPES:
+                raise self.fail_value(f"{p}.shape", shape, "must be one of " + ", ".join(repr(s) for s in SHAPES)
+                                      + " (or left out for a disc)")
+            self.no_unknown(item, p, _OBSTACLE_KEYS[shape])
+            if shape == "disc":
+                out.append(Obstacle(
+                    x=self.number(item, "x", f"{p}.x", "the centre's x in m"),
+                    y=self.number(item, "y", f"{p}.y", "the centre's y in m"),
+                    r=self.number(item, "r", f"{p}.r", "a radius in m", lambda v: v > 0, "> 0"),
+                ))
+            elif shape == "rectangle":
+                out.append(self.rectangle(item, p))
+            else:
+                out.append(self.polygon(item, p))
         return tuple(out)
+
+    def rectangle(self, item: dict[str, Any], p: str) -> RectangleObstacle:
+        return RectangleObstacle(
+            x=self.number(item, "x", f"{p}.x", "the centre's x in m"),
+            y=self.number(item, "y", f"{p}.y", "the centre's y in m"),
+            width=self.number(item, "width", f"{p}.width", "the side along the rectangle's angle in m",
+                              lambda v: v > 0, "> 0"),
+            height=self.number(item, "height", f"{p}.height", "the side across the rectangle's angle in m",
+                               lambda v: v > 0, "> 0"),
+            angle=(self.number(item, "angle", f"{p}.angle", "the rotation in rad, counter-clockwise from X")
+                   if "angle" in item else 0.0),
+        )
+
+    def polygon(self, item: dict[str, Any], p: str) -> PolygonObstacle:
+        what = "the corners of a convex polygon in order, [[x, y], ...] in m, at least 3"
+        value = self.get(item, "vertices", f"{p}.vertices", what)
+        if not isinstance(value, list):
+            raise self.fail_value(f"{p}.vertices", value, f"must be an array, got {_type_name(value)} ({what})")
+        if len(value) < 3:
+            raise self.fail_value(f"{p}.vertices", value, f"has {len(value)} vertices, expected at least 3 ({what})")
+        vertices = []
+        for k, pair in enumerate(value):
+            where = f"{p}.vertices[{k}]"
+            if not isinstance(pair, list) or len(pair) != 2:
+                raise self.fail_value(where, pair, "must be a pair [x, y] of numbers in m")
+            vertices.append((self.as_number(pair[0], f"{where}[0]", "a vertex's x in m"),
+                             self.as_number(pair[1], f"{where}[1]", "a vertex's y in m")))
+        problem = convexity_problem(tuple(vertices))
+        if problem is not None:
+            raise self.fail(f"{p}.vertices", problem)
+        return PolygonObstacle(vertices=tuple(vertices))
 
     def ga(self, data: dict[str, Any]) -> GASettings:
         keys = ("population", "crossover_rate", "swap_probability", "mutation_rate", "elite",

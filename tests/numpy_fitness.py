@@ -2,7 +2,10 @@
 
 fitness = sum_k ||x_d - x(k)||^2_W(k) + zeta * sum_k P_Total(k), k = 1..N, t_k = k * sample_period.
 P_Total(k) counts the (obstacle, checked link) pairs whose obstacle centre lies strictly
-inside the link's inflated ellipse, f_i(x_o, y_o) < 0 with f_i from eq. (29).
+inside the link's inflated ellipse, f_i(x_o, y_o) < 0 with f_i from eq. (29).  A rectangle or
+polygon obstacle counts with its least f_i over the whole polygon (docs/OBSTACLES.md), computed
+here on the printed conic: along each edge f_i is a quadratic in the edge parameter, minimised in
+closed form; -1 (f_i at the ellipse's centre) when the polygon holds the centre.
 Angles are not wrapped: the paper's error is the plain difference theta_d - theta.
 """
 
@@ -13,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sctm_cosim.geometry import link_ellipses
+from sctm_cosim.obstacles import polygon_of
 from sctm_cosim.scenario import Scenario
 
 
@@ -50,6 +54,25 @@ def ellipse_value(coeffs, x, y) -> np.ndarray:
     return A * x * x + B * x * y + C * y * y + D * x + E * y + F
 
 
+def polygon_min_level(coeffs, xc, yc, vertices) -> np.ndarray:
+    """The least f(x, y) over the convex polygon ``vertices`` ((n, 2), either orientation) for
+    ellipses with conic ``coeffs`` and centres (xc, yc) (arrays over poses)."""
+    A, B, C, D, E, F = coeffs
+    v = np.asarray(vertices, dtype=float)
+    best = np.full(np.shape(A), np.inf)
+    sides = []
+    for (px, py), (qx, qy) in zip(v, np.roll(v, -1, axis=0)):
+        dx, dy = qx - px, qy - py
+        q2 = A * dx * dx + B * dx * dy + C * dy * dy      # > 0: the conic is positive definite
+        q1 = 2 * A * px * dx + B * (px * dy + py * dx) + 2 * C * py * dy + D * dx + E * dy
+        t = np.clip(-q1 / (2 * q2), 0.0, 1.0)
+        best = np.minimum(best, ellipse_value(coeffs, px + t * dx, py + t * dy))
+        sides.append(dx * (np.asarray(yc) - py) - dy * (np.asarray(xc) - px))   # > 0: centre left of the edge
+    sides = np.array(sides)
+    holds_centre = np.all(sides >= 0, axis=0) | np.all(sides <= 0, axis=0)
+    return np.where(holds_centre, -1.0, best)
+
+
 def weight_matrix(scenario: Scenario) -> np.ndarray:
     """(N, 6) weights W(k) for k = 1..N: w before switch_sample, w_star from it on (eq. 32)."""
     n = scenario.timing.n_samples
@@ -70,16 +93,22 @@ def _check_states(states: np.ndarray, scenario: Scenario) -> np.ndarray:
 
 
 def _levels(states_at_samples, scenario: Scenario):
-    """f_i(x_o, y_o) of eq. (29), an array over the samples, for each (checked link, obstacle)."""
+    """f_i(x_o, y_o) of eq. (29) (a polygon's least f_i), an array over the samples, for each
+    (checked link, obstacle)."""
     states = np.asarray(states_at_samples, dtype=float)
     if not scenario.obstacles:
         return
     ellipses = link_ellipses(states, scenario)
     for link in scenario.links:
         if link.checked:
-            coeffs = ellipse_coefficients(*ellipses[link.name])
+            e = ellipses[link.name]
+            coeffs = ellipse_coefficients(*e)
             for obstacle in scenario.obstacles:
-                yield ellipse_value(coeffs, obstacle.x, obstacle.y)
+                vertices = polygon_of(obstacle)
+                if vertices is None:
+                    yield ellipse_value(coeffs, obstacle.x, obstacle.y)
+                else:
+                    yield polygon_min_level(coeffs, e.xc, e.yc, vertices)
 
 
 def penalty_counts(states_at_samples, scenario: Scenario) -> np.ndarray:

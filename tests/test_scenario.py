@@ -121,7 +121,8 @@ def test_shipped_ellipses_enclose_their_rectangles(path: Path):
 def test_arm_margin_exceeds_obstacle_radius(path: Path):
     """Documented claim: the inflated arm ellipse stays > r from the arm's rectangle.
 
-    So an obstacle centre outside the inflated ellipse cannot overlap the arm.
+    So an obstacle centre outside the inflated ellipse cannot overlap the arm (a rectangle or
+    polygon wholly outside it is more than that gap away: r = 0 for them).
     """
     scenario = load_scenario(path)
     arm = scenario.link("arm")
@@ -130,7 +131,7 @@ def test_arm_margin_exceeds_obstacle_radius(path: Path):
     u = np.abs(a * np.cos(t)) - arm.a_hat
     v = np.abs(b * np.sin(t)) - arm.b_hat
     gap = np.hypot(np.maximum(u, 0), np.maximum(v, 0)) + np.minimum(np.maximum(u, v), 0)
-    radius = max((o.r for o in scenario.obstacles), default=0.08)
+    radius = max((getattr(o, "r", 0.0) for o in scenario.obstacles), default=0.08)
     assert gap.min() > radius
     assert gap.min() == pytest.approx(0.0838, abs=5e-4)
 

@@ -26,6 +26,7 @@ int model_validate(const ModelData *d, char *msg, size_t msg_len) {
                  d->sample_period);
         return -1;
     }
+    if (sctm_check_obstacles(&d->set, msg, msg_len)) return -1;
     for (int i = 0; i < SCTM_LINKS; i++) {
         if (d->set.check_link[i] && !(d->set.ellipse_a[i] > 0.0 && d->set.ellipse_b[i] > 0.0)) {
             snprintf(msg, msg_len, "ellipse_a[%d] = %g, ellipse_b[%d] = %g: a checked link needs both "

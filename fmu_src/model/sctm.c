@@ -111,6 +111,64 @@ static int inside(double value, double *depth) {
     return 1;
 }
 
+/* (x, y) in the frame of the ellipse (xc, yc, angle with sine s, cosine c, semi-axes a, b) scaled
+ * to its unit circle: eq. (29)'s normalised level there is u^2 + v^2 - 1 (ellipse_value). */
+static void unit_frame(double xc, double yc, double s, double c, double a, double b, double x, double y,
+                       double *u, double *v) {
+    const double dx = x - xc, dy = y - yc;
+    *u = (dx * c + dy * s) / a;
+    *v = (dy * c - dx * s) / b;
+}
+
+/* The least eq. (29) level over polygon obstacle o for that ellipse.  The map to the unit-circle
+ * frame is affine, so the mapped polygon is convex and the least level is the squared distance
+ * from the origin (the ellipse's centre) to it, minus 1: -1 if it holds the origin, else the
+ * nearest point of its edges.  For a single point this is ellipse_value. */
+static double polygon_level(const SCTMSettings *s, int o, double xc, double yc, double sn, double cs,
+                            double a, double b) {
+    const int n = s->obstacle_count[o];
+    const double *vx = s->vertex_x + (s->obstacle_first[o] - 1), *vy = s->vertex_y + (s->obstacle_first[o] - 1);
+    double pu, pv, best = INFINITY;
+    int left = 0, right = 0;
+    unit_frame(xc, yc, sn, cs, a, b, vx[n - 1], vy[n - 1], &pu, &pv);
+    for (int k = 0; k < n; k++) {
+        double qu, qv;
+        unit_frame(xc, yc, sn, cs, a, b, vx[k], vy[k], &qu, &qv);
+        const double eu = qu - pu, ev = qv - pv;
+        const double side = pu * ev - pv * eu;   /* > 0: the origin is left of the edge p -> q */
+        left |= side > 0.0;
+        right |= side < 0.0;
+        double t = -(pu * eu + pv * ev) / (eu * eu + ev * ev);   /* edges have length > 0 (checked) */
+        t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+        const double du = pu + t * eu, dv = pv + t * ev;
+        const double d2 = du * du + dv * dv;
+        if (d2 < best) best = d2;
+        pu = qu;
+        pv = qv;
+    }
+    return (left && right) ? best - 1.0 : -1.0;   /* the origin on no edge's outer side: inside */
+}
+
+/* Whether polygon obstacle o's bounding box comes within `reach` of (px, py). */
+static int polygon_near(const SCTMSettings *s, int o, double px, double py, double reach) {
+    const int first = s->obstacle_first[o] - 1, n = s->obstacle_count[o];
+    double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+    for (int k = first; k < first + n; k++) {
+        x0 = fmin(x0, s->vertex_x[k]); x1 = fmax(x1, s->vertex_x[k]);
+        y0 = fmin(y0, s->vertex_y[k]); y1 = fmax(y1, s->vertex_y[k]);
+    }
+    const double dx = fmax(fmax(x0 - px, px - x1), 0.0), dy = fmax(fmax(y0 - py, py - y1), 0.0);
+    return dx * dx + dy * dy <= reach * reach;
+}
+
+/* Obstacle o's term of P_Total for one ellipse (its depth added to *depth). */
+static int obstacle_term(const SCTMSettings *s, int o, double xc, double yc, double sn, double cs, double a,
+                         double b, double *depth) {
+    if (s->obstacle_kind[o] == SCTM_OBSTACLE_POLYGON)
+        return inside(polygon_level(s, o, xc, yc, sn, cs, a, b), depth);
+    return inside(ellipse_value(xc, yc, sn, cs, a, b, s->obstacle_x[o], s->obstacle_y[o]), depth);
+}
+
 int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ], double *depth) {
     /* Link poses: X carriage at (x, 0), Y carriage at (x, y), both at angle
      * 0; the arm's ellipse sits at the bar's midpoint, along theta. */
@@ -122,23 +180,27 @@ int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ], double *depth) {
         const double a = s->ellipse_a[i], b = s->ellipse_b[i];
         if (i < 2) {
             const double yc = (i == 0) ? 0.0 : z[1];
-            for (int o = 0; o < s->n_obstacles; o++)
-                p += inside(ellipse_value(z[0], yc, 0.0, 1.0, a, b, s->obstacle_x[o], s->obstacle_y[o]), depth);
+            for (int o = 0; o < s->n_obstacles; o++) p += obstacle_term(s, o, z[0], yc, 0.0, 1.0, a, b, depth);
             continue;
         }
         /* The arm's ellipse lies within half + max(a, b) of the pivot: an obstacle
          * clearly farther away is outside it, without the trigonometry. */
         const double reach = (half + (a > b ? a : b)) * (1.0 + 1e-9);
-        int near = 0;
+        int near = 0, polygon_near_at[SCTM_MAX_OBSTACLES];
         for (int o = 0; o < s->n_obstacles; o++) {
+            polygon_near_at[o] = 0;
+            if (s->obstacle_kind[o] == SCTM_OBSTACLE_POLYGON) {
+                near |= polygon_near_at[o] = polygon_near(s, o, z[0], z[1], reach);
+                continue;
+            }
             const double dx = s->obstacle_x[o] - z[0], dy = s->obstacle_y[o] - z[1];
             near |= dx * dx + dy * dy <= reach * reach;
         }
         if (!near) continue;
         const double sn = sin(z[2]), cs = cos(z[2]);
         for (int o = 0; o < s->n_obstacles; o++)
-            p += inside(ellipse_value(z[0] + half * cs, z[1] + half * sn, sn, cs, a, b, s->obstacle_x[o],
-                                      s->obstacle_y[o]), depth);
+            if (s->obstacle_kind[o] != SCTM_OBSTACLE_POLYGON || polygon_near_at[o])
+                p += obstacle_term(s, o, z[0] + half * cs, z[1] + half * sn, sn, cs, a, b, depth);
     }
     return p;
 }
@@ -214,6 +276,58 @@ int sctm_check_laws(const SCTMSettings *s, char *msg, size_t msg_len) {
         snprintf(msg, msg_len, "dls_sigma = %g is invalid: use 0 (no fading) or a singular value in (0, 10]",
                  s->dls_sigma);
         return -1;
+    }
+    return 0;
+}
+
+#define SCTM_TWO_PI 6.283185307179586
+
+/* Why the n vertices (x, y) are not a strictly convex, simple polygon (the rule of
+ * sctm_cosim/obstacles.py's convexity_problem), or NULL; *at gets the vertex (0-based). */
+static const char *polygon_problem(const double *x, const double *y, int n, int *at) {
+    int sign = 0;
+    double total = 0.0;
+    for (int k = 0; k < n; k++) {
+        const int j = (k + n - 1) % n, l = (k + 1) % n;
+        const double ex = x[k] - x[j], ey = y[k] - y[j], fx = x[l] - x[k], fy = y[l] - y[k];
+        const double le = hypot(ex, ey), lf = hypot(fx, fy), cross = ex * fy - ey * fx;
+        *at = k;
+        if (le == 0.0 || lf == 0.0) return "repeats its neighbour (give each corner once)";
+        if (!(fabs(cross) > SCTM_CONVEX_TOLERANCE * le * lf))
+            return "lies on the straight line through its neighbours (leave it out, or move it off the line)";
+        const int turn = cross > 0.0 ? 1 : -1;
+        if (sign && turn != sign)
+            return "turns the other way: the polygon is not convex (list the corners of a convex shape in order)";
+        sign = turn;
+        total += atan2(cross, ex * fx + ey * fy);
+    }
+    *at = 0;
+    if (fabs(fabs(total) - SCTM_TWO_PI) > 1e-6) return "starts a polygon whose edges cross (list the corners in order)";
+    return NULL;
+}
+
+int sctm_check_obstacles(const SCTMSettings *s, char *msg, size_t msg_len) {
+    for (int o = 0; o < s->n_obstacles; o++) {
+        const int kind = s->obstacle_kind[o], first = s->obstacle_first[o], n = s->obstacle_count[o];
+        if (kind == SCTM_OBSTACLE_POINT) continue;
+        if (kind != SCTM_OBSTACLE_POLYGON) {
+            snprintf(msg, msg_len, "obstacle_kind[%d] = %d is invalid: use 0 (a point, a disc's centre) or 1 (a "
+                     "convex polygon)", o + 1, kind);
+            return -1;
+        }
+        if (n < 3 || first < 1 || first > SCTM_MAX_VERTICES - n + 1) {
+            snprintf(msg, msg_len, "obstacle_count[%d] = %d, obstacle_first[%d] = %d are invalid: a polygon "
+                     "(obstacle_kind[%d] = 1) needs at least 3 vertices, all in vertex_x/vertex_y[1..%d]",
+                     o + 1, n, o + 1, first, o + 1, SCTM_MAX_VERTICES);
+            return -1;
+        }
+        int at;
+        const char *why = polygon_problem(s->vertex_x + first - 1, s->vertex_y + first - 1, n, &at);
+        if (why) {
+            snprintf(msg, msg_len, "obstacle_first[%d] = %d: the polygon of vertex_x/vertex_y[%d..%d] is invalid: "
+                     "vertex %d %s", o + 1, first, first, first + n - 1, first + at, why);
+            return -1;
+        }
     }
     return 0;
 }

@@ -12,7 +12,11 @@
 #include "psc.h"
 
 #define SCTM_N_LAWS 3    /* C(3, 2) partly stable controllers of the PPR robot */
-#define SCTM_MAX_OBSTACLES 8
+#define SCTM_MAX_OBSTACLES 32
+#define SCTM_MAX_VERTICES 128   /* the shared pool of polygon vertices (32 rectangles) */
+#define SCTM_OBSTACLE_POINT 0   /* obstacle_kind: the centre point is tested (a disc) */
+#define SCTM_OBSTACLE_POLYGON 1 /* obstacle_kind: the whole convex polygon is tested */
+#define SCTM_CONVEX_TOLERANCE 1e-9   /* the least |sin| of a polygon's turn at a vertex */
 #define SCTM_LINKS 3     /* X carriage, Y carriage, arm */
 
 /* Controller and cost settings (all plain values, no pointers). */
@@ -22,10 +26,15 @@ typedef struct {
     double goal[PPR_NZ];           /* x_d = (q_d, q'_d) */
     double f_max;                  /* actuator limit per carriage [N] */
     double det_min;                /* singularity guard on det(Mc) */
-    /* Obstacle penalty (eq. 29, 31): obstacle centres, the inflated ellipse
-     * semi-axes a, b of each link, and which links are checked. */
+    /* Obstacle penalty (eq. 29, 31): the obstacles, the inflated ellipse semi-axes a, b of each
+     * link, and which links are checked.  Obstacle o is a point (obstacle_x, obstacle_y), a
+     * disc's centre, when obstacle_kind[o] = SCTM_OBSTACLE_POINT; with SCTM_OBSTACLE_POLYGON it
+     * is the convex polygon of the obstacle_count[o] pool vertices vertex_x/vertex_y from the
+     * 1-based obstacle_first[o] on, in order (either orientation; sctm_check_obstacles). */
     int n_obstacles;
     double obstacle_x[SCTM_MAX_OBSTACLES], obstacle_y[SCTM_MAX_OBSTACLES];
+    int obstacle_kind[SCTM_MAX_OBSTACLES], obstacle_first[SCTM_MAX_OBSTACLES], obstacle_count[SCTM_MAX_OBSTACLES];
+    double vertex_x[SCTM_MAX_VERTICES], vertex_y[SCTM_MAX_VERTICES];
     double ellipse_a[SCTM_LINKS], ellipse_b[SCTM_LINKS];
     int check_link[SCTM_LINKS];
     double arm_length;
@@ -89,10 +98,17 @@ void sctm_derivative(void *ctx, const double z[PPR_NZ], double dz[PPR_NZ]);
 /* Adds sample k to the running sums (a SampleFn). */
 void sctm_sample(void *ctx, long k, const double z[PPR_NZ]);
 
-/* P_Total at state z: obstacle centres inside the checked links' ellipses.  *depth gets the sum,
- * over those, of 1 - eq. (29)'s normalised level (0 on the ellipse, 1 at its centre): a graded
- * measure, so that a search can tell a grazing pass from one through the middle. */
+/* P_Total at state z: the (checked link, obstacle) pairs whose obstacle reaches inside the link's
+ * ellipse.  A point obstacle is tested as eq. (31) tests an obstacle centre; a polygon by its
+ * point of least eq. (29) level (the polygon point nearest the origin once mapped into the
+ * ellipse's unit-circle frame; docs/OBSTACLES.md).  *depth gets the sum, over those pairs, of
+ * 1 - that normalised level (0 on the ellipse, 1 at its centre): a graded measure, so that a
+ * search can tell a grazing pass from one through the middle. */
 int sctm_penalty(const SCTMSettings *set, const double z[PPR_NZ], double *depth);
+
+/* Checks the obstacles: each one's kind, and a polygon's vertex range in the pool, at least 3
+ * vertices, strictly convex and simple; 0 if valid, else writes the reason to msg. */
+int sctm_check_obstacles(const SCTMSettings *set, char *msg, size_t msg_len);
 
 /* Checks the robot and the laws' settings (masses, gains, f_max, det_min, the damping); 0 if
  * valid, else writes the reason, naming the parameter and the fix, to msg. */

@@ -88,3 +88,14 @@ def gene_grid(s: Scenario) -> GeneGrid:
     if int(sampled.sum()) != n_samples:
         raise ValueError(f"{s.source}: the grid holds {int(sampled.sum())} sample instants, not {n_samples}")
     return GeneGrid(steps_a, weights, sampled, T)
+
+
+def extended_obstacles_message(s: Scenario) -> str | None:
+    """Why the relaxed bound cannot take the scenario's obstacles (it constrains eq. (29) at disc
+    centres only), or None when every obstacle is a disc."""
+    extended = [i for i, o in enumerate(s.obstacles) if o.shape != "disc"]
+    if not extended:
+        return None
+    return (f"{s.source}: obstacles[{extended[0]}] is a {s.obstacles[extended[0]].shape}: the relaxed bound "
+            "constrains disc centres only (a polygon's least ellipse level is not smooth in the state); "
+            "use discs, or run the GA, which penalises every shape")

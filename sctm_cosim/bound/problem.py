@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..scenario import Scenario
-from .grid import GeneGrid, gene_grid
+from .grid import GeneGrid, extended_obstacles_message, gene_grid
 from .laws import relaxed_rhs
 
 
@@ -63,8 +63,8 @@ def _clearances(s: Scenario, z: Any) -> list[Any]:
         else:
             sn, cs = ca.sin(z[2]), ca.cos(z[2])
             xc, yc = z[0] + half * cs, z[1] + half * sn
-        for o in s.obstacles:
-            dx, dy = o.x - xc, o.y - yc
+        for o in s.obstacles:   # discs only (extended_obstacles_message)
+            dx, dy = o.centre[0] - xc, o.centre[1] - yc
             out.append(((dx * cs + dy * sn) / a) ** 2 + ((dy * cs - dx * sn) / b) ** 2 - 1)
     return out
 
@@ -93,6 +93,9 @@ class RelaxedProblem:
 
     def __post_init__(self) -> None:
         s = self.scenario
+        refusal = extended_obstacles_message(s)
+        if refusal is not None:
+            raise ValueError(refusal)
         self.grid = gene_grid(s)
         self.rhs = relaxed_rhs(s, self.plant)
         self.gene = gene_function(s, self.grid, self.rhs)
