@@ -131,7 +131,8 @@ def convexity_problem(vertices: tuple[Point, ...]) -> str | None:
         ex, ey, fx, fy = bx - ax, by - ay, cx - bx, cy - by
         le, lf = math.hypot(ex, ey), math.hypot(fx, fy)
         if le == 0.0 or lf == 0.0:
-            return f"vertex {k} repeats its neighbour: give each corner once"
+            first, second = ((k - 1) % n, k) if le == 0.0 else (k, (k + 1) % n)
+            return f"vertices {first} and {second} are the same point: give each corner once"
         cross = ex * fy - ey * fx
         if abs(cross) <= CONVEX_TOLERANCE * le * lf:
             return (f"vertex {k} lies on the straight line through its neighbours (or turns back): "
