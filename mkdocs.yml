@@ -18,6 +18,7 @@ nav:
   - Reliability: RELIABILITY.md
   - Benchmarks: BENCHMARKS.md
   - How far from optimal: BOUND.md
+  - Obstacle shapes: OBSTACLES.md
 plugins:
   - search
   - mkdocstrings:

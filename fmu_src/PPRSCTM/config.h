@@ -41,14 +41,19 @@ typedef struct {
     SCTMCost twin_cost;      /* the twin's fragile-use watch (scratch, not an output) */
 } ModelData;
 
+/* Obstacles 1..8 keep the value references they had before the shapes (their centre rows come
+ * where they always were); obstacles 9..32, the shape rows and the vertex pool follow the last
+ * older row, so every earlier variable keeps its value reference. */
 #define SCTM_OBSTACLE(X, i, n, x0, y0) \
-    X(obstacle_kind_##n, "obstacle_kind[" #n "]", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, 0, 1, "", set.obstacle_kind[i], "Shape of obstacle " #n ": 0 = the point obstacle_x/obstacle_y (a disc's centre), 1 = the convex polygon of obstacle_count vertices from obstacle_first on") \
     X(obstacle_x_##n, "obstacle_x[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, x0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.obstacle_x[i], "X of obstacle centre " #n " (a point obstacle; unused by a polygon)") \
-    X(obstacle_y_##n, "obstacle_y[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, y0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.obstacle_y[i], "Y of obstacle centre " #n " (a point obstacle; unused by a polygon)") \
-    X(obstacle_first_##n, "obstacle_first[" #n "]", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 1, SCTM_MAX_VERTICES, "", set.obstacle_first[i], "First vertex (vertex_x/vertex_y index) of polygon obstacle " #n) \
-    X(obstacle_count_##n, "obstacle_count[" #n "]", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, 0, SCTM_MAX_VERTICES, "", set.obstacle_count[i], "Number of vertices (at least 3, convex, in order) of polygon obstacle " #n)
+    X(obstacle_y_##n, "obstacle_y[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, y0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.obstacle_y[i], "Y of obstacle centre " #n " (a point obstacle; unused by a polygon)")
 
 #define SCTM_OBSTACLE0(X, i, n) SCTM_OBSTACLE(X, i, n, 0.0, 0.0)
+
+#define SCTM_OBSTACLE_SHAPE(X, i, n) \
+    X(obstacle_kind_##n, "obstacle_kind[" #n "]", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, 0, 1, "", set.obstacle_kind[i], "Shape of obstacle " #n ": 0 = the point obstacle_x/obstacle_y (a disc's centre), 1 = the convex polygon of obstacle_count vertices from obstacle_first on") \
+    X(obstacle_first_##n, "obstacle_first[" #n "]", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 1, SCTM_MAX_VERTICES, "", set.obstacle_first[i], "First vertex (vertex_x/vertex_y index) of polygon obstacle " #n) \
+    X(obstacle_count_##n, "obstacle_count[" #n "]", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, 0, SCTM_MAX_VERTICES, "", set.obstacle_count[i], "Number of vertices (at least 3, convex, in order) of polygon obstacle " #n)
 
 #define SCTM_VERTEX(X, i, n) \
     X(vertex_x_##n, "vertex_x[" #n "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, "m", set.vertex_x[i], "X of polygon vertex " #n " (the pool the polygon obstacles take their vertices from)") \
@@ -74,34 +79,6 @@ typedef struct {
     X(n_obstacles, "n_obstacles", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 0, SCTM_MAX_OBSTACLES, "", set.n_obstacles, "Number of obstacles used (obstacle_kind/obstacle_x/... [1..n_obstacles])") \
     SCTM_OBSTACLE(X, 0, 1, 0.25, 0.25) SCTM_OBSTACLE0(X, 1, 2) SCTM_OBSTACLE0(X, 2, 3) SCTM_OBSTACLE0(X, 3, 4) \
     SCTM_OBSTACLE0(X, 4, 5) SCTM_OBSTACLE0(X, 5, 6) SCTM_OBSTACLE0(X, 6, 7) SCTM_OBSTACLE0(X, 7, 8) \
-    SCTM_OBSTACLE0(X, 8, 9) SCTM_OBSTACLE0(X, 9, 10) SCTM_OBSTACLE0(X, 10, 11) SCTM_OBSTACLE0(X, 11, 12) \
-    SCTM_OBSTACLE0(X, 12, 13) SCTM_OBSTACLE0(X, 13, 14) SCTM_OBSTACLE0(X, 14, 15) SCTM_OBSTACLE0(X, 15, 16) \
-    SCTM_OBSTACLE0(X, 16, 17) SCTM_OBSTACLE0(X, 17, 18) SCTM_OBSTACLE0(X, 18, 19) SCTM_OBSTACLE0(X, 19, 20) \
-    SCTM_OBSTACLE0(X, 20, 21) SCTM_OBSTACLE0(X, 21, 22) SCTM_OBSTACLE0(X, 22, 23) SCTM_OBSTACLE0(X, 23, 24) \
-    SCTM_OBSTACLE0(X, 24, 25) SCTM_OBSTACLE0(X, 25, 26) SCTM_OBSTACLE0(X, 26, 27) SCTM_OBSTACLE0(X, 27, 28) \
-    SCTM_OBSTACLE0(X, 28, 29) SCTM_OBSTACLE0(X, 29, 30) SCTM_OBSTACLE0(X, 30, 31) SCTM_OBSTACLE0(X, 31, 32) \
-    SCTM_VERTEX(X, 0, 1) SCTM_VERTEX(X, 1, 2) SCTM_VERTEX(X, 2, 3) SCTM_VERTEX(X, 3, 4) SCTM_VERTEX(X, 4, 5) SCTM_VERTEX(X, 5, 6) \
-    SCTM_VERTEX(X, 6, 7) SCTM_VERTEX(X, 7, 8) SCTM_VERTEX(X, 8, 9) SCTM_VERTEX(X, 9, 10) SCTM_VERTEX(X, 10, 11) SCTM_VERTEX(X, 11, 12) \
-    SCTM_VERTEX(X, 12, 13) SCTM_VERTEX(X, 13, 14) SCTM_VERTEX(X, 14, 15) SCTM_VERTEX(X, 15, 16) SCTM_VERTEX(X, 16, 17) SCTM_VERTEX(X, 17, 18) \
-    SCTM_VERTEX(X, 18, 19) SCTM_VERTEX(X, 19, 20) SCTM_VERTEX(X, 20, 21) SCTM_VERTEX(X, 21, 22) SCTM_VERTEX(X, 22, 23) SCTM_VERTEX(X, 23, 24) \
-    SCTM_VERTEX(X, 24, 25) SCTM_VERTEX(X, 25, 26) SCTM_VERTEX(X, 26, 27) SCTM_VERTEX(X, 27, 28) SCTM_VERTEX(X, 28, 29) SCTM_VERTEX(X, 29, 30) \
-    SCTM_VERTEX(X, 30, 31) SCTM_VERTEX(X, 31, 32) SCTM_VERTEX(X, 32, 33) SCTM_VERTEX(X, 33, 34) SCTM_VERTEX(X, 34, 35) SCTM_VERTEX(X, 35, 36) \
-    SCTM_VERTEX(X, 36, 37) SCTM_VERTEX(X, 37, 38) SCTM_VERTEX(X, 38, 39) SCTM_VERTEX(X, 39, 40) SCTM_VERTEX(X, 40, 41) SCTM_VERTEX(X, 41, 42) \
-    SCTM_VERTEX(X, 42, 43) SCTM_VERTEX(X, 43, 44) SCTM_VERTEX(X, 44, 45) SCTM_VERTEX(X, 45, 46) SCTM_VERTEX(X, 46, 47) SCTM_VERTEX(X, 47, 48) \
-    SCTM_VERTEX(X, 48, 49) SCTM_VERTEX(X, 49, 50) SCTM_VERTEX(X, 50, 51) SCTM_VERTEX(X, 51, 52) SCTM_VERTEX(X, 52, 53) SCTM_VERTEX(X, 53, 54) \
-    SCTM_VERTEX(X, 54, 55) SCTM_VERTEX(X, 55, 56) SCTM_VERTEX(X, 56, 57) SCTM_VERTEX(X, 57, 58) SCTM_VERTEX(X, 58, 59) SCTM_VERTEX(X, 59, 60) \
-    SCTM_VERTEX(X, 60, 61) SCTM_VERTEX(X, 61, 62) SCTM_VERTEX(X, 62, 63) SCTM_VERTEX(X, 63, 64) SCTM_VERTEX(X, 64, 65) SCTM_VERTEX(X, 65, 66) \
-    SCTM_VERTEX(X, 66, 67) SCTM_VERTEX(X, 67, 68) SCTM_VERTEX(X, 68, 69) SCTM_VERTEX(X, 69, 70) SCTM_VERTEX(X, 70, 71) SCTM_VERTEX(X, 71, 72) \
-    SCTM_VERTEX(X, 72, 73) SCTM_VERTEX(X, 73, 74) SCTM_VERTEX(X, 74, 75) SCTM_VERTEX(X, 75, 76) SCTM_VERTEX(X, 76, 77) SCTM_VERTEX(X, 77, 78) \
-    SCTM_VERTEX(X, 78, 79) SCTM_VERTEX(X, 79, 80) SCTM_VERTEX(X, 80, 81) SCTM_VERTEX(X, 81, 82) SCTM_VERTEX(X, 82, 83) SCTM_VERTEX(X, 83, 84) \
-    SCTM_VERTEX(X, 84, 85) SCTM_VERTEX(X, 85, 86) SCTM_VERTEX(X, 86, 87) SCTM_VERTEX(X, 87, 88) SCTM_VERTEX(X, 88, 89) SCTM_VERTEX(X, 89, 90) \
-    SCTM_VERTEX(X, 90, 91) SCTM_VERTEX(X, 91, 92) SCTM_VERTEX(X, 92, 93) SCTM_VERTEX(X, 93, 94) SCTM_VERTEX(X, 94, 95) SCTM_VERTEX(X, 95, 96) \
-    SCTM_VERTEX(X, 96, 97) SCTM_VERTEX(X, 97, 98) SCTM_VERTEX(X, 98, 99) SCTM_VERTEX(X, 99, 100) SCTM_VERTEX(X, 100, 101) SCTM_VERTEX(X, 101, 102) \
-    SCTM_VERTEX(X, 102, 103) SCTM_VERTEX(X, 103, 104) SCTM_VERTEX(X, 104, 105) SCTM_VERTEX(X, 105, 106) SCTM_VERTEX(X, 106, 107) SCTM_VERTEX(X, 107, 108) \
-    SCTM_VERTEX(X, 108, 109) SCTM_VERTEX(X, 109, 110) SCTM_VERTEX(X, 110, 111) SCTM_VERTEX(X, 111, 112) SCTM_VERTEX(X, 112, 113) SCTM_VERTEX(X, 113, 114) \
-    SCTM_VERTEX(X, 114, 115) SCTM_VERTEX(X, 115, 116) SCTM_VERTEX(X, 116, 117) SCTM_VERTEX(X, 117, 118) SCTM_VERTEX(X, 118, 119) SCTM_VERTEX(X, 119, 120) \
-    SCTM_VERTEX(X, 120, 121) SCTM_VERTEX(X, 121, 122) SCTM_VERTEX(X, 122, 123) SCTM_VERTEX(X, 123, 124) SCTM_VERTEX(X, 124, 125) SCTM_VERTEX(X, 125, 126) \
-    SCTM_VERTEX(X, 126, 127) SCTM_VERTEX(X, 127, 128) \
     SCTM_LINK(X, 0, 1, "X carriage", 0.1707, 0.1354, 0) \
     SCTM_LINK(X, 1, 2, "Y carriage", 0.1707, 0.1707, 0) \
     SCTM_LINK(X, 2, 3, "arm", 0.34, 0.12, 1) \
@@ -124,7 +101,44 @@ typedef struct {
     X(energy_sum, "energy_sum", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "J", cost.energy, "With energy_sums: the mechanical energy the actuators spent so far, sum over the sample instants of T (|fx vx| + |fy vy|)") \
     X(saturated_time, "saturated_time", VT_REAL, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "s", cost.saturated_time, "With energy_sums: the time so far, in sample periods, in which a force reached f_max (the clip, or the smooth limit's knee)") \
     X(switch_count, "switch_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.switches, "Number of law changes so far between steps (chattering; the first law is not one)") \
-    X(sample_count, "sample_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.samples, "Number of sample instants so far")
+    X(sample_count, "sample_count", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", cost.samples, "Number of sample instants so far") \
+    SCTM_OBSTACLE0(X, 8, 9) SCTM_OBSTACLE0(X, 9, 10) SCTM_OBSTACLE0(X, 10, 11) SCTM_OBSTACLE0(X, 11, 12) \
+    SCTM_OBSTACLE0(X, 12, 13) SCTM_OBSTACLE0(X, 13, 14) SCTM_OBSTACLE0(X, 14, 15) SCTM_OBSTACLE0(X, 15, 16) \
+    SCTM_OBSTACLE0(X, 16, 17) SCTM_OBSTACLE0(X, 17, 18) SCTM_OBSTACLE0(X, 18, 19) SCTM_OBSTACLE0(X, 19, 20) \
+    SCTM_OBSTACLE0(X, 20, 21) SCTM_OBSTACLE0(X, 21, 22) SCTM_OBSTACLE0(X, 22, 23) SCTM_OBSTACLE0(X, 23, 24) \
+    SCTM_OBSTACLE0(X, 24, 25) SCTM_OBSTACLE0(X, 25, 26) SCTM_OBSTACLE0(X, 26, 27) SCTM_OBSTACLE0(X, 27, 28) \
+    SCTM_OBSTACLE0(X, 28, 29) SCTM_OBSTACLE0(X, 29, 30) SCTM_OBSTACLE0(X, 30, 31) SCTM_OBSTACLE0(X, 31, 32) \
+    SCTM_OBSTACLE_SHAPE(X, 0, 1) SCTM_OBSTACLE_SHAPE(X, 1, 2) SCTM_OBSTACLE_SHAPE(X, 2, 3) SCTM_OBSTACLE_SHAPE(X, 3, 4) \
+    SCTM_OBSTACLE_SHAPE(X, 4, 5) SCTM_OBSTACLE_SHAPE(X, 5, 6) SCTM_OBSTACLE_SHAPE(X, 6, 7) SCTM_OBSTACLE_SHAPE(X, 7, 8) \
+    SCTM_OBSTACLE_SHAPE(X, 8, 9) SCTM_OBSTACLE_SHAPE(X, 9, 10) SCTM_OBSTACLE_SHAPE(X, 10, 11) SCTM_OBSTACLE_SHAPE(X, 11, 12) \
+    SCTM_OBSTACLE_SHAPE(X, 12, 13) SCTM_OBSTACLE_SHAPE(X, 13, 14) SCTM_OBSTACLE_SHAPE(X, 14, 15) SCTM_OBSTACLE_SHAPE(X, 15, 16) \
+    SCTM_OBSTACLE_SHAPE(X, 16, 17) SCTM_OBSTACLE_SHAPE(X, 17, 18) SCTM_OBSTACLE_SHAPE(X, 18, 19) SCTM_OBSTACLE_SHAPE(X, 19, 20) \
+    SCTM_OBSTACLE_SHAPE(X, 20, 21) SCTM_OBSTACLE_SHAPE(X, 21, 22) SCTM_OBSTACLE_SHAPE(X, 22, 23) SCTM_OBSTACLE_SHAPE(X, 23, 24) \
+    SCTM_OBSTACLE_SHAPE(X, 24, 25) SCTM_OBSTACLE_SHAPE(X, 25, 26) SCTM_OBSTACLE_SHAPE(X, 26, 27) SCTM_OBSTACLE_SHAPE(X, 27, 28) \
+    SCTM_OBSTACLE_SHAPE(X, 28, 29) SCTM_OBSTACLE_SHAPE(X, 29, 30) SCTM_OBSTACLE_SHAPE(X, 30, 31) SCTM_OBSTACLE_SHAPE(X, 31, 32) \
+    SCTM_VERTEX(X, 0, 1) SCTM_VERTEX(X, 1, 2) SCTM_VERTEX(X, 2, 3) SCTM_VERTEX(X, 3, 4) SCTM_VERTEX(X, 4, 5) SCTM_VERTEX(X, 5, 6) \
+    SCTM_VERTEX(X, 6, 7) SCTM_VERTEX(X, 7, 8) SCTM_VERTEX(X, 8, 9) SCTM_VERTEX(X, 9, 10) SCTM_VERTEX(X, 10, 11) SCTM_VERTEX(X, 11, 12) \
+    SCTM_VERTEX(X, 12, 13) SCTM_VERTEX(X, 13, 14) SCTM_VERTEX(X, 14, 15) SCTM_VERTEX(X, 15, 16) SCTM_VERTEX(X, 16, 17) SCTM_VERTEX(X, 17, 18) \
+    SCTM_VERTEX(X, 18, 19) SCTM_VERTEX(X, 19, 20) SCTM_VERTEX(X, 20, 21) SCTM_VERTEX(X, 21, 22) SCTM_VERTEX(X, 22, 23) SCTM_VERTEX(X, 23, 24) \
+    SCTM_VERTEX(X, 24, 25) SCTM_VERTEX(X, 25, 26) SCTM_VERTEX(X, 26, 27) SCTM_VERTEX(X, 27, 28) SCTM_VERTEX(X, 28, 29) SCTM_VERTEX(X, 29, 30) \
+    SCTM_VERTEX(X, 30, 31) SCTM_VERTEX(X, 31, 32) SCTM_VERTEX(X, 32, 33) SCTM_VERTEX(X, 33, 34) SCTM_VERTEX(X, 34, 35) SCTM_VERTEX(X, 35, 36) \
+    SCTM_VERTEX(X, 36, 37) SCTM_VERTEX(X, 37, 38) SCTM_VERTEX(X, 38, 39) SCTM_VERTEX(X, 39, 40) SCTM_VERTEX(X, 40, 41) SCTM_VERTEX(X, 41, 42) \
+    SCTM_VERTEX(X, 42, 43) SCTM_VERTEX(X, 43, 44) SCTM_VERTEX(X, 44, 45) SCTM_VERTEX(X, 45, 46) SCTM_VERTEX(X, 46, 47) SCTM_VERTEX(X, 47, 48) \
+    SCTM_VERTEX(X, 48, 49) SCTM_VERTEX(X, 49, 50) SCTM_VERTEX(X, 50, 51) SCTM_VERTEX(X, 51, 52) SCTM_VERTEX(X, 52, 53) SCTM_VERTEX(X, 53, 54) \
+    SCTM_VERTEX(X, 54, 55) SCTM_VERTEX(X, 55, 56) SCTM_VERTEX(X, 56, 57) SCTM_VERTEX(X, 57, 58) SCTM_VERTEX(X, 58, 59) SCTM_VERTEX(X, 59, 60) \
+    SCTM_VERTEX(X, 60, 61) SCTM_VERTEX(X, 61, 62) SCTM_VERTEX(X, 62, 63) SCTM_VERTEX(X, 63, 64) SCTM_VERTEX(X, 64, 65) SCTM_VERTEX(X, 65, 66) \
+    SCTM_VERTEX(X, 66, 67) SCTM_VERTEX(X, 67, 68) SCTM_VERTEX(X, 68, 69) SCTM_VERTEX(X, 69, 70) SCTM_VERTEX(X, 70, 71) SCTM_VERTEX(X, 71, 72) \
+    SCTM_VERTEX(X, 72, 73) SCTM_VERTEX(X, 73, 74) SCTM_VERTEX(X, 74, 75) SCTM_VERTEX(X, 75, 76) SCTM_VERTEX(X, 76, 77) SCTM_VERTEX(X, 77, 78) \
+    SCTM_VERTEX(X, 78, 79) SCTM_VERTEX(X, 79, 80) SCTM_VERTEX(X, 80, 81) SCTM_VERTEX(X, 81, 82) SCTM_VERTEX(X, 82, 83) SCTM_VERTEX(X, 83, 84) \
+    SCTM_VERTEX(X, 84, 85) SCTM_VERTEX(X, 85, 86) SCTM_VERTEX(X, 86, 87) SCTM_VERTEX(X, 87, 88) SCTM_VERTEX(X, 88, 89) SCTM_VERTEX(X, 89, 90) \
+    SCTM_VERTEX(X, 90, 91) SCTM_VERTEX(X, 91, 92) SCTM_VERTEX(X, 92, 93) SCTM_VERTEX(X, 93, 94) SCTM_VERTEX(X, 94, 95) SCTM_VERTEX(X, 95, 96) \
+    SCTM_VERTEX(X, 96, 97) SCTM_VERTEX(X, 97, 98) SCTM_VERTEX(X, 98, 99) SCTM_VERTEX(X, 99, 100) SCTM_VERTEX(X, 100, 101) SCTM_VERTEX(X, 101, 102) \
+    SCTM_VERTEX(X, 102, 103) SCTM_VERTEX(X, 103, 104) SCTM_VERTEX(X, 104, 105) SCTM_VERTEX(X, 105, 106) SCTM_VERTEX(X, 106, 107) SCTM_VERTEX(X, 107, 108) \
+    SCTM_VERTEX(X, 108, 109) SCTM_VERTEX(X, 109, 110) SCTM_VERTEX(X, 110, 111) SCTM_VERTEX(X, 111, 112) SCTM_VERTEX(X, 112, 113) SCTM_VERTEX(X, 113, 114) \
+    SCTM_VERTEX(X, 114, 115) SCTM_VERTEX(X, 115, 116) SCTM_VERTEX(X, 116, 117) SCTM_VERTEX(X, 117, 118) SCTM_VERTEX(X, 118, 119) SCTM_VERTEX(X, 119, 120) \
+    SCTM_VERTEX(X, 120, 121) SCTM_VERTEX(X, 121, 122) SCTM_VERTEX(X, 122, 123) SCTM_VERTEX(X, 123, 124) SCTM_VERTEX(X, 124, 125) SCTM_VERTEX(X, 125, 126) \
+    SCTM_VERTEX(X, 126, 127) SCTM_VERTEX(X, 127, 128)
+
 
 /* <ModelStructure>: the (output, input) pairs in which setting the input changes the output at
  * once, without a step.  The forces and det(Mc) are the active law's at the current state; the

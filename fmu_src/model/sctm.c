@@ -120,6 +120,14 @@ static void unit_frame(double xc, double yc, double s, double c, double a, doubl
     *v = (dy * c - dx * s) / b;
 }
 
+/* Whether polygon obstacle o's vertex run has at least one vertex and lies in the pool: checked
+ * at initialisation, and here again so that a restored FMU state (whose parameters need not have
+ * been validated yet) never reads outside it. */
+static int polygon_in_pool(const SCTMSettings *s, int o) {
+    const int first = s->obstacle_first[o], n = s->obstacle_count[o];
+    return n >= 1 && first >= 1 && first <= SCTM_MAX_VERTICES - n + 1;
+}
+
 /* The least eq. (29) level over polygon obstacle o for that ellipse.  The map to the unit-circle
  * frame is affine, so the mapped polygon is convex and the least level is the squared distance
  * from the origin (the ellipse's centre) to it, minus 1: -1 if it holds the origin, else the
@@ -127,6 +135,7 @@ static void unit_frame(double xc, double yc, double s, double c, double a, doubl
 static double polygon_level(const SCTMSettings *s, int o, double xc, double yc, double sn, double cs,
                             double a, double b) {
     const int n = s->obstacle_count[o];
+    if (!polygon_in_pool(s, o)) return 1.0;   /* never after initialisation (sctm_check_obstacles) */
     const double *vx = s->vertex_x + (s->obstacle_first[o] - 1), *vy = s->vertex_y + (s->obstacle_first[o] - 1);
     double pu, pv, best = INFINITY;
     int left = 0, right = 0;
@@ -152,6 +161,7 @@ static double polygon_level(const SCTMSettings *s, int o, double xc, double yc, 
 /* Whether polygon obstacle o's bounding box comes within `reach` of (px, py). */
 static int polygon_near(const SCTMSettings *s, int o, double px, double py, double reach) {
     const int first = s->obstacle_first[o] - 1, n = s->obstacle_count[o];
+    if (!polygon_in_pool(s, o)) return 0;
     double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
     for (int k = first; k < first + n; k++) {
         x0 = fmin(x0, s->vertex_x[k]); x1 = fmax(x1, s->vertex_x[k]);
