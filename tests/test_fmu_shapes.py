@@ -192,3 +192,20 @@ def test_a_rectangle_reaches_the_fmu_as_its_four_corners():
     assert (v["obstacle_first[2]"], v["obstacle_count[2]"]) == (1, 4)
     assert [(v[f"vertex_x[{k}]"], v[f"vertex_y[{k}]"]) for k in range(1, 5)] == list(r.vertices)
     assert (v["obstacle_x[2]"], v["obstacle_y[2]"]) == (0.3, -0.2)
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_polygons_far_away_leave_the_discs_results_bit_for_bit(case):
+    """The disc branch of the penalty is the code of before the shapes: the shipped cases' results
+    do not move, bit for bit, when rectangles and polygons that never come near are added."""
+    s = load_scenario(ROOT / "scenarios" / f"{case}.toml")
+    far = s.with_overrides(obstacles=s.obstacles + (RectangleObstacle(50.0, 50.0, 1.0, 0.5, 0.3),
+                                                    PolygonObstacle(((-60.0, 0.0), (-59.0, 0.0), (-59.5, 1.0)))))
+    genes = np.random.default_rng(1).integers(1, 4, s.gene_count)
+    with Evaluator(s) as ev:
+        before = ev.evaluate(genes)
+    with Evaluator(far) as ev:
+        after = ev.evaluate(genes)
+    assert before.collisions > 0
+    assert (after.total, after.penalty, after.collisions, after.depth, after.final_state) == \
+        (before.total, before.penalty, before.collisions, before.depth, before.final_state)

@@ -158,25 +158,47 @@ static double polygon_level(const SCTMSettings *s, int o, double xc, double yc, 
     return (left && right) ? best - 1.0 : -1.0;   /* the origin on no edge's outer side: inside */
 }
 
-/* Whether polygon obstacle o's bounding box comes within `reach` of (px, py). */
-static int polygon_near(const SCTMSettings *s, int o, double px, double py, double reach) {
+/* An axis-aligned box [x0, x1] x [y0, y1]. */
+typedef struct { double x0, x1, y0, y1; } Box;
+
+/* The bounding box of polygon obstacle o (empty, so apart from everything, if its vertex run is
+ * outside the pool). */
+static Box polygon_box(const SCTMSettings *s, int o) {
+    Box box = {INFINITY, -INFINITY, INFINITY, -INFINITY};
+    if (!polygon_in_pool(s, o)) return box;
     const int first = s->obstacle_first[o] - 1, n = s->obstacle_count[o];
-    if (!polygon_in_pool(s, o)) return 0;
-    double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
-    for (int k = first; k < first + n; k++) {
-        x0 = fmin(x0, s->vertex_x[k]); x1 = fmax(x1, s->vertex_x[k]);
-        y0 = fmin(y0, s->vertex_y[k]); y1 = fmax(y1, s->vertex_y[k]);
+    for (int k = first; k < first + n; k++) {   /* comparisons, not fmin/fmax: those are calls */
+        const double x = s->vertex_x[k], y = s->vertex_y[k];
+        if (x < box.x0) box.x0 = x;
+        if (x > box.x1) box.x1 = x;
+        if (y < box.y0) box.y0 = y;
+        if (y > box.y1) box.y1 = y;
     }
-    const double dx = fmax(fmax(x0 - px, px - x1), 0.0), dy = fmax(fmax(y0 - py, py - y1), 0.0);
-    return dx * dx + dy * dy <= reach * reach;
+    return box;
 }
 
-/* Obstacle o's term of P_Total for one ellipse (its depth added to *depth). */
-static int obstacle_term(const SCTMSettings *s, int o, double xc, double yc, double sn, double cs, double a,
-                         double b, double *depth) {
-    if (s->obstacle_kind[o] == SCTM_OBSTACLE_POLYGON)
-        return inside(polygon_level(s, o, xc, yc, sn, cs, a, b), depth);
-    return inside(ellipse_value(xc, yc, sn, cs, a, b, s->obstacle_x[o], s->obstacle_y[o]), depth);
+/* One link's ellipse at the current state: centre, angle (sine, cosine), semi-axes, and, with
+ * polygons about, the half sides ex, ey of its bounding box (a little enlarged against rounding). */
+typedef struct { double xc, yc, sn, cs, a, b, ex, ey; } LinkEllipse;
+
+static LinkEllipse link_ellipse(double xc, double yc, double sn, double cs, double a, double b, int polygons) {
+    LinkEllipse e = {xc, yc, sn, cs, a, b, 0.0, 0.0};
+    if (polygons) {
+        e.ex = hypot(a * cs, b * sn) * (1.0 + 1e-9);
+        e.ey = hypot(a * sn, b * cs) * (1.0 + 1e-9);
+    }
+    return e;
+}
+
+/* Obstacle o's term of P_Total for ellipse e (its depth added to *depth); box: o's bounding box if
+ * it is a polygon.  A polygon whose box is apart from the ellipse's is outside the ellipse. */
+static int obstacle_term(const SCTMSettings *s, int o, const Box *box, const LinkEllipse *e, double *depth) {
+    if (s->obstacle_kind[o] == SCTM_OBSTACLE_POLYGON) {
+        if (box->x0 > e->xc + e->ex || box->x1 < e->xc - e->ex || box->y0 > e->yc + e->ey || box->y1 < e->yc - e->ey)
+            return 0;
+        return inside(polygon_level(s, o, e->xc, e->yc, e->sn, e->cs, e->a, e->b), depth);
+    }
+    return inside(ellipse_value(e->xc, e->yc, e->sn, e->cs, e->a, e->b, s->obstacle_x[o], s->obstacle_y[o]), depth);
 }
 
 int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ], double *depth) {
@@ -185,32 +207,40 @@ int sctm_penalty(const SCTMSettings *s, const double z[PPR_NZ], double *depth) {
     const double half = 0.5 * s->arm_length;
     int p = 0;
     *depth = 0.0;
+    Box box[SCTM_MAX_OBSTACLES];   /* set for the polygons only */
+    int polygons = 0;
+    for (int o = 0; o < s->n_obstacles; o++)
+        if (s->obstacle_kind[o] == SCTM_OBSTACLE_POLYGON) {
+            box[o] = polygon_box(s, o);
+            polygons = 1;
+        }
     for (int i = 0; i < SCTM_LINKS; i++) {
         if (!s->check_link[i]) continue;
         const double a = s->ellipse_a[i], b = s->ellipse_b[i];
         if (i < 2) {
-            const double yc = (i == 0) ? 0.0 : z[1];
-            for (int o = 0; o < s->n_obstacles; o++) p += obstacle_term(s, o, z[0], yc, 0.0, 1.0, a, b, depth);
+            const LinkEllipse e = link_ellipse(z[0], (i == 0) ? 0.0 : z[1], 0.0, 1.0, a, b, polygons);
+            for (int o = 0; o < s->n_obstacles; o++) p += obstacle_term(s, o, &box[o], &e, depth);
             continue;
         }
         /* The arm's ellipse lies within half + max(a, b) of the pivot: an obstacle
          * clearly farther away is outside it, without the trigonometry. */
         const double reach = (half + (a > b ? a : b)) * (1.0 + 1e-9);
-        int near = 0, polygon_near_at[SCTM_MAX_OBSTACLES];
-        for (int o = 0; o < s->n_obstacles; o++) {
-            polygon_near_at[o] = 0;
-            if (s->obstacle_kind[o] == SCTM_OBSTACLE_POLYGON) {
-                near |= polygon_near_at[o] = polygon_near(s, o, z[0], z[1], reach);
-                continue;
+        int near = 0;
+        for (int o = 0; o < s->n_obstacles && !near; o++) {
+            double dx, dy;
+            if (s->obstacle_kind[o] == SCTM_OBSTACLE_POLYGON) {   /* from the pivot to the box */
+                dx = box[o].x0 > z[0] ? box[o].x0 - z[0] : (z[0] > box[o].x1 ? z[0] - box[o].x1 : 0.0);
+                dy = box[o].y0 > z[1] ? box[o].y0 - z[1] : (z[1] > box[o].y1 ? z[1] - box[o].y1 : 0.0);
+            } else {
+                dx = s->obstacle_x[o] - z[0];
+                dy = s->obstacle_y[o] - z[1];
             }
-            const double dx = s->obstacle_x[o] - z[0], dy = s->obstacle_y[o] - z[1];
             near |= dx * dx + dy * dy <= reach * reach;
         }
         if (!near) continue;
         const double sn = sin(z[2]), cs = cos(z[2]);
-        for (int o = 0; o < s->n_obstacles; o++)
-            if (s->obstacle_kind[o] != SCTM_OBSTACLE_POLYGON || polygon_near_at[o])
-                p += obstacle_term(s, o, z[0] + half * cs, z[1] + half * sn, sn, cs, a, b, depth);
+        const LinkEllipse e = link_ellipse(z[0] + half * cs, z[1] + half * sn, sn, cs, a, b, polygons);
+        for (int o = 0; o < s->n_obstacles; o++) p += obstacle_term(s, o, &box[o], &e, depth);
     }
     return p;
 }
