@@ -250,3 +250,45 @@ def test_a_polygon_counts_where_its_edge_enters_the_ellipse_though_its_centre_is
     assert depths[1] == pytest.approx(1.0, rel=1e-12)   # the ellipse centre inside the bar
     e = link_ellipses(rest[0], s)["arm"]
     assert ellipse_value(ellipse_coefficients(*e), *bar.centre) > 0   # its centre alone is outside
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def test_figures_draw_every_shape_and_frame_it(tmp_path):
+    from matplotlib.patches import Circle, Polygon
+
+    from sctm_cosim import plotting
+    from sctm_cosim.evaluation import Trajectory
+    from sctm_cosim.robot_view import draw_robot, new_figure, view_limits
+
+    wall = RectangleObstacle(2.0, 0.0, 0.2, 1.0, 0.2)
+    tri = PolygonObstacle(((-1.0, 1.5), (-0.5, 1.5), (-0.75, 2.5)))
+    s = with_obstacles({"x": 0.25, "y": 1.0, "r": 0.08}, wall.to_dict(), tri.to_dict())
+    fig = new_figure(4, 4, 50)
+    robot = draw_robot(fig.add_subplot(), [0.0, 0.0, 0.0], s)
+    assert [type(p) for p in robot.obstacles] == [Circle, Polygon, Polygon]
+    np.testing.assert_allclose(robot.obstacles[1].get_xy()[:4], wall.vertices)
+    states = np.array([[0.0, 0.0, 0.0, 0, 0, 0], [1.2, 0.0, 0.0, 0, 0, 0]])
+    traj = Trajectory(np.array([0.0, 1.0]), states, np.zeros((2, 2)), np.array([1, 1]), np.array([False, True]),
+                      np.array([False, False]))
+    x0, x1, y0, y1 = view_limits(traj, s)
+    assert x0 < -1.0 and x1 > wall.bounds()[1] and y1 > 2.5
+    near = clearance(traj.time, traj.states, s)   # the arm's tip at 1.6, the wall from about 1.8
+    assert (near.obstacle, near.collision_free) == (1, True)
+    on_rect, on_wall = plotting._closest_points(link_rectangles(states[1], s)["arm"], wall)
+    assert float(np.hypot(*(on_wall - on_rect))) == pytest.approx(near.min_clearance, abs=1e-12)
+    out = plotting.plot_xy(traj, s, tmp_path / "xy.png", clearance=near)
+    assert out.stat().st_size > 1000
+
+
+def test_the_relaxed_bound_refuses_a_rectangle_saying_why(tmp_path, capsys):
+    from sctm_cosim.bound.grid import extended_obstacles_message
+    from sctm_cosim.cli import main
+
+    assert extended_obstacles_message(load_scenario(SCENARIOS / "case1.toml")) is None
+    assert main(["bound", str(SCENARIOS / "case3.toml"), "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert "obstacles[0] is a rectangle: the relaxed bound constrains disc centres only" in err
+    assert "use discs, or run the GA" in err
+    assert not (tmp_path / "b").exists()
