@@ -19,6 +19,7 @@ nav:
   - Benchmarks: BENCHMARKS.md
   - How far from optimal: BOUND.md
   - Studies: STUDIES.md
+  - Obstacle shapes: OBSTACLES.md
 plugins:
   - search
   - mkdocstrings:
