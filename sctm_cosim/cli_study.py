@@ -74,6 +74,11 @@ def cmd_study(args: argparse.Namespace) -> int:
         outcome = run_study(study, out, workers=args.workers, dask_scheduler=args.dask_scheduler,
                             dask_local=args.dask_local, resume=args.resume, plots=not args.no_plots,
                             point_plots=args.point_plots, progress=progress)
+    except OSError as exc:   # an unreachable scheduler, a full disk: what is done stays done
+        from .cli_output import os_error_text
+
+        raise CLIError(f"the study stopped: {os_error_text(exc)}; its folder {out} keeps every complete run: "
+                       f"fix the cause and continue with: {resume_hint}") from None
     except KeyboardInterrupt:
         close()
         print(f"\ninterrupted; complete runs are in {out}/study.csv and interrupted ones keep their "

@@ -122,3 +122,10 @@ def test_a_missing_base_scenario_and_the_cli_exit_status(tmp_path: Path):
     res = run_cli("study", str(path), "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert res.returncode == 2 and "file not found" in res.stderr
     assert not (tmp_path / "out").exists()   # refused before any folder is made
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.toml")), ids=lambda p: p.name)
+def test_the_shipped_studies_load(path: Path):
+    study = load_study(path)
+    assert len(study.runs) >= 16 and study.description
+    assert len({p.scenario.to_toml() for p in study.points}) == len(study.points)   # no two points alike

@@ -28,6 +28,13 @@ def _float(text: str) -> float:
         return math.nan
 
 
+def _span(values: list[float]) -> tuple[float, float]:
+    """Axis limits around ``values`` with a margin (every start pose and the goal in view)."""
+    lo, hi = min(values), max(values)
+    pad = 0.08 * max(hi - lo, 0.1)
+    return lo - pad, hi + pad
+
+
 def _start_map(folder: Path, rows: list[dict[str, str]], seeds: list[int]) -> Path:
     """Start poses (x0, y0) per seed: filled = success, cross = not; colour = log10 eq. (30)."""
     scenarios: dict[str, Scenario] = {}
@@ -50,16 +57,20 @@ def _start_map(folder: Path, rows: list[dict[str, str]], seeds: list[int]) -> Pa
             cs = [math.log10(max(_float(r["fitness"]), 1e-300)) if r["fitness"] else hi for r in pick]
             scatter = ax.scatter(xs, ys, c=cs, cmap="viridis", vmin=lo, vmax=hi, marker=marker, s=60,
                                  edgecolors="k", linewidths=0.5, zorder=4,
-                                 label="meets every target" if ok else "does not")
+                                 label="succeeds (collision-free, converged, meets the targets)" if ok else "does not")
         first = next(iter(scenarios.values()))
         draw_obstacles(ax, first, alpha=0.5)
         ax.plot(*first.goal_q[:2], marker="*", color="r", ms=12, ls="none", zorder=5, label="goal")
         ax.set_title(f"seed {seed}: {sum(r['success'] == 'true' for r in mine)} of {len(mine)} succeed")
         ax.set_xlabel("x0 [m]")
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlim(*_span([s.q0[0] for s in scenarios.values()] + [first.goal_q[0]]))
+        ax.set_ylim(*_span([s.q0[1] for s in scenarios.values()] + [first.goal_q[1]]))
+        ax.set_aspect("equal", adjustable="box")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("y0 [m]")
-    axes[0][0].legend(loc="best", fontsize=8)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=0.2)
     if scatter is not None:
         fig.colorbar(scatter, ax=list(axes[0]), label="log10 eq. (30)")
     path = folder / START_FIGURE
