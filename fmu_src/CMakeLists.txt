@@ -83,8 +83,9 @@ set(FMI_DIR "${CMAKE_CURRENT_SOURCE_DIR}/fmi")
 set(PLANT_SOURCES "${MODEL_DIR}/ppr.c")
 set(PLANT_HEADERS "${MODEL_DIR}/ppr.h" "${MODEL_DIR}/ppr_checks.h" "${MODEL_DIR}/ppr_variables.h"
                   "${MODEL_DIR}/integrate.h")
-set(MODEL_SOURCES ${PLANT_SOURCES} "${MODEL_DIR}/sctm.c")
-set(MODEL_HEADERS ${PLANT_HEADERS} "${MODEL_DIR}/psc.h" "${MODEL_DIR}/sctm.h" "${MODEL_DIR}/sctm_variables.h")
+set(MODEL_SOURCES ${PLANT_SOURCES} "${MODEL_DIR}/sctm.c" "${MODEL_DIR}/policy.c")
+set(MODEL_HEADERS ${PLANT_HEADERS} "${MODEL_DIR}/psc.h" "${MODEL_DIR}/sctm.h" "${MODEL_DIR}/sctm_variables.h"
+                  "${MODEL_DIR}/policy.h")
 set(FMI_HEADERS "${FMI_DIR}/model_api.h" "${FMI_DIR}/model_hooks.h" "${FMI_DIR}/fmi_core.h")
 
 if(NOT EXISTS "${FMI2_HEADERS_DIR}/fmi3Functions.h")

@@ -29,16 +29,22 @@ def test_python_example_runs(tmp_path: Path) -> None:
 
 
 def _names_in_table(section: str) -> set[str]:
-    """Variable names in the first column of a README table, with i = 1..n expanded."""
+    """Variable names in the first column of a README table, with i = 1..n (and r = 1..m, ...)
+    expanded: `x[i]`, `x[r,i]`."""
+    import itertools
+
     names: set[str] = set()
     for line in section.splitlines():
         if not line.startswith("| `"):
             continue
         first = line.split("|")[1]
-        ranges = re.search(r"\(i = 1\.\.(\d+)\)", first)
+        ranges = {v: int(n) for v, n in re.findall(r"\b([a-z]) = 1\.\.(\d+)", first)}
         for tok in re.findall(r"`([^`]+)`", first):
-            if "[i]" in tok and ranges:
-                names.update(tok.replace("[i]", f"[{i}]") for i in range(1, int(ranges.group(1)) + 1))
+            index = re.search(r"\[([a-z](?:,[a-z])*)\]", tok)
+            if index and all(v in ranges for v in index.group(1).split(",")):
+                letters = index.group(1).split(",")
+                for combo in itertools.product(*(range(1, ranges[v] + 1) for v in letters)):
+                    names.add(tok.replace(index.group(0), "[" + ",".join(map(str, combo)) + "]"))
             elif ".." not in tok:
                 names.add(tok)
         for base, lo, hi in re.findall(r"`(\w+)\[(\d+)\]`\.\.`\w+\[(\d+)\]`", first):

@@ -10,6 +10,7 @@
 #include "model_api.h"
 #include "ppr.h"
 #include "ppr_variables.h"
+#include "policy.h"
 #include "sctm.h"
 #include "sctm_variables.h"
 
@@ -39,6 +40,8 @@ typedef struct {
     double twin_eps;         /* start offset of the twin state (0: no twin) */
     double twin[PPR_NZ];     /* the twin: the same schedule from z0 + twin_eps * (+ - + - + -) */
     SCTMCost twin_cost;      /* the twin's fragile-use watch (scratch, not an output) */
+    SCTMPolicy policy;       /* the switching policy (policy.n_rules = 0: the controller input chooses) */
+    int active_law;          /* the law in force at the end of the last step (0 before the first) */
 } ModelData;
 
 /* Obstacles 1..8 keep the value references they had before the shapes (their centre rows come
@@ -66,6 +69,29 @@ typedef struct {
 
 #define SCTM_SQ_ERR(X, i, n, what, u) \
     X(sq_err_sum_##n, "sq_err_sum[" #n "]", VT_REAL, CA_OUTPUT, VA_CONTINUOUS, IN_CALCULATED, NONE, NONE, NONE, u, cost.sq_err[i], "Sum over the sample instants so far of the squared error of " what)
+
+#define POLICY_INPUT(X, r, n, i, m, what, unit) \
+    X(policy_centre_##n##_##m, "policy_centre[" #n "," #m "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, -PPR_MAX_STATE, PPR_MAX_STATE, unit, policy.centre[r][i], "Centre of rule " #n "'s Gaussian on input " #m " (" what ")") \
+    X(policy_width_##n##_##m, "policy_width[" #n "," #m "]", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 1.0, 0.0, PPR_MAX_STATE, unit, policy.width[r][i], "Width (> 0) of rule " #n "'s Gaussian on input " #m " (" what ")")
+
+#define POLICY_RULE(X, r, n) \
+    X(policy_law_##n, "policy_law[" #n "]", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, 1, SCTM_N_LAWS, "", policy.law[r], "The law rule " #n " proposes: 1, 2 or 3") \
+    POLICY_INPUT(X, r, n, 0, 1, "e_x", "m") POLICY_INPUT(X, r, n, 1, 2, "e_y", "m") POLICY_INPUT(X, r, n, 2, 3, "e_theta", "rad") \
+    POLICY_INPUT(X, r, n, 3, 4, "e_vx", "m/s") POLICY_INPUT(X, r, n, 4, 5, "e_vy", "m/s") POLICY_INPUT(X, r, n, 5, 6, "e_omega", "rad/s")
+
+#define POLICY_USE(X, i, n, what) \
+    X(policy_use_##n, "policy_use[" #n "]", VT_BOOLEAN, CA_PARAMETER, VA_FIXED, IN_EXACT, 1, NONE, NONE, "", policy.used[i], "Whether the policy's rules use input " #n ", the error " what)
+
+#define POLICY_VARIABLES(X) \
+    X(policy_rules, "policy_rules", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, 0, POLICY_MAX_RULES, "", policy.n_rules, "Rules of the switching policy in use (0: no policy, the controller input chooses the law); with rules, the policy chooses the law at every sample instant from the state's error") \
+    X(policy_inference, "policy_inference", VT_INTEGER, CA_PARAMETER, VA_FIXED, IN_EXACT, 0, 0, 1, "", policy.inference, "A law's score: 0 = its rules' largest membership (winner takes all), 1 = their sum (weighted vote)") \
+    X(policy_hysteresis, "policy_hysteresis", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, PPR_MAX_COEFF, "1", policy.hysteresis, "The best law replaces the law in force only when its score is more than 1 + policy_hysteresis times that law's") \
+    X(policy_dwell, "policy_dwell", VT_REAL, CA_PARAMETER, VA_FIXED, IN_EXACT, 0.0, 0.0, PPR_MAX_COEFF, "s", policy.dwell, "The policy keeps a law at least this long (and min_dwell, if longer)") \
+    POLICY_USE(X, 0, 1, "x - x_d") POLICY_USE(X, 1, 2, "y - y_d") POLICY_USE(X, 2, 3, "theta - theta_d wrapped to [-pi, pi)") \
+    POLICY_USE(X, 3, 4, "vx - vx_d") POLICY_USE(X, 4, 5, "vy - vy_d") POLICY_USE(X, 5, 6, "omega - omega_d") \
+    POLICY_RULE(X, 0, 1) POLICY_RULE(X, 1, 2) POLICY_RULE(X, 2, 3) POLICY_RULE(X, 3, 4) POLICY_RULE(X, 4, 5) POLICY_RULE(X, 5, 6) \
+    POLICY_RULE(X, 6, 7) POLICY_RULE(X, 7, 8) POLICY_RULE(X, 8, 9) POLICY_RULE(X, 9, 10) POLICY_RULE(X, 10, 11) POLICY_RULE(X, 11, 12) \
+    X(active_law, "active_law", VT_INTEGER, CA_OUTPUT, VA_DISCRETE, IN_CALCULATED, NONE, NONE, NONE, "", active_law, "The law in force at the end of the last step: the controller input's, or the policy's choice (0 before the first step)")
 
 #define MODEL_VARIABLES(X) \
     PPR_ROBOT_VARIABLES(X, set.robot) \
@@ -137,7 +163,8 @@ typedef struct {
     SCTM_VERTEX(X, 108, 109) SCTM_VERTEX(X, 109, 110) SCTM_VERTEX(X, 110, 111) SCTM_VERTEX(X, 111, 112) SCTM_VERTEX(X, 112, 113) SCTM_VERTEX(X, 113, 114) \
     SCTM_VERTEX(X, 114, 115) SCTM_VERTEX(X, 115, 116) SCTM_VERTEX(X, 116, 117) SCTM_VERTEX(X, 117, 118) SCTM_VERTEX(X, 118, 119) SCTM_VERTEX(X, 119, 120) \
     SCTM_VERTEX(X, 120, 121) SCTM_VERTEX(X, 121, 122) SCTM_VERTEX(X, 122, 123) SCTM_VERTEX(X, 123, 124) SCTM_VERTEX(X, 124, 125) SCTM_VERTEX(X, 125, 126) \
-    SCTM_VERTEX(X, 126, 127) SCTM_VERTEX(X, 127, 128)
+    SCTM_VERTEX(X, 126, 127) SCTM_VERTEX(X, 127, 128) \
+    POLICY_VARIABLES(X)
 
 
 /* <ModelStructure>: the (output, input) pairs in which setting the input changes the output at

@@ -27,6 +27,17 @@ int model_validate(const ModelData *d, char *msg, size_t msg_len) {
         return -1;
     }
     if (sctm_check_obstacles(&d->set, msg, msg_len)) return -1;
+    if (policy_check(&d->policy, msg, msg_len)) return -1;
+    if (d->policy.n_rules > 0 && !(d->sample_period > 0.0)) {
+        snprintf(msg, msg_len, "policy_rules = %d needs sample_period > 0: the policy chooses the law at the "
+                 "sample instants", d->policy.n_rules);
+        return -1;
+    }
+    if (d->policy.n_rules > 0 && d->twin_eps > 0.0) {
+        snprintf(msg, msg_len, "twin_eps = %g with a policy (policy_rules = %d) is not supported: the twin "
+                 "follows the controller input; set twin_eps = 0", d->twin_eps, d->policy.n_rules);
+        return -1;
+    }
     for (int i = 0; i < SCTM_LINKS; i++) {
         if (d->set.check_link[i] && !(d->set.ellipse_a[i] > 0.0 && d->set.ellipse_b[i] > 0.0)) {
             snprintf(msg, msg_len, "ellipse_a[%d] = %g, ellipse_b[%d] = %g: a checked link needs both "
@@ -66,6 +77,7 @@ static SCTMContext context(ModelData *d) {
 
 void model_update_outputs(ModelData *d) {
     SCTMContext ctx = context(d);
+    if (d->policy.n_rules > 0) ctx.law = d->active_law;   /* the policy's law, not the input's */
     sctm_forces(&ctx, d->z, d->F);
     d->det = ctx.info.det;
     double dev = 0.0;
@@ -88,10 +100,24 @@ void model_initialize(ModelData *d) {
     d->saturated = d->near_singular = 0;
     d->cost.last_law = -1;   /* no step yet: the first law stepped is not a switch */
     d->cost.last_switch = d->time;
+    d->active_law = 0;
     model_update_outputs(d);
 }
 
+/* A step under the policy: it chooses the law at every sample instant (the controller input is
+ * not read). */
+static int policy_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
+    SCTMContext ctx = context(d);
+    const int rc = sctm_integrate_policy(&ctx, &d->policy, d->min_dwell, d->z, &d->time, t_end, d->step_size,
+                                         &d->sampler, msg, msg_len);
+    d->saturated = ctx.any_saturated;
+    d->near_singular = ctx.any_near_singular;
+    d->active_law = d->cost.last_law > 0 ? d->cost.last_law : 0;
+    return rc;
+}
+
 int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
+    if (d->policy.n_rules > 0) return policy_step(d, t_end, msg, msg_len);
     if (d->controller != d->cost.last_law) {   /* the law changed since the last step: a switch */
         if (d->cost.last_law >= 0) {
             const double held = d->time - d->cost.last_switch;
@@ -112,6 +138,7 @@ int model_do_step(ModelData *d, double t_end, char *msg, size_t msg_len) {
                                  &d->sampler, msg, msg_len);
     d->saturated = ctx.any_saturated;
     d->near_singular = ctx.any_near_singular;
+    d->active_law = d->controller;
     if (rc == 0 && d->twin_eps > 0.0) {
         /* The twin takes RK4 steps of twice step_size, not cut at the sample instants: its
          * deviation measures the step's error (about 15 times the state's own where the

@@ -38,8 +38,8 @@ static const char *const CATEGORIES[] = {"logStatusError", "logStatusWarning", "
 enum { CAT_ERROR = 0, CAT_WARNING = 1, CAT_CALLS = 2 };
 
 #define SNAPSHOT_MAGIC "PPRFMUS"
-#define SNAPSHOT_VERSION 6u   /* 2: Run has outputs_stale; 3: a checksum; 4: the energy and switch sums; 5: the penalty depth;
-                                 6: obstacle shapes (kinds, the vertex pool; 32 obstacles) */
+#define SNAPSHOT_VERSION 7u   /* 2: Run has outputs_stale; 3: a checksum; 4: the energy and switch sums; 5: the penalty depth;
+                                 6: obstacle shapes (kinds, the vertex pool; 32 obstacles); 7: the switching policy */
 
 /* The same bytes from the FMI 2.0 and the FMI 3.0 binary of a model: a state serialised by
  * one is restored by the other. */

@@ -287,6 +287,31 @@ int sctm_integrate(SCTMContext *ctx, double z[PPR_NZ], double *t, double t_end, 
     return rk4_integrate(sctm_derivative, ctx, z, t, t_end, h_max, sampler, sctm_sample, msg, msg_len);
 }
 
+int sctm_integrate_policy(SCTMContext *ctx, const SCTMPolicy *p, double min_dwell, double z[PPR_NZ], double *t,
+                          double t_end, double h_max, Sampler *sampler, char *msg, size_t msg_len) {
+    SCTMCost *c = ctx->cost;
+    const double T = sampler->period, t0 = sampler->t0;
+    while (*t < t_end - PPR_TIME_EPS) {
+        const double k = round((*t - t0) / T);
+        if (fabs(t0 + k * T - *t) <= PPR_TIME_EPS || c->last_law < 1) {   /* a decision instant (or no law yet) */
+            const int law = policy_choose(p, z, ctx->set->goal, c->last_law > 0 ? c->last_law : 0,
+                                          *t - c->last_switch, min_dwell);
+            if (law != c->last_law) {
+                if (c->last_law >= 0) {
+                    c->switches++;
+                    c->last_switch = *t;
+                }
+                c->last_law = law;
+            }
+        }
+        ctx->law = c->last_law;
+        /* to the next sample instant after *t, or t_end */
+        const double next = t0 + (floor((*t - t0) / T + PPR_TIME_EPS / T) + 1.0) * T;
+        if (sctm_integrate(ctx, z, t, fmin(t_end, next), h_max, sampler, msg, msg_len)) return -1;
+    }
+    return 0;
+}
+
 int sctm_check_laws(const SCTMSettings *s, char *msg, size_t msg_len) {
     if (ppr_check_params(&s->robot, msg, msg_len)) return -1;
     for (int i = 0; i < PPR_N; i++) {

@@ -8,6 +8,7 @@
 #include <stddef.h>
 
 #include "integrate.h"
+#include "policy.h"
 #include "ppr.h"
 #include "psc.h"
 
@@ -117,5 +118,12 @@ int sctm_check_laws(const SCTMSettings *set, char *msg, size_t msg_len);
 /* rk4_integrate of the closed loop with the sampled cost (inlined RHS). */
 int sctm_integrate(SCTMContext *ctx, double z[PPR_NZ], double *t, double t_end, double h_max,
                    Sampler *sampler, char *msg, size_t msg_len);
+
+/* sctm_integrate with the law chosen by policy p at every sample instant of sampler (whose
+ * period must be > 0) from the state, kept at least min_dwell s: the integration is cut at the
+ * sample instants, and the law in force, its start and the switches are the cost's last_law,
+ * last_switch and switches. */
+int sctm_integrate_policy(SCTMContext *ctx, const SCTMPolicy *p, double min_dwell, double z[PPR_NZ], double *t,
+                          double t_end, double h_max, Sampler *sampler, char *msg, size_t msg_len);
 
 #endif
