@@ -41,6 +41,35 @@ class SCTMSettings(ctypes.Structure):
     ]
 
 
+POLICY_RULES, POLICY_INPUTS = 12, 6
+
+
+class SCTMPolicy(ctypes.Structure):
+    """Mirror of SCTMPolicy in fmu_src/model/policy.h (size checked at load)."""
+
+    _fields_ = [
+        ("n_rules", ctypes.c_int), ("inference", ctypes.c_int), ("used", ctypes.c_int * POLICY_INPUTS),
+        ("centre", (ctypes.c_double * POLICY_INPUTS) * POLICY_RULES),
+        ("width", (ctypes.c_double * POLICY_INPUTS) * POLICY_RULES),
+        ("law", ctypes.c_int * POLICY_RULES), ("hysteresis", ctypes.c_double), ("dwell", ctypes.c_double),
+    ]
+
+    @classmethod
+    def of(cls, policy) -> "SCTMPolicy":   # type: ignore[no-untyped-def]
+        """The C struct of a ``sctm_cosim.policy.Policy``."""
+        from sctm_cosim.policy.spec import INFERENCES, INPUTS
+
+        p = cls()
+        p.n_rules, p.inference = len(policy.rules), INFERENCES.index(policy.inference)
+        p.used[:] = [int(name in policy.inputs) for name in INPUTS]
+        for r, rule in enumerate(policy.rules):
+            p.centre[r][:] = list(rule.centre)
+            p.width[r][:] = list(rule.width)
+            p.law[r] = rule.law
+        p.hysteresis, p.dwell = policy.hysteresis, policy.dwell
+        return p
+
+
 def library_path() -> Path:
     path = package_file("native/libsctm_native.so")
     if path is None:
@@ -62,6 +91,8 @@ class NativeEvaluator:
                       ctypes.POINTER(ctypes.c_int), ctypes.c_int, ctypes.c_double, ctypes.c_double,
                       dp, dp, ctypes.c_double, dp, ctypes.POINTER(ctypes.c_int)]
         self._f = f
+        self._lib = lib
+        self._scenario = scenario
         s = scenario
         r = s.robot
         st = SCTMSettings()
@@ -94,6 +125,23 @@ class NativeEvaluator:
         self._genes = (ctypes.c_int * self._n)()
         self._out = ctypes.c_double()
         self._coll = ctypes.c_int()
+
+    def policy_episode(self, policy) -> tuple[float, int, int, list[float]]:   # type: ignore[no-untyped-def]
+        """(fitness, collisions, switches, final state) of the scenario under ``policy``."""
+        lib = self._lib
+        if lib.sctm_native_policy_size() != ctypes.sizeof(SCTMPolicy):
+            raise RuntimeError("SCTMPolicy mirror does not match the C struct: update benchmarks/native.py")
+        f = lib.sctm_native_policy_episode
+        dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+        f.argtypes = [ctypes.POINTER(SCTMSettings), ctypes.POINTER(SCTMPolicy), dp, ctypes.c_double, ctypes.c_double,
+                      ctypes.c_double, ctypes.c_double, ctypes.c_double, dp, dp, ctypes.c_double, dp, dp, ip, ip]
+        s = self._scenario
+        z = (ctypes.c_double * 6)()
+        collisions, switches = ctypes.c_int(), ctypes.c_int()
+        rc = f(ctypes.byref(self._settings), ctypes.byref(SCTMPolicy.of(policy)), self._z0, self._args[0],
+               self._args[1], s.timing.t_end, self._t_split, s.min_dwell, self._w, self._ws, self._zeta, z,
+               ctypes.byref(self._out), ctypes.byref(collisions), ctypes.byref(switches))
+        return (self._out.value if rc == 0 else float("inf")), collisions.value, switches.value, list(z)
 
     def evaluate(self, genes) -> tuple[float, int]:
         """(fitness, collisions) of one switching sequence; inf if it failed."""

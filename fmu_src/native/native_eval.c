@@ -61,3 +61,39 @@ EXPORT int sctm_native_fitness(const SCTMSettings *set, const double z0[PPR_NZ],
 }
 
 EXPORT int sctm_native_settings_size(void) { return (int)sizeof(SCTMSettings); }
+
+EXPORT int sctm_native_policy_size(void) { return (int)sizeof(SCTMPolicy); }
+
+/* One episode under the switching policy: eq. (30) of the run from z0 to t_end with the law
+ * chosen by `policy` at every sample instant (sctm_integrate_policy, the FMU's own loop), the
+ * final state, the penalised samples and the law switches.  The training loop of the policy
+ * calls this; the same code in PPRSCTM gives bit for bit the same run.  Returns 0, or -1 if
+ * the state became non-finite. */
+EXPORT int sctm_native_policy_episode(const SCTMSettings *set, const SCTMPolicy *policy, const double z0[PPR_NZ],
+                                      double step_size, double sample_period, double t_end, double t_split,
+                                      double min_dwell, const double w[PPR_NZ], const double w_star[PPR_NZ],
+                                      double zeta, double z_end[PPR_NZ], double *fitness, int *collisions,
+                                      int *switches) {
+    double t = 0.0;
+    char msg[256];
+    SCTMCost cost, split;
+    memset(&cost, 0, sizeof cost);
+    memset(&split, 0, sizeof split);
+    cost.last_law = -1;
+    memcpy(z_end, z0, sizeof(double) * PPR_NZ);
+    Sampler sampler = {0.0, sample_period, 1};
+    SCTMContext ctx = {set, 0, &cost, {0.0, 0, 0}, 0, 0, sample_period};
+    if (t_split > 0.0) {
+        if (sctm_integrate_policy(&ctx, policy, min_dwell, z_end, &t, t_split, step_size, &sampler, msg, sizeof msg))
+            return -1;
+        split = cost;
+    }
+    if (sctm_integrate_policy(&ctx, policy, min_dwell, z_end, &t, t_end, step_size, &sampler, msg, sizeof msg))
+        return -1;
+    double f = zeta * cost.penalty;
+    for (int i = 0; i < PPR_NZ; i++) f += w[i] * split.sq_err[i] + w_star[i] * (cost.sq_err[i] - split.sq_err[i]);
+    *fitness = f;
+    *collisions = cost.penalised_samples;
+    *switches = cost.switches;
+    return 0;
+}
