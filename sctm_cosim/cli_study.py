@@ -18,7 +18,8 @@ def study_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("study", type=Path, help="a study file (studies/*.toml)")
     s.add_argument("--out", type=Path, help="the study folder (default: runs/<study>-<date>-<time>)")
     g = s.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=int, default=1, help="runs at a time in a process pool (default 1: serial)")
+    g.add_argument("--workers", type=int, default=1,
+                   help="runs at a time in a process pool (default 1: serial; 0: one per CPU)")
     g.add_argument("--dask-local", type=int, metavar="N", help="start a local Dask cluster of N workers")
     g.add_argument("--dask-scheduler", metavar="ADDRESS",
                    help="run on a running Dask cluster (`dask scheduler` and `dask worker` processes)")
@@ -59,7 +60,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     from .study import load_study, run_study
 
     study = load_study(args.study)   # every point checked before anything is made
-    check_backend(args.workers, args.dask_scheduler, args.dask_local)
+    workers = check_backend(args.workers, args.dask_scheduler, args.dask_local)   # 0: one per CPU
     if args.resume and args.out is None:
         raise CLIError("--resume needs --out STUDY_DIR: the folder of the interrupted study")
     out = args.out
@@ -71,7 +72,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     progress, close = _progress(study.name, args.quiet)
     resume_hint = f"sctm-cosim study {args.study} --out {out} --resume"
     try:
-        outcome = run_study(study, out, workers=args.workers, dask_scheduler=args.dask_scheduler,
+        outcome = run_study(study, out, workers=workers, dask_scheduler=args.dask_scheduler,
                             dask_local=args.dask_local, resume=args.resume, plots=not args.no_plots,
                             point_plots=args.point_plots, progress=progress)
     except OSError as exc:   # an unreachable scheduler, a full disk: what is done stays done
