@@ -343,6 +343,29 @@ def sctm() -> RawFMU:
     return RawFMU("PPRSCTM")
 
 
+@pytest.fixture
+def native(monkeypatch):
+    """benchmarks/native.py bound to the native driver built with the FMUs under test: beside them
+    in the CMake build folder $SCTM_COSIM_FMU_DIR names (skipped if that build made FMUs only, as
+    the sanitizer's does), else the package's."""
+    import os
+
+    from sctm_cosim.fmus import FMU_DIR_ENV, package_file
+
+    if os.environ.get(FMU_DIR_ENV):
+        library = fmu_path("PPRSCTM").parent / "libsctm_native.so"
+    else:
+        library = package_file("native/libsctm_native.so")
+    if library is None or not library.is_file():
+        pytest.skip("no libsctm_native.so beside the FMUs under test (a `pip install .` or a full CMake build makes it)")
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    sys.modules.pop("native", None)
+    import native as module
+
+    monkeypatch.setattr(module, "library_path", lambda: library)
+    return module
+
+
 @pytest.fixture(scope="session", params=FMU_NAMES)
 def any_fmu(request) -> RawFMU:
     return RawFMU(request.param)

@@ -5,8 +5,6 @@ reason, the same in FMI 2.0 and FMI 3.0 and in the native library."""
 from __future__ import annotations
 
 import math
-import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +13,6 @@ import pytest
 from conftest import fmi2Error, fmi2OK
 from numpy_fitness import penalty_counts, reference_fitness
 from sctm_cosim.evaluation import Evaluator, fmu_start_values
-from sctm_cosim.fmus import FMU_DIR_ENV, fmu_path, package_file
 from sctm_cosim.obstacles import PolygonObstacle, RectangleObstacle
 from sctm_cosim.scenario import Obstacle, Scenario, load_scenario
 
@@ -161,25 +158,7 @@ def test_fmi3_gives_fmi2_s_penalty_among_polygons_bit_for_bit():
         both.close()
 
 
-def _native_library() -> Path | None:
-    """The native driver built with the FMUs under test: beside them in a CMake build folder named by
-    $SCTM_COSIM_FMU_DIR (None if that build made FMUs only, as the sanitizer's does), else the
-    package's."""
-    if os.environ.get(FMU_DIR_ENV):
-        beside = fmu_path("PPRSCTM").parent / "libsctm_native.so"
-        return beside if beside.is_file() else None
-    return package_file("native/libsctm_native.so")
-
-
-def test_the_native_library_penalises_polygons_like_the_fmu(monkeypatch):
-    library = _native_library()
-    if library is None:
-        pytest.skip("no libsctm_native.so beside the FMUs under test (a `pip install .` or a full CMake build makes it)")
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    sys.modules.pop("native", None)
-    import native
-
-    monkeypatch.setattr(native, "library_path", lambda: library)
+def test_the_native_library_penalises_polygons_like_the_fmu(native):
     s = shapes_scenario()
     genes = np.random.default_rng(4).integers(1, 4, s.gene_count)
     fitness, collisions = native.NativeEvaluator(s).evaluate(genes)

@@ -5,8 +5,6 @@ the communication step; a rule base it cannot evaluate is refused with the param
 from __future__ import annotations
 
 import math
-import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -109,21 +107,11 @@ def test_a_rule_base_that_cannot_be_evaluated_is_refused_by_name(sctm, change, w
             assert w in log, log
 
 
-def test_the_native_episode_is_the_fmu_s_run_bit_for_bit(monkeypatch):
+def test_the_native_episode_is_the_fmu_s_run_bit_for_bit(native):
     """The training's native episode (libsctm_native) against PPRSCTM driven like any candidate:
     the same eq. (30), penalised samples and final state, on Case 1 with its obstacle."""
     from sctm_cosim.evaluation import Evaluator
-    from sctm_cosim.fmus import FMU_DIR_ENV, package_file
 
-    folder = os.environ.get(FMU_DIR_ENV)
-    library = (Path(folder) / "libsctm_native.so") if folder else package_file("native/libsctm_native.so")
-    if library is None or not library.is_file():
-        pytest.skip("no libsctm_native.so beside the FMUs under test (a `pip install .` or a full CMake build makes it)")
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    sys.modules.pop("native", None)
-    import native
-
-    monkeypatch.setattr(native, "library_path", lambda: library)
     s = load_scenario(ROOT / "scenarios" / "case1.toml")
     for seed, inference in ((8, "winner"), (9, "vote")):
         policy = random_policy(seed, inference, dwell=0.03, hysteresis=0.1)

@@ -22,6 +22,18 @@ ACTOR_TIMEOUT = 600.0   # seconds an actor call may take before its share is run
 USE_ACTORS = True   # False: tasks only (for measurements)
 
 
+def local_cluster(workers: int) -> Any:
+    """A LocalCluster of ``workers`` single-threaded worker processes, without the statistical
+    profiler (it samples each worker's stack every 10 ms, taking the GIL from the evaluation)
+    and with the event-loop watchdog ticking every second instead of every 20 ms."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s"}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                            silence_logs=logging.ERROR)
+
+
 def _dask_eval(spec: ScenarioSpec, batch: np.ndarray) -> bytes:
     """The batch's evaluations as one pickled list: Dask then moves one bytes object instead of
     serialising the list's items one by one."""
@@ -51,21 +63,14 @@ class DaskMapper:
 
     def __init__(self, scenario: Scenario, scheduler: str | None = None,
                  local_workers: int | None = None, energy: bool = False, prefix_reuse: bool = True) -> None:
-        import dask
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         self._cluster: Any = None
         if scheduler is not None:
             self.client = Client(scheduler)
         else:
-            # without the statistical profiler (it samples each worker's stack every 10 ms,
-            # taking the GIL from the evaluation) and with the event-loop watchdog ticking every
-            # second instead of every 20 ms
-            with dask.config.set({"distributed.worker.profile.enabled": False,
-                                  "distributed.admin.tick.interval": "1s"}):
-                self._cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
-                                             dashboard_address=None, silence_logs=logging.ERROR)
-                self.client = Client(self._cluster, direct_to_workers=True)
+            self._cluster = local_cluster(local_workers or 1)
+            self.client = Client(self._cluster, direct_to_workers=True)
         # the scenario goes with each task, by value (a few kB): a scattered copy could be lost
         # with a killed worker, and the task with it ("lost dependencies")
         self._spec = scenario_spec(scenario, energy, prefix_reuse)

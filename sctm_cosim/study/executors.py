@@ -5,7 +5,6 @@ whose Dask worker is lost is run again by Dask on another worker, from its check
 
 from __future__ import annotations
 
-import logging
 import multiprocessing
 import os
 import signal
@@ -64,13 +63,14 @@ def _interrupt(pool: ProcessPoolExecutor) -> None:
 
 def _client(scheduler: str | None, local_workers: int | None) -> tuple[Any, Any]:
     """(client, cluster or None): a client of the running scheduler, or of a LocalCluster of
-    single-threaded worker processes started here."""
-    from distributed import Client, LocalCluster
+    single-threaded worker processes started here (the evaluation back-end's)."""
+    from distributed import Client
+
+    from ..backends.dask_cluster import local_cluster
 
     if scheduler is not None:
         return Client(scheduler, timeout="30s"), None
-    cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    cluster = local_cluster(local_workers or 1)
     return Client(cluster), cluster
 
 
