@@ -16,6 +16,7 @@ import numpy as np
 
 from .cli_bound import bound_arguments, cmd_bound
 from .cli_folders import cmd_animate, cmd_check, cmd_export, cmd_plot, cmd_profiles, cmd_report
+from .cli_policy import cmd_evaluate_policy, cmd_train_policy, evaluate_arguments, train_arguments
 from .cli_study import cmd_plot_study, cmd_study, plot_study_arguments, study_arguments
 from .cli_output import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_STATUSES,
                          CLIError, VersionAction, os_error_text, report, silence_stdout)
@@ -109,6 +110,8 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     src = s.add_mutually_exclusive_group(required=True)
     src.add_argument("--law", help="a law number 1, 2, 3 (or 0 = off) held all the time; 'all' = each alone")
     src.add_argument("--sequence", type=Path, help="a CSV with a `law` column (best_sequence.csv) or one law per line")
+    src.add_argument("--policy", type=Path, help="a policy.toml (train-policy): the trained rule base switches the "
+                                                 "laws online, inside PPRSCTM.fmu, from the scenario's start pose")
     s.add_argument("--out", type=Path, help="output folder (default: runs/<scenario>-sim-<date>-<time>)")
     s.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
     s.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
@@ -131,6 +134,9 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
 
     study_arguments(add("study", help="many runs over axes of scenario fields (start poses, obstacles, weights)"))
     plot_study_arguments(add("plot-study", help="redraw the figures of a study folder"))
+
+    train_arguments(add("train-policy", help="train the online switching policy (fuzzy rules, CMA-ES) over start poses"))
+    evaluate_arguments(add("evaluate-policy", help="a policy on held-out start poses (and perturbed robots) through the FMU"))
 
     bound_arguments(add("bound", help="the relaxed optimal-control bound (CasADi, IPOPT) and its rounding to schedules"))
 
@@ -193,18 +199,24 @@ def _run_dir(out: Path | None, default_base: Path, name: str, force: bool, input
 
 
 def _finish(run_dir: Path, scenario: Scenario, genes: np.ndarray, logbook_rows: list[dict[str, Any]] | None,
-            extra: dict[str, Any], plots: bool) -> dict[str, Any]:
-    """Simulate the sequence, check clearance exactly and convergence, write results and figures."""
+            extra: dict[str, Any], plots: bool, policy: Any = None) -> dict[str, Any]:
+    """Simulate the sequence (or ``policy``), check clearance exactly and convergence, write results
+    and figures.  Under a policy, best_sequence.csv holds the law it had in force at each gene's
+    first sample instant (the policy switches at sample instants, not at gene boundaries)."""
     from .convergence import check_convergence
     from .evaluation import Evaluator
     from .geometry import clearance
     from .results import write_run
 
-    with Evaluator(scenario, energy=True) as ev:   # summary.json reports effort and energy too
+    with Evaluator(scenario, energy=True, policy=policy) as ev:   # summary.json reports effort and energy too
         evaluation = ev.evaluate(genes)
         trajectory = ev.simulate(genes)
+    if policy is not None:
+        first = np.searchsorted(trajectory.time, np.arange(scenario.gene_count) * scenario.gene_duration
+                                + scenario.timing.sample_period - 1e-9)
+        genes = trajectory.law[np.minimum(first, len(trajectory.law) - 1)].astype(np.int64)
     clr = clearance(trajectory.time, trajectory.states, scenario)
-    report = check_convergence(scenario, genes, nominal=(evaluation, trajectory)).to_json()
+    report = check_convergence(scenario, genes, nominal=(evaluation, trajectory), policy=policy).to_json()
     summary = write_run(run_dir, scenario, genes, evaluation, trajectory, logbook_rows, extra, clr,
                         convergence=report)
     if plots:
@@ -350,9 +362,18 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    if args.sequence is not None:
+    policy = None
+    laws: list[int]
+    if args.policy is not None:
+        from .policy import load_policy, usable_with
+
+        policy = load_policy(args.policy)
+        usable_with(policy, scenario)
+        genes = np.ones(scenario.gene_count, dtype=np.int64)   # the FMU's policy chooses instead
+        laws = []
+    elif args.sequence is not None:
         genes = read_sequence(args.sequence, scenario.gene_count)
-        laws: list[int] = []
+        laws = []
     elif args.law == "all":
         laws = [1, 2, 3]
         genes = None
@@ -365,10 +386,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise CLIError(f"--law {k}: the laws are 1 = (x, y), 2 = (y, theta), 3 = (x, theta), 0 = off")
         genes = np.full(scenario.gene_count, k, dtype=np.int64)
         laws = []
-    inputs = (args.scenario,) + ((args.sequence,) if args.sequence is not None else ())
+    inputs = (args.scenario,) + tuple(p for p in (args.sequence, args.policy) if p is not None)
     run_dir = _run_dir(args.out, Path("runs"), f"{scenario.name}-sim", args.force, inputs=inputs)
     try:
-        return _simulate_into(run_dir, scenario, genes, laws, args.json)
+        return _simulate_into(run_dir, scenario, genes, laws, args.json, policy, args.policy)
     except BaseException:
         _remove_partial(run_dir)
         raise
@@ -386,14 +407,16 @@ def _remove_partial(run_dir: Path) -> None:
 
 
 def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, laws: list[int],
-                   as_json: bool = False) -> int:
-    """`simulate`'s work once its folder exists: the sequence's results, or each held law's."""
+                   as_json: bool = False, policy: Any = None, policy_file: Path | None = None) -> int:
+    """`simulate`'s work once its folder exists: the sequence's (or policy's) results, or each held law's."""
     from .evaluation import Evaluator
     from .fmus import FMUError
 
     if genes is not None:
+        extra = {} if policy is None else {"policy": {"file": str(policy_file), "rules": len(policy.rules),
+                                                      "trained_on": policy.trained.get("scenario")}}
         try:
-            summary = _finish(run_dir, scenario, genes, None, {}, True)
+            summary = _finish(run_dir, scenario, genes, None, extra, True, policy)
         except FMUError as exc:
             raise CLIError(f"the sequence cannot be simulated: {exc}") from None
         report(run_dir, summary, as_json)
@@ -426,7 +449,8 @@ def _simulate_into(run_dir: Path, scenario: Scenario, genes: np.ndarray | None, 
 
 COMMANDS = {"run": cmd_run, "simulate": cmd_simulate, "check": cmd_check, "plot": cmd_plot, "export-fmu": cmd_export,
             "animate": cmd_animate, "report": cmd_report, "profiles": cmd_profiles, "bound": cmd_bound,
-            "study": cmd_study, "plot-study": cmd_plot_study}
+            "study": cmd_study, "plot-study": cmd_plot_study, "train-policy": cmd_train_policy,
+            "evaluate-policy": cmd_evaluate_policy}
 
 
 def _configure_logging(quiet: bool, verbose: bool) -> None:

@@ -153,12 +153,12 @@ def _pattern(signs: Sequence[float]) -> str:
     return "(" + " ".join("+" if s > 0 else "-" for s in signs) + ")"
 
 
-def _simulate(scenario: Scenario, genes: Genes) -> tuple[Evaluation, Trajectory | None, str | None]:
-    """(evaluation, trajectory or None, error or None) of one variant."""
+def _simulate(scenario: Scenario, genes: Genes, policy: Any = None) -> tuple[Evaluation, Trajectory | None, str | None]:
+    """(evaluation, trajectory or None, error or None) of one variant (under ``policy`` if given)."""
     from .evaluation import Evaluator
     from .fmus import FMUError
 
-    with Evaluator(scenario) as ev:
+    with Evaluator(scenario, policy=policy) as ev:
         evaluation = ev.evaluate(genes)
         if not evaluation.ok:
             return evaluation, None, evaluation.error
@@ -205,15 +205,17 @@ def _variant_result(name: str, description: str, sc: Scenario, ev: Any, tr: Any,
 
 def check_convergence(scenario: Scenario, genes: Genes, tolerance: float = TOLERANCE,
                       step_divisors: Sequence[int] = STEP_DIVISORS, state_eps: float = STATE_EPS,
-                      param_rel: float = PARAM_REL, nominal: tuple[Any, Any] | None = None) -> ConvergenceReport:
+                      param_rel: float = PARAM_REL, nominal: tuple[Any, Any] | None = None,
+                      policy: Any = None) -> ConvergenceReport:
     """Re-simulate ``genes`` in every variant of ``scenario`` and judge whether the outcome converged;
-    ``nominal``: the (evaluation, trajectory) of the scenario as it is, if the caller has them already."""
+    ``nominal``: the (evaluation, trajectory) of the scenario as it is, if the caller has them already;
+    ``policy``: the switching policy (``policy.Policy``) that chooses the laws instead of ``genes``."""
     g = np.asarray(genes).astype(np.int64).reshape(-1)
     goal = np.array([*scenario.goal_q, *scenario.goal_qd], dtype=float)
     results: list[VariantResult] = []
     base: tuple[np.ndarray, Any] | None = None   # the nominal final state and trajectory
     for k, (name, description, sc) in enumerate(variants(scenario, step_divisors, state_eps, param_rel)):
-        ev, tr, error = _given(*nominal) if k == 0 and nominal is not None else _simulate(sc, g)
+        ev, tr, error = _given(*nominal) if k == 0 and nominal is not None else _simulate(sc, g, policy)
         if base is None:
             base = (np.array(ev.final_state, dtype=float), tr)
         results.append(_variant_result(name, description, sc, ev, tr, error, base, goal, tolerance))

@@ -162,15 +162,19 @@ class Evaluator:
     """
 
     def __init__(self, scenario: Scenario, fmu: str | Path | None = None, master: str = "c",
-                 energy: bool = False, prefix_reuse: bool | PrefixSettings = True) -> None:
+                 energy: bool = False, prefix_reuse: bool | PrefixSettings = True, policy: Any = None) -> None:
         """``energy``: also sum the control effort, the mechanical energy and the time saturated
         (PPRSCTM's energy_sums: one more law evaluation a sample); the fitness is the same.
         ``prefix_reuse``: keep FMU states at switches and start a candidate from its longest
         kept prefix (``prefix.PrefixStore``; True: ``PrefixSettings.for_genes``); needs the C
-        master, and is off for a candidate the master runs in pieces."""
+        master, and is off for a candidate the master runs in pieces.  ``policy``: a
+        ``policy.Policy`` that PPRSCTM runs instead of the genes' laws (its parameters join the
+        start values; switches and the trajectory's law come from the FMU; no prefix reuse)."""
         self.scenario = scenario
         self.energy = bool(energy)
-        self.start_values = fmu_start_values(scenario) | ({"energy_sums": True} if energy else {})
+        self.policy = policy
+        self.start_values = (fmu_start_values(scenario) | ({"energy_sums": True} if energy else {})
+                             | (policy.fmu_parameters() if policy is not None else {}))
         """The parameters and start values set on the FMU before each candidate (replace the dict,
         not its items, to change them: it is prepared again when it is another object)."""
         self._prepared_for: dict[str, float | int | bool] | None = None
@@ -211,9 +215,11 @@ class Evaluator:
         self._traj_view = np.ctypeslib.as_array(self._traj_out)   # the same memory, as numpy
         self._sat_vr = f.vrs(["saturated"])
         self._sat = (ctypes.c_int * 1)()
+        self._policy_vr = f.vrs(["active_law", "switch_count"])
+        self._policy_out = (ctypes.c_int * 2)()
         self.prefix: PrefixStore | None = None
         """The kept states (None: prefix reuse is off)."""
-        if prefix_reuse is not False and self._master is not None:
+        if prefix_reuse is not False and self._master is not None and policy is None:
             self._keep_prefixes(prefix_reuse if isinstance(prefix_reuse, PrefixSettings)
                                 else PrefixSettings.for_genes(scenario.gene_count))
         self._whole_call = self.t_end / t.integrator_step <= MASTER_CHUNK_STEPS
@@ -285,6 +291,8 @@ class Evaluator:
             f.check(f.get_integer_raw(comp, self._counts_vr, 3, self._counts), "fmi2GetInteger")
             if self.energy:
                 f.check(f.get_real_raw(comp, self._energy_vr, 3, self._energy), "fmi2GetReal")
+            if self.policy is not None:
+                f.check(f.get_integer_raw(comp, self._policy_vr, 2, self._policy_out), "fmi2GetInteger")
         except FMUError as exc:
             return Evaluation(FAILED_FITNESS, FAILED_FITNESS, FAILED_FITNESS, 0,
                               (math.nan,) * 6, len(starts) - 1, error=str(exc), reused=self._resumed_at)
@@ -295,8 +303,9 @@ class Evaluator:
         total, tracking, penalty = weighted_sums(before, reads[-1], self._w, self._w_star, self._zeta)
         twin = self.scenario.penalty.twin_eps
         effort, energy, saturated = (tuple(self._energy) if self.energy else (None, None, None))
+        switches = int(self._policy_out[1]) if self.policy is not None else len(starts) - 1
         return Evaluation(total, tracking, penalty, int(self._counts[0]), tuple(self._state[:6]),
-                          len(starts) - 1, fragile=int(self._counts[2]),
+                          switches, fragile=int(self._counts[2]),
                           sensitivity=self._state[6] if twin > 0 else None,
                           effort=effort, energy=energy, saturated_time=saturated, depth=self._state[7],
                           reused=self._resumed_at)
@@ -456,7 +465,11 @@ class Evaluator:
             f.check(f.do_step_raw(comp, t, t_next - t, 1), f"fmi2DoStep at t = {t}")
             t = t_next
             saturated[row] = self._read_row(values[row])
-            law_out[row] = k
+            if self.policy is None:
+                law_out[row] = k
+            else:   # the law the policy had in force at the end of the step
+                f.check(f.get_integer_raw(comp, self._policy_vr, 2, self._policy_out), "fmi2GetInteger")
+                law_out[row] = self._policy_out[0]
         return Trajectory(time=np.r_[0.0, points], states=values[:, :6], forces=values[:, 6:8], law=law_out,
                           sample=np.r_[False, is_sample], saturated=saturated)
 

@@ -108,7 +108,8 @@ def _uniform_draws_bulk(rng: random.Random, n: int) -> np.ndarray:
     shifted right by 5 and 6, and getrandbits(32 k) returns the next k words, first word least
     significant.  Used only when ``BULK_DRAWS_EXACT`` confirmed that on this interpreter."""
     words = np.frombuffer(rng.getrandbits(64 * n).to_bytes(8 * n, "little"), dtype="<u4")
-    return ((words[0::2] >> 5) * 67108864.0 + (words[1::2] >> 6)) * (1.0 / 9007199254740992.0)
+    draws: np.ndarray = ((words[0::2] >> 5) * 67108864.0 + (words[1::2] >> 6)) * (1.0 / 9007199254740992.0)
+    return draws
 
 
 def _bulk_draws_exact() -> bool:

@@ -344,25 +344,16 @@ def sctm() -> RawFMU:
 
 
 @pytest.fixture
-def native(monkeypatch):
-    """benchmarks/native.py bound to the native driver built with the FMUs under test: beside them
-    in the CMake build folder $SCTM_COSIM_FMU_DIR names (skipped if that build made FMUs only, as
-    the sanitizer's does), else the package's."""
-    import os
+def native():
+    """sctm_cosim.native, whose library_path finds the native driver built with the FMUs under
+    test: beside them in the CMake build folder $SCTM_COSIM_FMU_DIR names (skipped if that build
+    made FMUs only, as the sanitizer's does), else the package's."""
+    from sctm_cosim import native as module
 
-    from sctm_cosim.fmus import FMU_DIR_ENV, package_file
-
-    if os.environ.get(FMU_DIR_ENV):
-        library = fmu_path("PPRSCTM").parent / "libsctm_native.so"
-    else:
-        library = package_file("native/libsctm_native.so")
-    if library is None or not library.is_file():
-        pytest.skip("no libsctm_native.so beside the FMUs under test (a `pip install .` or a full CMake build makes it)")
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    sys.modules.pop("native", None)
-    import native as module
-
-    monkeypatch.setattr(module, "library_path", lambda: library)
+    try:
+        module.library_path()
+    except FileNotFoundError as exc:
+        pytest.skip(f"{exc}")
     return module
 
 

@@ -1,0 +1,99 @@
+"""A policy judged on start poses it was not trained on, through PPRSCTM.fmu: per start, eq. (30),
+the final errors (theta's wrapped), switches, the exact clearance and the convergence check
+(h/5, h/10, 1e-6 perturbations); success = collision-free by the exact check, final
+max |q - q_d| <= 1e-2 and max |q'| <= 1e-2, and converged.  Optionally on a perturbed robot per
+start (robustness), and an open-loop schedule replayed on the same robots beside it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..scenario import Scenario
+from .episodes import GOAL_TOL
+from .spec import Policy
+
+PERTURBED = ("m_x", "m_y", "m", "I", "d_x", "d_y", "d_theta")
+"""The robot parameters a robustness draw moves: the masses, the inertia and the damping."""
+
+
+@dataclass(frozen=True)
+class StartResult:
+    """One start's outcome (``robot``: the parameters moved for it, empty if none)."""
+
+    start: tuple[float, float, float]
+    fitness: float
+    position_error: float
+    velocity_error: float
+    switches: int
+    min_clearance: float
+    collision_free: bool
+    converged: bool
+    robot: dict[str, float]
+    error: str | None = None
+
+    @property
+    def success(self) -> bool:
+        return (self.error is None and self.collision_free and self.converged
+                and self.position_error <= GOAL_TOL and self.velocity_error <= GOAL_TOL)
+
+    def row(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d.update(x0=self.start[0], y0=self.start[1], theta0=self.start[2], success=self.success)
+        del d["start"]
+        return {**{k: d.pop(k) for k in ("x0", "y0", "theta0", "success")}, **d}
+
+
+def perturbed_robots(scenario: Scenario, n: int, rel: float, seed: int) -> list[dict[str, float]]:
+    """``n`` robots with each PERTURBED parameter off by a uniform factor in [1 - rel, 1 + rel]."""
+    rng = np.random.default_rng(seed)
+    base = dataclasses.asdict(scenario.robot)
+    return [{k: float(base[k] * (1.0 + rel * (2.0 * rng.random() - 1.0))) for k in PERTURBED} for _ in range(n)]
+
+
+def with_start(scenario: Scenario, q: npt.ArrayLike, robot: dict[str, float] | None = None) -> Scenario:
+    """The scenario from pose q at rest (and with the robot's parameters replaced, if given)."""
+    kw: dict[str, Any] = {"q0": tuple(np.asarray(q, dtype=float).tolist()), "qd0": (0.0, 0.0, 0.0)}
+    if robot:
+        kw["robot"] = dataclasses.replace(scenario.robot, **robot)
+    return scenario.with_overrides(**kw)
+
+
+def final_errors(scenario: Scenario, final: npt.ArrayLike) -> tuple[float, float]:
+    """(max |q - q_d| with theta's error wrapped to [-pi, pi), max |q' - q'_d|) of a final state."""
+    z = np.asarray(final, dtype=float) - np.array([*scenario.goal_q, *scenario.goal_qd])
+    if not np.all(np.isfinite(z)):
+        return math.inf, math.inf
+    z[2] = (z[2] + math.pi) % (2 * math.pi) - math.pi
+    return float(np.max(np.abs(z[:3]))), float(np.max(np.abs(z[3:])))
+
+
+def run_start(scenario: Scenario, policy: Policy | None, genes: npt.ArrayLike | None = None,
+              robot: dict[str, float] | None = None) -> StartResult:
+    """One start through the FMU under ``policy`` (or the open-loop ``genes`` if policy is None)."""
+    from ..convergence import check_convergence
+    from ..evaluation import Evaluator
+    from ..fmus import FMUError
+    from ..geometry import clearance
+
+    g = np.ones(scenario.gene_count, dtype=np.int64) if genes is None else np.asarray(genes, dtype=np.int64)
+    start = (scenario.q0[0], scenario.q0[1], scenario.q0[2])
+    try:
+        with Evaluator(scenario, policy=policy) as ev:
+            evaluation = ev.evaluate(g)
+            trajectory = ev.simulate(g)
+    except FMUError as exc:
+        return StartResult(start, math.inf, math.inf, math.inf, 0, math.nan, False, False, robot or {}, str(exc))
+    if not evaluation.ok:
+        return StartResult(start, math.inf, math.inf, math.inf, 0, math.nan, False, False, robot or {},
+                           evaluation.error)
+    clr = clearance(trajectory.time, trajectory.states, scenario)
+    report = check_convergence(scenario, g, nominal=(evaluation, trajectory), policy=policy)
+    pos, vel = final_errors(scenario, evaluation.final_state)
+    return StartResult(start, evaluation.total, pos, vel, evaluation.switches, clr.min_clearance,
+                       clr.collision_free, report.converged, robot or {})

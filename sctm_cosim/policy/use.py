@@ -1,0 +1,26 @@
+"""Whether a policy can run in a scenario: PPRSCTM evaluates it at sample instants, without the
+twin; a robot other than the one it was trained on is allowed (robustness studies) but said."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+from ..scenario import Scenario
+from .spec import Policy, PolicyError
+
+log = logging.getLogger(__name__)
+
+
+def usable_with(policy: Policy, scenario: Scenario) -> None:
+    """Raise PolicyError if PPRSCTM cannot run ``policy`` in ``scenario``; log a robot mismatch."""
+    if not scenario.timing.sample_period > 0:
+        raise PolicyError(f"{scenario.source}: time.sample_period = 0: a policy decides at sample instants; "
+                          "give the scenario a sample period (the paper's is 0.01 s)")
+    if scenario.penalty.twin_eps > 0:
+        raise PolicyError(f"{scenario.source}: penalty.twin_eps = {scenario.penalty.twin_eps:g}: the twin replays "
+                          "the input's law, not a policy's; set twin_eps = 0 to run a policy")
+    robot = policy.trained.get("robot")
+    if isinstance(robot, dict) and robot != dataclasses.asdict(scenario.robot):
+        log.warning("%s: the policy was trained on another robot (%s); it runs as it is, not retrained",
+                    scenario.source, ", ".join(f"{k} = {v}" for k, v in robot.items()))
