@@ -137,6 +137,7 @@ class RawFMU:
         self.guid = self.md.guid
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.so_path = self.dir / "binaries" / "linux64" / f"{self.md.coSimulation.modelIdentifier}.so"
+        self.resources = (self.dir / "resources").as_uri()   # fmuResourceLocation, as fmpy passes it
         self.lib = ctypes.CDLL(str(self.so_path))
         for fname, (res, args) in _SIGNATURES.items():
             f = getattr(self.lib, fname)
@@ -147,8 +148,11 @@ class RawFMU:
         return self.vars[name].valueReference
 
     def instantiate(self, instance_name: str = "test", guid: str | None = None,
-                    fmu_type: int = fmi2CoSimulation, logging_on: bool = False) -> "Instance":
-        return Instance(self, instance_name, self.guid if guid is None else guid, fmu_type, logging_on)
+                    fmu_type: int = fmi2CoSimulation, logging_on: bool = False,
+                    resources: str | None | object = ...) -> "Instance":
+        """resources: the fmuResourceLocation (a str, or None for NULL); by default the URI of the
+        unzipped FMU's resources folder."""
+        return Instance(self, instance_name, self.guid if guid is None else guid, fmu_type, logging_on, resources)
 
 
 class Instance:
@@ -157,7 +161,8 @@ class Instance:
     Every helper returns the fmi2Status; ``ok_*`` variants raise with the log.
     """
 
-    def __init__(self, fmu: RawFMU, name: str, guid: str, fmu_type: int, logging_on: bool) -> None:
+    def __init__(self, fmu: RawFMU, name: str, guid: str, fmu_type: int, logging_on: bool,
+                 resources: str | None | object = ...) -> None:
         self.fmu = fmu
         self.lib = fmu.lib
         self.log: list[tuple[int, str, str]] = []
@@ -169,7 +174,9 @@ class Instance:
         self._refs = [_LOGGER(logger), _ALLOC(_libc.calloc), _FREE(_libc.free), _STEP_FINISHED()]
         self.cb = CallbackFunctions(self._refs[0], self._refs[1], self._refs[2], self._refs[3], None)
         self.c = self.lib.fmi2Instantiate(name.encode(), fmu_type, guid.encode() if guid is not None else None,
-                                          b"file:///tmp", ctypes.byref(self.cb), 0, int(logging_on))
+                                          None if resources is None else
+                                          str(fmu.resources if resources is ... else resources).encode(),
+                                          ctypes.byref(self.cb), 0, int(logging_on))
 
     # -- plumbing --------------------------------------------------------
     def messages(self) -> str:

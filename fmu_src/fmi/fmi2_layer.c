@@ -57,7 +57,6 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuResourceLocation;
     (void)visible;
     if (!functions || !functions->allocateMemory || !functions->freeMemory) return NULL;
     Fmi2Instance probe;   /* for logging before the instance exists */
@@ -85,7 +84,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     memcpy(c, &probe, sizeof probe);
-    core_reset(&c->core);
+    /* resources/start_values.txt, if the FMU has one: its parameters' start values (or a refusal) */
+    if (core_read_start_file(&c->core, "fmi2Instantiate", fmuResourceLocation, 1) != CORE_OK) {
+        functions->freeMemory(c);
+        return NULL;
+    }
     if (!core_register(&c->core)) {
         functions->freeMemory(c);
         core_fail(p, "fmi2Instantiate: out of memory");

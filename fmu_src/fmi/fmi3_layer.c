@@ -77,7 +77,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
+    (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
     (void)intermediateUpdate;   /* providesIntermediateUpdate = false: never called */
     char why[512];
     if (!instanceName || !*instanceName)
@@ -102,6 +102,11 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         f->env = instanceEnvironment;
         f->log = logMessage;
         core_init(&f->core, &FMI3, instanceName, loggingOn);
+        /* resources/start_values.txt, if the FMU has one: its parameters' start values (or a refusal) */
+        if (core_read_start_file(&f->core, "fmi3InstantiateCoSimulation", resourcePath, 0) != CORE_OK) {
+            free(f);
+            return NULL;
+        }
     }
     if (!f || !core_register(&f->core)) {
         free(f);

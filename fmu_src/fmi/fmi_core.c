@@ -5,6 +5,13 @@
  * sequence against a state mask, validates every argument, and says why it refuses.  All
  * state lives in one allocated Instance: several run side by side (the process shares only
  * the list of live instances, to refuse dead pointers). */
+#if defined(_MSC_VER) && !defined(_CRT_SECURE_NO_WARNINGS)
+#define _CRT_SECURE_NO_WARNINGS   /* fopen and strerror are standard C: no _s variants */
+#endif
+#include <ctype.h>
+#include <errno.h>
+#include <limits.h>
+#include <locale.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -179,21 +186,25 @@ const char *core_state_name(const Instance *c) {
 /* ------------------------------------------------------------------ */
 /* Life cycle                                                          */
 
-static void set_start_values(ModelData *d) {
+static void set_value(ModelData *d, const VarInfo *v, double x) {
+    char *p = (char *)d + v->offset;
+    if (v->type == VT_REAL) *(double *)p = x;
+    else *(int *)p = (int)x;
+}
+
+/* The variable table's compiled starts, then the instance's start_values.txt over them. */
+static void set_start_values(const Instance *c, ModelData *d) {
     memset(d, 0, sizeof *d);
-    for (int i = 0; i < N_VARIABLES; i++) {
-        const VarInfo *v = &VARIABLES[i];
-        if (isnan(v->start)) continue;
-        char *p = (char *)d + v->offset;
-        if (v->type == VT_REAL) *(double *)p = v->start;
-        else *(int *)p = (int)v->start;
-    }
+    for (int i = 0; i < N_VARIABLES; i++)
+        if (!isnan(VARIABLES[i].start)) set_value(d, &VARIABLES[i], VARIABLES[i].start);
+    for (int k = 0; k < c->n_start_file; k++)
+        set_value(d, &VARIABLES[c->start_file[k].vr], c->start_file[k].value);
 }
 
 void core_reset(Instance *c) {
     memset(&c->run, 0, sizeof c->run);
     c->run.state = ST_INSTANTIATED;
-    set_start_values(&c->run.data);
+    set_start_values(c, &c->run.data);
     c->logging_on = c->logging_on_at_start;
     c->categories = ~0u;
 }
@@ -211,6 +222,9 @@ void core_release_states(Instance *c) {
     if (c->live) c->layer->release(c, c->live);
     c->live = NULL;
     c->cap_live = c->n_live = c->n_dead = 0;
+    if (c->start_file) c->layer->release(c, c->start_file);
+    c->start_file = NULL;
+    c->n_start_file = 0;
 }
 
 CoreStatus core_set_debug_logging(Instance *c, const char *fname, int on, size_t n, const char *const categories[]) {
@@ -290,16 +304,23 @@ static CoreStatus check_settable(Instance *c, const char *fname, unsigned vr) {
     return CORE_OK;
 }
 
-/* Refuses x outside v's declared range, naming only the bounds that exist (NONE = no bound). */
-static CoreStatus check_range(Instance *c, const char *fname, const VarInfo *v, double x) {
-    if (!(x < v->min) && !(x > v->max)) return CORE_OK;
-    char range[64];
+static int in_range(const VarInfo *v, double x) { return !(x < v->min) && !(x > v->max); }
+
+/* v's declared range as a message puts it, naming only the bounds that exist (NONE = no bound). */
+static void range_text(const VarInfo *v, char *out, size_t len) {
     if (isnan(v->max))
-        snprintf(range, sizeof range, ": it must be >= %g", v->min);
+        snprintf(out, len, ": it must be >= %g", v->min);
     else if (isnan(v->min))
-        snprintf(range, sizeof range, ": it must be <= %g", v->max);
+        snprintf(out, len, ": it must be <= %g", v->max);
     else
-        snprintf(range, sizeof range, " [%g, %g]", v->min, v->max);
+        snprintf(out, len, " [%g, %g]", v->min, v->max);
+}
+
+/* Refuses x outside v's declared range. */
+static CoreStatus check_range(Instance *c, const char *fname, const VarInfo *v, double x) {
+    if (in_range(v, x)) return CORE_OK;
+    char range[64];
+    range_text(v, range, sizeof range);
     return core_fail(c, "%s: '%s' = %.17g is outside its range%s (%s)", fname, v->name, x, range,
                      v->description);
 }
@@ -367,6 +388,286 @@ CoreStatus core_no_such_type(Instance *c, const char *fname, const unsigned vr[]
     REQUIRE(nvr == 0, "%s: " MODEL_NAME " has no variables of this type (value reference %u)", fname,
             vr ? vr[0] : 0u);
     return CORE_OK;
+}
+
+/* ------------------------------------------------------------------ */
+/* Start values from the resources folder                              */
+
+/* An FMU whose resources hold START_FILE_NAME starts from the values it gives instead of the
+ * variable table's: `sctm-cosim export-fmu --policy` writes one so that a tool that sets nothing
+ * runs the trained policy.  The values are read once, when the instance is created, and kept in
+ * it; every reset applies them again (set_start_values). */
+
+#define START_LINE_MAX 1024   /* characters of a line, its newline not counted */
+
+static void warn(Instance *c, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+static void warn(Instance *c, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vlog(c, CORE_WARNING, CAT_WARNING, fmt, ap);
+    va_end(ap);
+}
+
+static int hex_digit(char ch) {
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+/* Whether s starts with a URI scheme (RFC 3986: a letter, then letters, digits, + - ., then ':');
+ * a single letter is a Windows drive (C:\dir), not a scheme. */
+static int has_scheme(const char *s) {
+    if (!isalpha((unsigned char)s[0])) return 0;
+    size_t i = 1;
+    while (isalnum((unsigned char)s[i]) || s[i] == '+' || s[i] == '-' || s[i] == '.') i++;
+    return s[i] == ':' && i >= 2;
+}
+
+static int is_file_scheme(const char *s) {
+    static const char file[] = "file:";
+    for (size_t i = 0; i < sizeof file - 1; i++)
+        if (tolower((unsigned char)s[i]) != file[i]) return 0;
+    return 1;
+}
+
+/* The local path of a file: URI (file:///p, file://localhost/p, file:/p), its %XX escapes decoded,
+ * written to out (room for strlen(uri) + 1 bytes); NULL, or why the URI names no local path. */
+static const char *uri_path(const char *uri, char *out) {
+    const char *p = uri + 5;   /* after "file:" */
+    if (p[0] == '/' && p[1] == '/') {   /* an authority: empty or localhost */
+        p += 2;
+        const char *end = strchr(p, '/');
+        const size_t host = end ? (size_t)(end - p) : strlen(p);
+        if (host != 0 && !(host == 9 && strncmp(p, "localhost", 9) == 0))
+            return "names another host (only a local folder is read)";
+        p += host;
+    }
+    if (*p != '/') return "is not an absolute file: URI";
+    size_t j = 0;
+    for (; *p; p++) {
+        if (*p != '%') {
+            out[j++] = *p;
+            continue;
+        }
+        const int hi = hex_digit(p[1]), lo = hi < 0 ? -1 : hex_digit(p[2]);
+        if (lo < 0) return "has a '%' that is not followed by two hex digits";
+        if (hi == 0 && lo == 0) return "has %00 (a NUL byte) in its path";
+        out[j++] = (char)(hi * 16 + lo);
+        p += 2;
+    }
+    out[j] = '\0';
+#ifdef _WIN32
+    if (out[0] == '/' && isalpha((unsigned char)out[1]) && out[2] == ':') memmove(out, out + 1, j);   /* /C:/dir */
+#endif
+    return NULL;
+}
+
+static char *trim(char *s) {
+    while (isspace((unsigned char)*s)) s++;
+    size_t n = strlen(s);
+    while (n > 0 && isspace((unsigned char)s[n - 1])) s[--n] = '\0';
+    return s;
+}
+
+/* A decimal (or C99 hexadecimal) number written with '.', whatever the process's locale. */
+static int parse_real(const char *s, double *x) {
+    char buf[128];
+    const size_t n = strlen(s);
+    if (n == 0 || n >= sizeof buf || strchr(s, ',')) return 0;
+    memcpy(buf, s, n + 1);
+    const char point = localeconv()->decimal_point[0];
+    if (point && point != '.')
+        for (char *q = buf; *q; q++)
+            if (*q == '.') *q = point;
+    char *end;
+    *x = strtod(buf, &end);
+    return end != buf && *end == '\0';
+}
+
+/* 1 and a whole number in x, 0 if s is none, -1 if it is one beyond a 32-bit integer. */
+static int parse_integer(const char *s, double *x) {
+    char *end;
+    errno = 0;
+    const long k = strtol(s, &end, 10);
+    if (end == s || *end != '\0') return 0;
+    if (errno == ERANGE || k < INT_MIN || k > INT_MAX) return -1;
+    *x = (double)k;
+    return 1;
+}
+
+typedef struct {
+    Instance *c;
+    const char *fname, *path;
+    int line;
+} StartFile;
+
+static CoreStatus bad_line(const StartFile *sf, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+/* Refuses the file: the call, the file, the line, what is wrong and what to write instead. */
+static CoreStatus bad_line(const StartFile *sf, const char *fmt, ...) {
+    char why[768];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(why, sizeof why, fmt, ap);
+    va_end(ap);
+    return core_fail(sf->c, "%s: %s, line %d: %s", sf->fname, sf->path, sf->line, why);
+}
+
+/* One line: nothing (blank, a comment after '#'), or `name = value` for a parameter not set yet. */
+static CoreStatus start_line(const StartFile *sf, char *text) {
+    Instance *c = sf->c;
+    if (sf->line == 1 && strncmp(text, "\xEF\xBB\xBF", 3) == 0) text += 3;   /* a UTF-8 byte order mark */
+    char *hash = strchr(text, '#');
+    if (hash) *hash = '\0';
+    char *s = trim(text);
+    if (!*s) return CORE_OK;
+    char *eq = strchr(s, '=');
+    if (!eq)
+        return bad_line(sf, "'%s' is not `name = value`: write one parameter a line, e.g. Kp[1] = 25 "
+                        "('#' starts a comment)", s);
+    *eq = '\0';
+    const char *name = trim(s), *value = trim(eq + 1);
+    if (!*name) return bad_line(sf, "nothing before '=': write the parameter's name as modelDescription.xml has it");
+    int vr = 0;
+    while (vr < N_VARIABLES && strcmp(VARIABLES[vr].name, name) != 0) vr++;
+    if (vr == N_VARIABLES)
+        return bad_line(sf, "'%s' is not a variable of " MODEL_NAME ": use a parameter's name exactly as "
+                        "modelDescription.xml spells it (e.g. Kp[1]), or remove the line", name);
+    const VarInfo *v = &VARIABLES[vr];
+    if (v->causality != CA_PARAMETER || (v->variability != VA_FIXED && v->variability != VA_TUNABLE))
+        return bad_line(sf, "'%s' is %s, not a parameter: only parameters take a start value from this "
+                        "file; remove the line (the importer sets inputs while it runs)", name,
+                        v->causality == CA_INPUT ? "an input" : v->causality == CA_OUTPUT ? "an output"
+                                                                                         : "not fixed or tunable");
+    for (int k = 0; k < c->n_start_file; k++)
+        if (c->start_file[k].vr == vr)
+            return bad_line(sf, "'%s' is set on line %d already: give each parameter once", name,
+                            c->start_file[k].line);
+    double x = 0.0;
+    if (v->type == VT_REAL) {
+        if (!parse_real(value, &x))
+            return bad_line(sf, "'%s' = '%s' is not a number: write a decimal number with '.', e.g. 0.25 "
+                            "or 1e-3", name, value);
+        if (!isfinite(x))
+            return bad_line(sf, "'%s' = '%s' is not a finite number: write a finite decimal number", name, value);
+    } else if (v->type == VT_INTEGER) {
+        const int got = parse_integer(value, &x);
+        if (got == 0)
+            return bad_line(sf, "'%s' = '%s' is not an integer: write a whole number, e.g. 3", name, value);
+        if (got < 0)
+            return bad_line(sf, "'%s' = '%s' is out of range: it is beyond a 32-bit integer", name, value);
+    } else {
+        if (strcmp(value, "true") == 0 || strcmp(value, "1") == 0) x = 1.0;
+        else if (strcmp(value, "false") == 0 || strcmp(value, "0") == 0) x = 0.0;
+        else return bad_line(sf, "'%s' = '%s' is not a Boolean: write true or false", name, value);
+    }
+    if (!in_range(v, x)) {
+        char range[64];
+        range_text(v, range, sizeof range);
+        return bad_line(sf, "'%s' = %s is out of range%s (%s): give a value in the range", name, value, range,
+                        v->description);
+    }
+    StartValue *sv = &c->start_file[c->n_start_file++];   /* each parameter once: N_VARIABLES suffice */
+    sv->vr = vr;
+    sv->line = sf->line;
+    sv->value = x;
+    return CORE_OK;
+}
+
+static CoreStatus unreadable(const StartFile *sf, int err) {
+    return core_fail(sf->c, "%s: %s cannot be read (%s): make it a readable text file, or remove it to "
+                     "start from the compiled defaults", sf->fname, sf->path, strerror(err));
+}
+
+/* The file at path, line by line; a missing file (or folder) is no file. */
+static CoreStatus read_start_lines(StartFile *sf) {
+    errno = 0;
+    FILE *f = fopen(sf->path, "rb");
+    if (!f) return errno == ENOENT || errno == ENOTDIR ? CORE_OK : unreadable(sf, errno);
+    sf->c->start_file = (StartValue *)sf->c->layer->alloc(sf->c, N_VARIABLES * sizeof(StartValue));
+    if (!sf->c->start_file) {
+        fclose(f);
+        return core_fail(sf->c, "%s: out of memory", sf->fname);
+    }
+    char text[START_LINE_MAX + 1];
+    size_t len = 0;
+    CoreStatus st = CORE_OK;
+    sf->line = 1;
+    for (;;) {
+        const int ch = getc(f);
+        if (ch == EOF && ferror(f)) {
+            st = unreadable(sf, errno ? errno : EIO);
+            break;
+        }
+        if (ch == EOF || ch == '\n') {
+            text[len] = '\0';
+            st = start_line(sf, text);
+            if (st != CORE_OK || ch == EOF) break;
+            len = 0;
+            sf->line++;
+        } else if (ch == '\0') {
+            st = bad_line(sf, "a NUL byte: the file is not text; write it as plain text, one `name = value` a line");
+            break;
+        } else if (len == START_LINE_MAX) {
+            st = bad_line(sf, "longer than %d characters: write one `name = value` a line", START_LINE_MAX);
+            break;
+        } else {
+            text[len++] = (char)ch;
+        }
+    }
+    fclose(f);
+    return st;
+}
+
+/* The file in the resources folder that location names (see core_read_start_file). */
+static CoreStatus read_start_file(Instance *c, const char *fname, const char *location, int is_uri) {
+    if (!location || !*location) return CORE_OK;
+    const size_t n = strlen(location);
+    char *path = (char *)c->layer->alloc(c, n + sizeof START_FILE_NAME + 2);
+    if (!path) return core_fail(c, "%s: out of memory", fname);
+    CoreStatus st = CORE_OK;
+    const char *why = NULL;
+    if (is_uri && has_scheme(location) && !is_file_scheme(location)) {
+        warn(c, "%s: fmuResourceLocation '%s' is not a file: URI; " START_FILE_NAME " (if any) is not read "
+             "and the FMU starts from its compiled defaults", fname, location);
+        c->layer->release(c, path);
+        return CORE_OK;
+    }
+    if (is_uri && has_scheme(location)) why = uri_path(location, path);
+    else memcpy(path, location, n + 1);   /* FMI 3.0's path, or a path given for a URI */
+    if (why) {
+        st = core_fail(c, "%s: fmuResourceLocation '%s' %s: pass the FMU's resources folder as a file: "
+                       "URI, e.g. file:///tmp/fmu/resources", fname, location, why);
+    } else {
+        size_t k = strlen(path);
+        if (k > 0 && path[k - 1] != '/' && path[k - 1] != '\\') path[k++] = '/';
+        memcpy(path + k, START_FILE_NAME, sizeof START_FILE_NAME);
+        StartFile sf = {c, fname, path, 0};
+        st = read_start_lines(&sf);
+    }
+    c->layer->release(c, path);
+    return st;
+}
+
+CoreStatus core_read_start_file(Instance *c, const char *fname, const char *location, int is_uri) {
+    c->start_file = NULL;
+    c->n_start_file = 0;
+    const CoreStatus st = read_start_file(c, fname, location, is_uri);
+    if (st != CORE_OK && c->start_file) {   /* the caller frees the instance: nothing of it is kept */
+        c->layer->release(c, c->start_file);
+        c->start_file = NULL;
+        c->n_start_file = 0;
+    }
+    core_reset(c);   /* the instance's values are the file's from now on */
+    return st;
 }
 
 /* ------------------------------------------------------------------ */

@@ -42,6 +42,16 @@ typedef struct {
 
 typedef struct Instance Instance;
 
+/* One line of the resources' start_values.txt: a parameter's start value that replaces the
+ * variable table's compiled one (Integer and Boolean values are whole numbers here). */
+typedef struct {
+    int vr;
+    int line;       /* of the file, for the message of a second line for the same parameter */
+    double value;
+} StartValue;
+
+#define START_FILE_NAME "start_values.txt"
+
 /* One FMI version's names and callbacks. */
 typedef struct {
     const char *prefix;              /* "fmi2" or "fmi3": the calls' names in messages */
@@ -62,6 +72,11 @@ struct Instance {
     int logging_on;
     unsigned categories;    /* bit i: the i-th log category enabled */
     Run run;
+    /* The start values of resources/start_values.txt (core_read_start_file), applied after the
+     * compiled ones by every reset: the instance's own, as read when it was created.  Room for
+     * N_VARIABLES (each parameter once), allocated only when the file is there. */
+    StartValue *start_file;
+    int n_start_file;
     /* FMU states handed out and not yet freed: a pointer is used only if it is in this
      * set, so a stale or foreign pointer is refused, not read.  An open-addressing hash
      * table (NULL empty, a marker for a removed entry) of cap_live slots, a power of two:
@@ -98,7 +113,14 @@ const char *core_state_name(const Instance *c);
 /* Life cycle. */
 void core_init(Instance *c, const Layer *layer, const char *instance_name, int logging_on);
 void core_reset(Instance *c);
-void core_release_states(Instance *c);   /* before the instance itself is freed */
+/* Reads the optional START_FILE_NAME in the resources folder, before the first reset: location
+ * is FMI 2.0's fmuResourceLocation (a URI, is_uri = 1) or FMI 3.0's resourcePath (a directory
+ * path); NULL or "" (or an FMI 2.0 URI of another scheme than file:, with a warning) reads
+ * nothing.  Every line `name = value` must set a parameter to a value in its range; a bad line
+ * or a file that is there but cannot be read is logged (the file, the line, the fix) and gives
+ * CORE_ERROR: the caller then refuses to create the instance. */
+CoreStatus core_read_start_file(Instance *c, const char *fname, const char *location, int is_uri);
+void core_release_states(Instance *c);   /* and the start values: before the instance itself is freed */
 CoreStatus core_set_debug_logging(Instance *c, const char *fname, int on, size_t n, const char *const categories[]);
 CoreStatus core_setup(Instance *c, const char *fname, double start_time, int stop_defined, double stop_time);
 CoreStatus core_exit_init(Instance *c, const char *fname);

@@ -2,7 +2,9 @@
  * counterpart of fmu_cycles.c: instantiate / run / FMU-state / reset / failing-run / free
  * cycles with two instances alive at once, and the refusals of a wrong token and of event
  * mode.  Exits non-zero on any unexpected status.
- * Usage: fmu3_cycles BINARY.so TOKEN PLANT|SCTM INPUT_VR CYCLES */
+ * Usage: fmu3_cycles BINARY.so TOKEN PLANT|SCTM INPUT_VR CYCLES [RESOURCES [BAD_RESOURCES]]
+ * (RESOURCES: the resourcePath to pass, "" by default; BAD_RESOURCES: one whose
+ * start_values.txt instantiation must refuse). */
 #include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,7 +21,11 @@ static void log_message(fmi3InstanceEnvironment env, fmi3Status status, fmi3Stri
     fprintf(stderr, "line %d: %s returned %d, expected %d\n", __LINE__, #call, (int)s_, (int)(want)); return 1; } } while (0)
 
 int main(int argc, char **argv) {
-    if (argc != 6) { fprintf(stderr, "usage: %s BINARY TOKEN PLANT|SCTM INPUT_VR CYCLES\n", argv[0]); return 2; }
+    if (argc < 6 || argc > 8) {
+        fprintf(stderr, "usage: %s BINARY TOKEN PLANT|SCTM INPUT_VR CYCLES [RESOURCES [BAD_RESOURCES]]\n", argv[0]);
+        return 2;
+    }
+    const char *resources = argc > 6 ? argv[6] : "";
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 2; }
     const int sctm = strcmp(argv[3], "SCTM") == 0, cycles = atoi(argv[5]);
@@ -30,12 +36,17 @@ int main(int argc, char **argv) {
     const fmi3ValueReference vr_in = (fmi3ValueReference)strtoul(argv[4], NULL, 10);
     fmi3Boolean event = fmi3False, stop = fmi3False, early = fmi3False;
     fmi3Float64 last = 0.0;
-#define NEW(name, logging, token, events) fmi3InstantiateCoSimulation(name, token, "", fmi3False, logging, events, \
-    fmi3False, NULL, 0, NULL, log_message, NULL)
+#define NEW_AT(name, logging, token, events, where) fmi3InstantiateCoSimulation(name, token, where, fmi3False, \
+    logging, events, fmi3False, NULL, 0, NULL, log_message, NULL)
+#define NEW(name, logging, token, events) NEW_AT(name, logging, token, events, resources)
     for (int c = 0; c < cycles; c++) {
         fmi3Instance a = NEW("a", fmi3False, argv[2], fmi3False), b = NEW("b", fmi3True, argv[2], fmi3False);
         if (!a || !b) { fprintf(stderr, "instantiate failed\n"); return 1; }
         if (NEW("bad", fmi3False, "{not-the-token}", fmi3False) || NEW("ev", fmi3False, argv[2], fmi3True)) return 1;
+        if (argc > 7 && NEW_AT("badfile", fmi3False, argv[2], fmi3False, argv[7])) {
+            fprintf(stderr, "a bad start_values.txt was accepted\n");
+            return 1;
+        }
         for (int pass = 0; pass < 2; pass++) {
             fmi3Instance x = pass ? b : a;
             EXPECT(fmi3EnterInitializationMode(x, fmi3False, 0.0, 0.0, fmi3False, 0.0), fmi3OK);

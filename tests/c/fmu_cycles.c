@@ -2,9 +2,10 @@
  * AddressSanitizer): loads an FMU binary with dlopen and goes through many
  * instantiate / run / FMU-state / reset / failing-run / free cycles, with
  * several instances alive at once.  Exits non-zero on any unexpected status.
- * Usage: fmu_cycles BINARY.so GUID PLANT|SCTM INPUT_VR CYCLES
+ * Usage: fmu_cycles BINARY.so GUID PLANT|SCTM INPUT_VR CYCLES [RESOURCES [BAD_RESOURCES]]
  * (INPUT_VR: the value reference of `controller` or `fx`, from the
- * modelDescription.xml). */
+ * modelDescription.xml; RESOURCES: the fmuResourceLocation to pass, "" by default;
+ * BAD_RESOURCES: one whose start_values.txt instantiation must refuse). */
 #include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -22,7 +23,11 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     fprintf(stderr, "line %d: %s returned %d, expected %d\n", __LINE__, #call, (int)s_, (int)(want)); return 1; } } while (0)
 
 int main(int argc, char **argv) {
-    if (argc != 6) { fprintf(stderr, "usage: %s BINARY GUID PLANT|SCTM INPUT_VR CYCLES\n", argv[0]); return 2; }
+    if (argc < 6 || argc > 8) {
+        fprintf(stderr, "usage: %s BINARY GUID PLANT|SCTM INPUT_VR CYCLES [RESOURCES [BAD_RESOURCES]]\n", argv[0]);
+        return 2;
+    }
+    const char *resources = argc > 6 ? argv[6] : "";
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 2; }
     const int sctm = strcmp(argv[3], "SCTM") == 0, cycles = atoi(argv[5]);
@@ -33,10 +38,14 @@ int main(int argc, char **argv) {
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     const fmi2ValueReference vr_in = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
     for (int c = 0; c < cycles; c++) {
-        fmi2Component a = fmi2Instantiate("a", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2False);
-        fmi2Component b = fmi2Instantiate("b", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2True);
+        fmi2Component a = fmi2Instantiate("a", fmi2CoSimulation, argv[2], resources, &cb, fmi2False, fmi2False);
+        fmi2Component b = fmi2Instantiate("b", fmi2CoSimulation, argv[2], resources, &cb, fmi2False, fmi2True);
         if (!a || !b) { fprintf(stderr, "instantiate failed\n"); return 1; }
         if (fmi2Instantiate("bad", fmi2CoSimulation, "{not-the-guid}", "", &cb, fmi2False, fmi2False)) return 1;
+        if (argc > 7 && fmi2Instantiate("badfile", fmi2CoSimulation, argv[2], argv[7], &cb, fmi2False, fmi2False)) {
+            fprintf(stderr, "a bad start_values.txt was accepted\n");
+            return 1;
+        }
         for (int pass = 0; pass < 2; pass++) {
             fmi2Component x = pass ? b : a;
             EXPECT(fmi2SetupExperiment(x, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
