@@ -128,6 +128,10 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     e.add_argument("--force", action="store_true", help="overwrite existing .fmu and .ssp files")
     e.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                    help="the FMI version of the FMUs: 2 (default) or 3 (the same models, FMI 3.0 Co-Simulation)")
+    e.add_argument("--policy", type=Path, metavar="FILE",
+                   help="a policy.toml: PPRSCTM.fmu starts with this switching policy (its start values)")
+    e.add_argument("--scenario", type=Path, metavar="FILE",
+                   help="a scenario: PPRSCTM.fmu starts with its parameters (with --policy: then the policy's)")
 
     study_arguments(add("study", help="many runs over axes of scenario fields (start poses, obstacles, weights)"))
     plot_study_arguments(add("plot-study", help="redraw the figures of a study folder"))

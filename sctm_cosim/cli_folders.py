@@ -107,21 +107,36 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """The FMUs (of --fmi-version), then PPRSystem.ssp built from the exported PPRPlant.fmu and
-    PPRController.fmu. An existing PPRSystem.ssp is refused before anything is written (as
-    existing FMUs are)."""
+    PPRController.fmu. With --scenario and/or --policy, PPRSCTM.fmu carries their values as its
+    start values (the scenario's, then the policy's). Existing files, a bad policy or scenario and
+    values PPRSCTM refuses are refused before anything is written."""
     from pathlib import Path
 
+    from .fmu_start import StartValueError, export_start_values
     from .fmus import export_fmus
     from .ssp import SSP_NAME, write_system_ssp
 
     out = Path(args.directory)
+    values = None
+    if args.policy is not None or args.scenario is not None:
+        from .policy import PolicyError, load_policy
+        from .scenario import load_scenario
+
+        try:
+            scenario = load_scenario(args.scenario) if args.scenario is not None else None
+            policy = load_policy(args.policy) if args.policy is not None else None
+            values = export_start_values(scenario, policy)
+        except (PolicyError, StartValueError) as exc:
+            raise CLIError(str(exc)) from None
+    origin = " ".join(f"--{k} {getattr(args, k)}" for k in ("scenario", "policy") if getattr(args, k) is not None)
     try:
         if (out / SSP_NAME).exists() and not args.force:
             raise FileExistsError(f"{out / SSP_NAME} already exists; pass --force to overwrite")
-        for p in export_fmus(out, overwrite=args.force, fmi_version=args.fmi_version):
+        for p in export_fmus(out, overwrite=args.force, fmi_version=args.fmi_version, sctm_start_values=values,
+                             origin=origin):
             print(p)
         print(write_system_ssp(out, out / "PPRPlant.fmu", out / "PPRController.fmu", overwrite=args.force))
-    except FileExistsError as exc:
+    except (FileExistsError, StartValueError) as exc:
         raise CLIError(str(exc)) from None
     return 0
 

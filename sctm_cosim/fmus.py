@@ -13,7 +13,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, cast
+from typing import Any, Callable, Iterable, Mapping, cast
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
@@ -24,6 +24,8 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
     fmi2StepFinishedTYPE,
 )
+
+from .atomic import atomic_write_bytes
 
 FMU_NAMES = ("PPRPlant", "PPRSCTM", "PPRController")
 _FMU_DIR = Path(__file__).resolve().parent / "fmus"
@@ -93,19 +95,39 @@ def fmu_path(name: str, fmi_version: int = 2) -> Path:
     return bundled
 
 
-def export_fmus(directory: str | Path, overwrite: bool = False, fmi_version: int = 2) -> list[Path]:
-    """Copy the FMUs (FMU_NAMES) of one FMI version into ``directory`` for use in other FMI tools."""
+def export_fmus(directory: str | Path, overwrite: bool = False, fmi_version: int = 2,
+                sctm_start_values: Mapping[str, float | int | bool] | None = None, origin: str = "") -> list[Path]:
+    """Copy the FMUs (FMU_NAMES) of one FMI version into ``directory`` for use in other FMI tools.
+
+    With ``sctm_start_values`` (PPRSCTM's parameters by name, e.g. a policy's
+    ``fmu_parameters()``), PPRSCTM.fmu carries them: ``resources/start_values.txt``, which its
+    binary reads when instantiated, and the same values as modelDescription.xml's start attributes
+    (``fmu_start``); so a tool that sets nothing runs with them. ``origin`` is noted in that file.
+    The values are checked (parameters of PPRSCTM that it initialises with) before anything is
+    written; StartValueError names the first bad one."""
+    from .fmu_start import check_start_values, fmu_with_start_values, read_variables, start_texts
+
     _check_version(fmi_version)
+    sources = {n: fmu_path(n, fmi_version) for n in FMU_NAMES}
+    built: bytes | None = None
+    if sctm_start_values is not None:
+        source = sources["PPRSCTM"]
+        texts = start_texts(read_variables(source), sctm_start_values, source.name)
+        check_start_values(sctm_start_values)
+        built = fmu_with_start_values(source, texts, origin)
     out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
     targets = [out / f"{n}.fmu" for n in FMU_NAMES]
     existing = [t for t in targets if t.exists()]
     if existing and not overwrite:
         raise FileExistsError(
             f"{', '.join(map(str, existing))} already exist; pass --force to overwrite"
         )
+    out.mkdir(parents=True, exist_ok=True)
     for name, target in zip(FMU_NAMES, targets):
-        shutil.copyfile(fmu_path(name, fmi_version), target)
+        if name == "PPRSCTM" and built is not None:
+            atomic_write_bytes(target, built)
+        else:
+            shutil.copyfile(sources[name], target)
     return targets
 
 
