@@ -101,6 +101,29 @@ def test_energy_decreases_monotonically_with_damping(plant):
     assert E[-1] < 0.9 * E[0]
 
 
+def test_the_passive_joint_s_balance_holds_under_any_forces(plant):
+    """The unactuated joint's equation, integrated once (docs/POLICY.md): with J = I + m l_g^2,
+    P = J w + d_theta th + m l_g (cos(th) vy - sin(th) vx) changes only by
+    dP/dt = -m l_g w (cos(th) vx + sin(th) vy), whatever the carriage forces. Checked on
+    PPRPlant under piecewise-constant random forces with Table 1 damping: the change of P
+    equals the trapezoid integral of the right-hand side to 1e-6 of its size."""
+    r = nm.Robot()
+    rng = np.random.default_rng(5)
+    dt, n = 0.001, 3000
+    schedule = {k: {"fx": float(rng.uniform(-3, 3)), "fy": float(rng.uniform(-3, 3))} for k in range(0, n, 250)}
+    z0 = np.array([0.1, -0.2, 0.7, 0.0, 0.0, 0.0])
+    with plant.instantiate() as inst:
+        rows = run(inst, {**r.as_dict(), **initial(z0), "step_size": dt}, dt, n, schedule=schedule, record=STATE)
+    x, y, th, vx, vy, w = np.array([z0, *rows]).T
+    J, c = r.I + r.m * r.l_g ** 2, r.m * r.l_g
+    P = J * w + r.d_theta * th + c * (np.cos(th) * vy - np.sin(th) * vx)
+    g = -c * w * (np.cos(th) * vx + np.sin(th) * vy)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * dt * (g[1:] + g[:-1]))])
+    change = P - P[0]
+    assert np.max(np.abs(change)) > 1e-3, "the forces did not move P: the check would be empty"
+    assert np.max(np.abs(change - integral)) < 1e-6 * np.max(np.abs(change)), np.max(np.abs(change - integral))
+
+
 # ------------------------------------------------------------------ M and h at random states
 
 def random_case(rng):
