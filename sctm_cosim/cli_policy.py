@@ -19,9 +19,11 @@ log = logging.getLogger("sctm_cosim")
 
 def _region_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-low", type=float, nargs=3, metavar=("X", "Y", "THETA"),
-                   help="the start poses' box, low corner (default -0.5 -0.5 -pi; evaluate-policy: the training's)")
+                   help="the start poses' box, low corner (default: the scenario's [policy] start_low; "
+                        "evaluate-policy: else the training's; else -0.5 -0.5 -pi)")
     p.add_argument("--start-high", type=float, nargs=3, metavar=("X", "Y", "THETA"),
-                   help="the start poses' box, high corner (default 0.5 0.5 pi; evaluate-policy: the training's)")
+                   help="the start poses' box, high corner (default: the scenario's [policy] start_high; "
+                        "evaluate-policy: else the training's; else 0.5 0.5 pi)")
 
 
 def train_arguments(p: argparse.ArgumentParser) -> None:
@@ -58,12 +60,15 @@ def evaluate_arguments(p: argparse.ArgumentParser) -> None:
     _region_arguments(p)
 
 
-def _region(args: argparse.Namespace, trained: dict[str, Any] | None = None) -> Any:
+def _region(args: argparse.Namespace, scenario: Any, trained: dict[str, Any] | None = None) -> Any:
+    """The start box: --start-low/--start-high, else the scenario's [policy] table, else the
+    training's (evaluate-policy), else the default."""
     from .policy.starts import DEFAULT_HIGH, DEFAULT_LOW, Region
 
+    own = scenario.start_region or (None, None)
     saved = (trained or {}).get("region", {})
-    low = args.start_low or saved.get("low") or DEFAULT_LOW
-    high = args.start_high or saved.get("high") or DEFAULT_HIGH
+    low = args.start_low or own[0] or saved.get("low") or DEFAULT_LOW
+    high = args.start_high or own[1] or saved.get("high") or DEFAULT_HIGH
     try:
         return Region((low[0], low[1], low[2]), (high[0], high[1], high[2]))
     except ValueError as exc:
@@ -117,7 +122,7 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
     init = load_policy(args.init) if args.init is not None else default_policy()
     usable_with(init, scenario)
     try:
-        settings = TrainSettings(args.starts, args.generations, args.seed, args.popsize, args.sigma, _region(args))
+        settings = TrainSettings(args.starts, args.generations, args.seed, args.popsize, args.sigma, _region(args, scenario))
     except TrainingError as exc:
         raise CLIError(str(exc)) from None
     workers = _workers(args.workers)
@@ -209,7 +214,7 @@ def cmd_evaluate_policy(args: argparse.Namespace) -> int:
         raise CLIError("--schedule replays the schedule on the perturbed robots: give --perturb too")
     genes = read_sequence(args.schedule, scenario.gene_count) if args.schedule is not None else None
     workers = _workers(args.workers)
-    starts = draw_starts(scenario, args.starts, args.seed, _region(args, policy.trained))
+    starts = draw_starts(scenario, args.starts, args.seed, _region(args, scenario, policy.trained))
     robots = (perturbed_robots(scenario, args.starts, args.perturb, args.perturb_seed) if args.perturb
               else [None] * args.starts)
     folder = _folder(args.out, f"{scenario.name}-policy-eval", False)

@@ -196,6 +196,9 @@ class Scenario:
     obstacles: tuple[AnyObstacle, ...]   # discs, rectangles, convex polygons (obstacles.py)
     ga: GASettings
     min_dwell: float = 0.0   # [genes] min_dwell: the shortest time a law holds between switches (0: any)
+    start_region: tuple[Vec3, Vec3] | None = None
+    """[policy] start_low, start_high: the box of start poses (x, y, theta) that train-policy and
+    evaluate-policy draw from (None: their default, docs/POLICY.md)."""
     source: str = field(default="<string>", compare=False)
 
     @property
@@ -260,6 +263,8 @@ class Scenario:
             data["controller"]["smooth_limit"] = True
         if self.obstacles:
             data["obstacles"] = [o.to_dict() for o in self.obstacles]
+        if self.start_region is not None:
+            data["policy"] = {"start_low": list(self.start_region[0]), "start_high": list(self.start_region[1])}
         return data
 
     def to_toml(self) -> str:

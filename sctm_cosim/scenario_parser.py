@@ -169,7 +169,7 @@ class ScenarioParser:
         if not isinstance(data, dict):
             raise self.fail("", f"must be a table of sections, got {_type_name(data)}")
         top = ("name", "description", "robot", "controller", "initial", "goal", "time",
-               "genes", "weights", "penalty", "links", "obstacles", "ga")
+               "genes", "weights", "penalty", "links", "obstacles", "ga", "policy")
         self.no_unknown(data, "", top)
         name = self.string(data, "name", "name", "a short scenario name", nonempty=True)
         description = self.string(data, "description", "description", "a one-line description")
@@ -199,7 +199,7 @@ class ScenarioParser:
         return Scenario(name=name, description=description, robot=robot, controller=controller,
                         q0=q0, qd0=qd0, goal_q=goal_q, goal_qd=goal_qd, timing=timing,
                         gene_count=gene_count, min_dwell=min_dwell, weights=weights, penalty=penalty, links=links,
-                        obstacles=obstacles, ga=ga, source=self.source)
+                        obstacles=obstacles, ga=ga, start_region=self.start_region(data), source=self.source)
 
     def robot(self, data: dict[str, Any]) -> Robot:
         positive = {"m_x": "mass of carriage X in kg", "m_y": "mass of carriage Y in kg",
@@ -374,6 +374,19 @@ class ScenarioParser:
         if problem is not None:
             raise self.fail(f"{p}.vertices", problem)
         return PolygonObstacle(vertices=tuple(vertices))
+
+    def start_region(self, data: dict[str, Any]) -> tuple[Vec3, Vec3] | None:
+        """The optional [policy] table: the box of start poses the policy commands draw from."""
+        if "policy" not in data:
+            return None
+        t = self.table(data, "policy", "policy", ("start_low", "start_high"))
+        low = self.vector(t, "start_low", "policy.start_low", 3, "the start box's low corner x [m], y [m], theta [rad]")
+        high = self.vector(t, "start_high", "policy.start_high", 3, "the start box's high corner x [m], y [m], theta [rad]")
+        below = [n for n, lo, hi in zip(("x", "y", "theta"), low, high) if lo > hi]
+        if below:
+            raise self.fail_value("policy.start_high", list(high), f"is below start_low = {list(low)} in "
+                                  f"{', '.join(below)}: give start_low <= start_high in every coordinate")
+        return (low[0], low[1], low[2]), (high[0], high[1], high[2])
 
     def ga(self, data: dict[str, Any]) -> GASettings:
         keys = ("population", "crossover_rate", "swap_probability", "mutation_rate", "elite",

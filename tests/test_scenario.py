@@ -424,3 +424,30 @@ def test_a_gene_count_that_cannot_run_names_the_field(count: int, t_end: float, 
     with pytest.raises(ScenarioError, match="genes.count") as err:
         parse_scenario(data, "x.toml")
     assert words in str(err.value)
+
+
+def test_a_policy_start_box_is_read_and_written_back():
+    """[policy] start_low/start_high (the box train-policy and evaluate-policy draw from) round-trips,
+    and a scenario without it writes no [policy] table (so older files and their digests stay)."""
+    data = case1_dict()
+    data["policy"] = {"start_low": [-0.2, 0, -1], "start_high": [0.2, 0.1, 1]}
+    s = parse_scenario(data)
+    assert s.start_region == ((-0.2, 0.0, -1.0), (0.2, 0.1, 1.0))
+    assert parse_scenario(tomllib.loads(s.to_toml())) == s
+    assert case1().start_region is None and "policy" not in case1().to_dict()
+
+
+@pytest.mark.parametrize("table, words", [
+    ({"start_low": [0, 0, 0]}, ["policy.start_high", "missing"]),
+    ({"start_low": [0, 0], "start_high": [1, 1, 1]}, ["policy.start_low", "expected 3"]),
+    ({"start_low": [0, 0, 0], "start_high": [1, -1, 1]}, ["policy.start_high", "below start_low", "in y"]),
+    ({"start_low": [0, 0, float("nan")], "start_high": [1, 1, 1]}, ["policy.start_low[2]", "finite"]),
+    ({"start_low": [0, 0, 0], "start_high": [1, 1, 1], "starts": 4}, ["policy.starts", "unknown key"]),
+])
+def test_a_bad_policy_start_box_names_the_field(table, words):
+    data = case1_dict()
+    data["policy"] = table
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data)
+    for w in words:
+        assert w in str(info.value)
