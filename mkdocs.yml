@@ -20,6 +20,7 @@ nav:
   - How far from optimal: BOUND.md
   - Studies: STUDIES.md
   - Obstacle shapes: OBSTACLES.md
+  - Online policy: POLICY.md
 plugins:
   - search
   - mkdocstrings:

@@ -148,22 +148,27 @@ def rewrite_model_description(xml: str, texts: Mapping[str, str]) -> str:
     set to their texts, every other byte as it was."""
     done: set[str] = set()
 
-    def variable2(m: re.Match[str]) -> str:
-        found = _NAME.search(m.group(1))
+    def wanted(attrs: str) -> str | None:
+        """The variable's name if ``texts`` sets it (and then it is done), else None."""
+        found = _NAME.search(attrs)
         name = _unescape(found.group(1)) if found else ""
         if name not in texts:
-            return m.group(0)
+            return None
         done.add(name)
+        return name
+
+    def variable2(m: re.Match[str]) -> str:
+        name = wanted(m.group(1))
+        if name is None:
+            return m.group(0)
         body = _TYPE_ELEMENT.sub(lambda t: f"<{t.group(1)}{_with_start(t.group(2), texts[name], name)}{t.group(3)}",
                                  m.group(2), count=1)
         return f"{m.group(1)}{body}{m.group(3)}"
 
     def variable3(m: re.Match[str]) -> str:
-        found = _NAME.search(m.group(2))
-        name = _unescape(found.group(1)) if found else ""
-        if name not in texts:
+        name = wanted(m.group(2))
+        if name is None:
             return m.group(0)
-        done.add(name)
         return f"<{m.group(1)}{_with_start(m.group(2), texts[name], name)}{m.group(3)}"
 
     version = re.search(r'fmiVersion\s*=\s*"([^"]*)"', xml)

@@ -22,7 +22,7 @@ from sctm_cosim.policy import PolicyError, load_policy, usable_with
 from sctm_cosim.policy.cmaes import CMAES
 from sctm_cosim.policy.default import default_policy
 from sctm_cosim.policy.encoding import Encoding
-from sctm_cosim.policy.episodes import Episodes, start_score
+from sctm_cosim.policy.episodes import Episodes, reached, start_score
 from sctm_cosim.policy.starts import Region, collides, draw_starts
 from sctm_cosim.policy.training import TrainingError, TrainSettings, train
 from sctm_cosim.scenario import load_scenario
@@ -225,3 +225,48 @@ def test_cli_train_policy_refusals(tmp_path):
         r = run_cli("train-policy", str(scenario), *bad, cwd=tmp_path)
         assert r.returncode == 2 and message in r.stderr, r.stderr
     assert tomllib.loads(scenario.read_text())["name"] == "case1"
+
+
+def test_train_policy_draws_from_the_scenario_s_start_box(tmp_path, native):
+    """A scenario's [policy] start_low/start_high is train-policy's box (recorded in policy.toml
+    and starts.csv); --start-low/--start-high override it."""
+    s = short("free")
+    s = s.with_overrides(start_region=((0.1, -0.2, 0.5), (0.3, -0.1, 0.6)))
+    path = tmp_path / "boxed.toml"
+    path.write_text(s.to_toml(), encoding="utf-8")
+    r = run_cli("train-policy", str(path), "--starts", "3", "--generations", "1", "--popsize", "4", "-q",
+                "--out", str(tmp_path / "t"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    trained = load_policy(tmp_path / "t" / "policy.toml").trained
+    assert trained["region"] == {"low": [0.1, -0.2, 0.5], "high": [0.3, -0.1, 0.6]}
+    rows = list(csv.DictReader((tmp_path / "t" / "starts.csv").open()))
+    assert len(rows) == 3
+    for row in rows:
+        q = [float(row[k]) for k in ("x0", "y0", "theta0")]
+        assert 0.1 <= q[0] <= 0.3 and -0.2 <= q[1] <= -0.1 and 0.5 <= q[2] <= 0.6, q
+    r = run_cli("train-policy", str(path), "--starts", "3", "--generations", "1", "--popsize", "4", "-q",
+                "--start-low", "0", "0", "0", "--start-high", "0", "0", "0.1", "--out", str(tmp_path / "u"),
+                cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert load_policy(tmp_path / "u" / "policy.toml").trained["region"]["high"] == [0.0, 0.0, 0.1]
+
+
+@pytest.mark.parametrize("name", ["free", "case1"])
+def test_a_shipped_policy_is_what_its_training_record_says(name, native, caplog):
+    """policies/NAME.toml (docs/POLICY.md) runs on its scenario and robot without a warning, and
+    its recorded score and training successes come out again from its recorded training starts
+    (the seed and region in the file, the native driver): the file is the training's result, and
+    a change of the plant or the rules that moves it shows here."""
+    policy = load_policy(ROOT / "policies" / f"{name}.toml")
+    trained = policy.trained
+    scenario = load_scenario(ROOT / trained["scenario_source"])
+    assert scenario.name == trained["scenario"] == name
+    caplog.clear()
+    usable_with(policy, scenario)
+    assert not caplog.records, [r.getMessage() for r in caplog.records]
+    region = Region(tuple(trained["region"]["low"]), tuple(trained["region"]["high"]))
+    starts = draw_starts(scenario, trained["starts"], trained["seed"], region)
+    ev = native.NativeEvaluator(scenario)
+    runs = [ev.policy_episode(policy, (*q, *scenario.qd0)) for q in starts]
+    assert np.mean([start_score(r[0]) for r in runs]) == pytest.approx(trained["score"], rel=1e-12)
+    assert sum(reached(scenario, r[3], r[1]) for r in runs) == trained["train_successes"]
