@@ -5,6 +5,7 @@ interruption, and `simulate --policy` / `evaluate-policy` report what the FMU do
 
 from __future__ import annotations
 
+import ast
 import csv
 import dataclasses
 import json
@@ -201,6 +202,13 @@ def test_cli_simulate_and_evaluate_policy(tmp_path, native):
         expect = (row["collision_free"] == "True" and row["converged"] == "True" and row["error"] == ""
                   and float(row["position_error"]) <= 1e-2 and float(row["velocity_error"]) <= 1e-2)
         assert (row["success"] == "True") == expect
+        x, y, th, vx, vy, w = (float(row[f"{k}_final"]) for k in ("x", "y", "theta", "vx", "vy", "omega"))
+        e_th = math.remainder(th, 2 * math.pi)   # the goal is 0 at rest
+        assert float(row["position_error"]) == pytest.approx(max(abs(x), abs(y), abs(e_th)), rel=1e-12)
+        r_ = dataclasses.replace(s.robot, **ast.literal_eval(row["robot"]))   # this start's moved robot
+        balance = ((r_.I + r_.m * r_.l_g ** 2) * w + r_.d_theta * e_th
+                   + r_.m * r_.l_g * (math.cos(th) * vy - math.sin(th) * vx))
+        assert float(row["balance"]) == pytest.approx(balance, rel=1e-9, abs=1e-15)
     assert out["schedule"]["starts"] == 4
     for bad, message in ((["--perturb", "1.5"], "relative change"), (["--starts", "0"], "at least one"),
                          (["--schedule", str(tmp_path / "sim" / "best_sequence.csv")], "--perturb")):

@@ -36,6 +36,10 @@ class StartResult:
     converged: bool
     robot: dict[str, float]
     error: str | None = None
+    final: tuple[float, ...] = ()
+    """The final state (x, y, theta, vx, vy, omega); empty when the run failed."""
+    balance: float = math.nan
+    """The passive joint's balance P at the end, relative to the goal's (``joint_balance``)."""
 
     @property
     def success(self) -> bool:
@@ -45,8 +49,27 @@ class StartResult:
     def row(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d.update(x0=self.start[0], y0=self.start[1], theta0=self.start[2], success=self.success)
+        final = d.pop("final") or [math.nan] * 6
+        d.update({f"{k}_final": v for k, v in zip(("x", "y", "theta", "vx", "vy", "omega"), final)})
         del d["start"]
         return {**{k: d.pop(k) for k in ("x0", "y0", "theta0", "success")}, **d}
+
+
+def joint_balance(scenario: Scenario, z: npt.ArrayLike) -> float:
+    """P = J w + d_theta e_theta + m l_g (cos(theta) vy - sin(theta) vx) of state z, minus the
+    goal state's (theta's error wrapped): the quantity the carriage forces change only by
+    dP/dt = -m l_g w (cos(theta) vx + sin(theta) vy). At rest theta relaxes to the goal's angle
+    plus P / d_theta, so a run that ends at rest with P != 0 misses theta (docs/POLICY.md)."""
+    r = scenario.robot
+    x = np.asarray(z, dtype=float)
+    g = np.array([*scenario.goal_q, *scenario.goal_qd])
+    e_theta = (x[2] - g[2] + math.pi) % (2 * math.pi) - math.pi
+    c, j = r.m * r.l_g, r.I + r.m * r.l_g ** 2
+
+    def moving(v: npt.NDArray[np.float64]) -> float:
+        return float(j * v[5] + c * (math.cos(v[2]) * v[4] - math.sin(v[2]) * v[3]))
+
+    return moving(x) - moving(g) + r.d_theta * float(e_theta)
 
 
 def perturbed_robots(scenario: Scenario, n: int, rel: float, seed: int) -> list[dict[str, float]]:
@@ -95,5 +118,7 @@ def run_start(scenario: Scenario, policy: Policy | None, genes: npt.ArrayLike | 
     clr = clearance(trajectory.time, trajectory.states, scenario)
     report = check_convergence(scenario, g, nominal=(evaluation, trajectory), policy=policy)
     pos, vel = final_errors(scenario, evaluation.final_state)
+    final = tuple(float(v) for v in evaluation.final_state)
     return StartResult(start, evaluation.total, pos, vel, evaluation.switches, clr.min_clearance,
-                       clr.collision_free, report.converged, robot or {})
+                       clr.collision_free, report.converged, robot or {}, None, final,
+                       joint_balance(scenario, final))
