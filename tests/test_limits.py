@@ -199,13 +199,17 @@ def _long_scenario(tmp_path: Path, t_end: float, population: int) -> Path:
 
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_a_signal_is_answered_while_long_candidates_run(tmp_path, workers):
-    """2,000 s candidates (200,000 RK4 steps, about 0.1 s each; a generation of 60 takes seconds):
+    """4,000 s candidates (400,000 RK4 steps, about 0.2 s each; a generation of 60 takes seconds):
     SIGTERM during generation 1 ends the run soon after, not at the generation's end, with the
-    checkpoint of generation 0 and the resume command."""
-    path = _long_scenario(tmp_path, 2000.0, 60)
+    checkpoint of generation 0 and the resume command. Without prefix reuse, so that generation
+    1 takes as long as generation 0, well beyond the 1 s a signal waits for a generation to end
+    (with reuse, generation 1 of 2,000 s candidates ended within that second on 2 workers, and
+    was kept, as it should be)."""
+    path = _long_scenario(tmp_path, 4000.0, 60)
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "sctm_cosim.cli", "run", str(path), "--workers", workers,
-                          "--profile", "paper", "--out", str(out)], cwd=tmp_path, stderr=subprocess.PIPE,
+                          "--profile", "paper", "--no-prefix-reuse", "--out", str(out)], cwd=tmp_path,
+                         stderr=subprocess.PIPE,
                          stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
         deadline = time.monotonic() + 300
