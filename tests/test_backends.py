@@ -265,10 +265,16 @@ def test_pool_workers_ignore_sigint_and_the_pool_survives_an_interrupted_collect
         assert pool(base) == expected
         collect = pool.submit(base * 60)   # about a second a worker
         timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
-        timer.start()
-        with pytest.raises(KeyboardInterrupt):
-            collect()
-        timer.join()
+        # Python's own Ctrl-C handler, also where pytest was started with SIGINT ignored (a
+        # background job of a shell without job control, nohup): then os.kill would do nothing.
+        previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            timer.start()
+            with pytest.raises(KeyboardInterrupt):
+                collect()
+            timer.join()
+        finally:
+            signal.signal(signal.SIGINT, previous)
         assert pool(base) == expected
         assert pool(base * 3) == expected * 3
         assert pool.restarts == 0
