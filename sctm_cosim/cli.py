@@ -15,7 +15,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .cli_bound import bound_arguments, cmd_bound
-from .cli_folders import cmd_animate, cmd_check, cmd_export, cmd_plot, cmd_profiles, cmd_report
+from .cli_folders import (animate_arguments, check_arguments, cmd_animate, cmd_check, cmd_export, cmd_plot,
+                          cmd_profiles, cmd_report, export_arguments)
 from .cli_policy import cmd_evaluate_policy, cmd_train_policy, evaluate_arguments, train_arguments
 from .cli_study import cmd_plot_study, cmd_study, plot_study_arguments, study_arguments
 from .cli_output import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_STATUSES,
@@ -116,25 +117,13 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="replace the results in an existing --out folder")
     s.add_argument("--json", action="store_true", help="print the summary as one JSON object (the lines go to stderr)")
 
-    c = add("check", help="re-simulate a run folder's best sequence at finer steps and under tiny "
-                       "perturbations; exit 0 converged, 3 not converged, 2 bad input")
-    c.add_argument("run_dir", type=Path)
-    c.add_argument("--json", action="store_true", help="print the report as JSON instead of a table")
-    c.add_argument("--member", type=int, metavar="K",
-                   help="check member K of a pareto run's front.csv instead (report: convergence-member-K.json)")
+    check_arguments(add("check", help="re-simulate a run folder's best sequence at finer steps and under tiny "
+                              "perturbations; exit 0 converged, 3 not converged, 2 bad input"))
 
-    pl = add("plot", help="redraw the figures of a run folder")
-    pl.add_argument("run_dir", type=Path)
+    add("plot", help="redraw the figures of a run folder").add_argument("run_dir", type=Path)
 
-    e = add("export-fmu", help="write PPRPlant.fmu, PPRSCTM.fmu, PPRController.fmu and PPRSystem.ssp into a folder")
-    e.add_argument("directory", type=Path)
-    e.add_argument("--force", action="store_true", help="overwrite existing .fmu and .ssp files")
-    e.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
-                   help="the FMI version of the FMUs: 2 (default) or 3 (the same models, FMI 3.0 Co-Simulation)")
-    e.add_argument("--policy", type=Path, metavar="FILE",
-                   help="a policy.toml: PPRSCTM.fmu starts with this switching policy (its start values)")
-    e.add_argument("--scenario", type=Path, metavar="FILE",
-                   help="a scenario: PPRSCTM.fmu starts with its parameters (with --policy: then the policy's)")
+    export_arguments(add("export-fmu", help="write PPRPlant.fmu, PPRSCTM.fmu, PPRController.fmu and PPRSystem.ssp "
+                                            "into a folder"))
 
     study_arguments(add("study", help="many runs over axes of scenario fields (start poses, obstacles, weights)"))
     plot_study_arguments(add("plot-study", help="redraw the figures of a study folder"))
@@ -144,14 +133,9 @@ def _parser(prog: str = "sctm-cosim") -> argparse.ArgumentParser:
 
     bound_arguments(add("bound", help="the relaxed optimal-control bound (CasADi, IPOPT) and its rounding to schedules"))
 
-    an = add("animate", help="an animation of a run folder's robot (GIF, or MP4 with ffmpeg)")
-    an.add_argument("run_dir", type=Path)
-    an.add_argument("--out", type=Path, help="the animation file, .gif or .mp4 (default: RUN_DIR/animation.gif)")
-    an.add_argument("--fps", type=float, default=20.0, help="frames per second of the animation (default 20)")
-    an.add_argument("--speed", type=float, default=1.0,
-                    help="simulated seconds per second of animation (default 1: real time)")
-    rp = add("report", help="rewrite a run folder's report.html (summary, figures, animation, command)")
-    rp.add_argument("run_dir", type=Path)
+    animate_arguments(add("animate", help="an animation of a run folder's robot (GIF, or MP4 with ffmpeg)"))
+    add("report", help="rewrite a run folder's report.html (summary, figures, animation, command)").add_argument(
+        "run_dir", type=Path)
     add("profiles", help="list the GA profiles")
     return p
 

@@ -7,11 +7,38 @@ import argparse
 import logging
 import sys
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 from .cli_output import EXIT_NOT_CONVERGED, CLIError
 
 log = logging.getLogger("sctm_cosim")
+
+
+def check_arguments(c: argparse.ArgumentParser) -> None:
+    c.add_argument("run_dir", type=Path)
+    c.add_argument("--json", action="store_true", help="print the report as JSON instead of a table")
+    c.add_argument("--member", type=int, metavar="K",
+                   help="check member K of a pareto run's front.csv instead (report: convergence-member-K.json)")
+
+
+def export_arguments(e: argparse.ArgumentParser) -> None:
+    e.add_argument("directory", type=Path)
+    e.add_argument("--force", action="store_true", help="overwrite existing .fmu and .ssp files")
+    e.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="the FMI version of the FMUs: 2 (default) or 3 (the same models, FMI 3.0 Co-Simulation)")
+    e.add_argument("--policy", type=Path, metavar="FILE",
+                   help="a policy.toml: PPRSCTM.fmu starts with this switching policy (its start values)")
+    e.add_argument("--scenario", type=Path, metavar="FILE",
+                   help="a scenario: PPRSCTM.fmu starts with its parameters (with --policy: then the policy's)")
+
+
+def animate_arguments(an: argparse.ArgumentParser) -> None:
+    an.add_argument("run_dir", type=Path)
+    an.add_argument("--out", type=Path, help="the animation file, .gif or .mp4 (default: RUN_DIR/animation.gif)")
+    an.add_argument("--fps", type=float, default=20.0, help="frames per second of the animation (default 20)")
+    an.add_argument("--speed", type=float, default=1.0,
+                    help="simulated seconds per second of animation (default 1: real time)")
 
 
 def _frame_progress(name: str, quiet: bool) -> tuple[Callable[[int, int], None], Callable[[], None]]:
@@ -110,8 +137,6 @@ def cmd_export(args: argparse.Namespace) -> int:
     PPRController.fmu. With --scenario and/or --policy, PPRSCTM.fmu carries their values as its
     start values (the scenario's, then the policy's). Existing files, a bad policy or scenario and
     values PPRSCTM refuses are refused before anything is written."""
-    from pathlib import Path
-
     from .fmu_start import StartValueError, export_start_values
     from .fmus import export_fmus
     from .ssp import SSP_NAME, write_system_ssp

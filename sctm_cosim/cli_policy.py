@@ -144,9 +144,10 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
 def _task(job: tuple[Any, ...]) -> Any:
     from .policy.assess import run_start, with_start
 
-    scenario, q, robot, policy, genes = job
-    return run_start(with_start(scenario, q, robot) if q is not None else
-                     (with_start(scenario, scenario.q0, robot) if robot else scenario), policy, genes, robot)
+    scenario, q, robot, policy, genes = job   # q None: the scenario's own start
+    if q is not None or robot:
+        scenario = with_start(scenario, scenario.q0 if q is None else q, robot)
+    return run_start(scenario, policy, genes, robot)
 
 
 def _map(jobs: list[tuple[Any, ...]], workers: int) -> list[Any]:
@@ -170,7 +171,8 @@ def _ga_compare(folder: Path, scenario: Any, starts: Any, results: list[Any], k:
                 generations: int | None) -> list[dict[str, Any]]:
     """The per-start GA (profile sctm, seed 1) on the first k starts: each one `run` in ga/sNNN."""
     from . import cli
-    from .policy.assess import final_errors, with_start
+    from .policy.assess import with_start
+    from .policy.episodes import final_errors
 
     rows = []
     for i in range(min(k, len(starts))):

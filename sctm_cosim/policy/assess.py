@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..scenario import Scenario
-from .episodes import GOAL_TOL
+from .episodes import GOAL_TOL, final_errors, wrap_angle
 from .spec import Policy
 
 PERTURBED = ("m_x", "m_y", "m", "I", "d_x", "d_y", "d_theta")
@@ -63,7 +63,7 @@ def joint_balance(scenario: Scenario, z: npt.ArrayLike) -> float:
     r = scenario.robot
     x = np.asarray(z, dtype=float)
     g = np.array([*scenario.goal_q, *scenario.goal_qd])
-    e_theta = (x[2] - g[2] + math.pi) % (2 * math.pi) - math.pi
+    e_theta = wrap_angle(x[2] - g[2])
     c, j = r.m * r.l_g, r.I + r.m * r.l_g ** 2
 
     def moving(v: npt.NDArray[np.float64]) -> float:
@@ -85,15 +85,6 @@ def with_start(scenario: Scenario, q: npt.ArrayLike, robot: dict[str, float] | N
     if robot:
         kw["robot"] = dataclasses.replace(scenario.robot, **robot)
     return scenario.with_overrides(**kw)
-
-
-def final_errors(scenario: Scenario, final: npt.ArrayLike) -> tuple[float, float]:
-    """(max |q - q_d| with theta's error wrapped to [-pi, pi), max |q' - q'_d|) of a final state."""
-    z = np.asarray(final, dtype=float) - np.array([*scenario.goal_q, *scenario.goal_qd])
-    if not np.all(np.isfinite(z)):
-        return math.inf, math.inf
-    z[2] = (z[2] + math.pi) % (2 * math.pi) - math.pi
-    return float(np.max(np.abs(z[:3]))), float(np.max(np.abs(z[3:])))
 
 
 def run_start(scenario: Scenario, policy: Policy | None, genes: npt.ArrayLike | None = None,

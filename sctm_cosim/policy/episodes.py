@@ -26,12 +26,25 @@ def start_score(fitness: float) -> float:
     return math.log10(1.0 + fitness) if math.isfinite(fitness) and fitness < 1e30 else FAILED
 
 
-def reached(scenario: Scenario, final: npt.ArrayLike, collisions: int) -> bool:
-    """Whether a run's final state meets the goal within GOAL_TOL (theta's error wrapped) with no
-    penalised sample."""
+def wrap_angle(angle: float) -> float:
+    """``angle`` in [-pi, pi): an arm at theta_d + 2 pi is at the goal's pose."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def final_errors(scenario: Scenario, final: npt.ArrayLike) -> tuple[float, float]:
+    """(max |q - q_d| with theta's error wrapped, max |q' - q'_d|) of a final state; inf, inf if
+    it is not finite."""
     z = np.asarray(final, dtype=float) - np.array([*scenario.goal_q, *scenario.goal_qd])
-    z[2] = (z[2] + math.pi) % (2 * math.pi) - math.pi
-    return bool(collisions == 0 and np.all(np.isfinite(z)) and np.max(np.abs(z)) <= GOAL_TOL)
+    if not np.all(np.isfinite(z)):
+        return math.inf, math.inf
+    z[2] = wrap_angle(z[2])
+    return float(np.max(np.abs(z[:3]))), float(np.max(np.abs(z[3:])))
+
+
+def reached(scenario: Scenario, final: npt.ArrayLike, collisions: int) -> bool:
+    """Whether a run's final state meets the goal within GOAL_TOL (``final_errors``) with no
+    penalised sample."""
+    return collisions == 0 and max(final_errors(scenario, final)) <= GOAL_TOL
 
 
 @dataclass

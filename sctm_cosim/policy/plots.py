@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from ..plotting import DPI, _figure, _save
 from ..scenario import Scenario
 from .encoding import SCALES
-from .episodes import GOAL_TOL
+from .episodes import GOAL_TOL, final_errors
 from .spec import INPUTS, Policy
 
 LAW_COLOURS = {1: "tab:blue", 2: "tab:orange", 3: "tab:green"}
@@ -67,7 +67,6 @@ def final_error_grid(scenario: Scenario, policy: Policy, n: int = MAP_POINTS,
     from ..native import NativeEvaluator, SCTMPolicy
 
     native, c_policy = NativeEvaluator(scenario), SCTMPolicy.of(policy)
-    goal = np.array([*scenario.goal_q, *scenario.goal_qd])
     xs = scenario.goal_q[0] + np.linspace(-0.5, 0.5, n)
     ys = scenario.goal_q[1] + np.linspace(-0.5, 0.5, n)
     err = np.empty((len(thetas), n, n))
@@ -75,9 +74,7 @@ def final_error_grid(scenario: Scenario, policy: Policy, n: int = MAP_POINTS,
         for a, y in enumerate(ys):
             for b, x in enumerate(xs):
                 f, _, _, z = native.policy_episode(c_policy, (x, y, th, 0.0, 0.0, 0.0))
-                d = np.asarray(z) - goal
-                d[2] = (d[2] + math.pi) % (2 * math.pi) - math.pi
-                err[k, a, b] = float(np.max(np.abs(d))) if np.all(np.isfinite(d)) else math.inf
+                err[k, a, b] = max(final_errors(scenario, z))
     return xs, ys, err
 
 
