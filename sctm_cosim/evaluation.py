@@ -169,8 +169,9 @@ class Evaluator:
         kept prefix (``prefix.PrefixStore``; True: ``PrefixSettings.for_genes``); needs the C
         master, and is off for a candidate the master runs in pieces.  ``policy``: a
         ``policy.Policy`` that PPRSCTM runs instead of the genes' laws (its parameters join the
-        start values; switches and the trajectory's law come from the FMU; no prefix reuse)."""
-        self.scenario = scenario
+        start values; switches and the trajectory's law come from the FMU; no prefix reuse; the
+        scenario's robustness measures are off: they rank the GA's schedules)."""
+        self.scenario = scenario = scenario if policy is None else scenario.without_robustness()
         self.energy = bool(energy)
         self.policy = policy
         self.start_values = (fmu_start_values(scenario) | ({"energy_sums": True} if energy else {})

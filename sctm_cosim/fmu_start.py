@@ -235,16 +235,17 @@ def write_fmu_with_start_values(source: str | Path, target: str | Path, values: 
 
 def export_start_values(scenario: Scenario | None = None, policy: Policy | None = None) -> dict[str, float | int | bool]:
     """PPRSCTM's start values for ``export-fmu --scenario/--policy``: the scenario's
-    (``evaluation.fmu_start_values``), then the policy's; StartValueError if the policy cannot
-    run with them: it chooses the law at the sample instants (sample_period > 0) and does not
-    run with the twin state (twin_eps = 0); the FMU's own starts stand in for a missing scenario."""
+    (``evaluation.fmu_start_values``; with a policy, without its robustness measures: the twin
+    replays the input's law, not a policy's), then the policy's; StartValueError if the policy
+    cannot run with them: it chooses the law at the sample instants (sample_period > 0); the
+    FMU's own starts stand in for a missing scenario."""
     from .fmus import fmu_path
 
     values: dict[str, float | int | bool] = {}
     if scenario is not None:
         from .evaluation import fmu_start_values
 
-        values.update(fmu_start_values(scenario))
+        values.update(fmu_start_values(scenario if policy is None else scenario.without_robustness()))
     if policy is None:
         return values
     values.update(policy.fmu_parameters())
@@ -259,7 +260,4 @@ def export_start_values(scenario: Scenario | None = None, policy: Policy | None 
         raise StartValueError(f"--policy needs sample_period > 0 (the policy chooses the law at the sample "
                               f"instants), but {where} has sample_period = {current('sample_period')!r}: "
                               "give a --scenario whose time.sample_period is > 0")
-    if current("twin_eps") != 0:
-        raise StartValueError(f"--policy does not run with the twin state, but {where} has twin_eps = "
-                              f"{current('twin_eps')!r}: give a --scenario whose penalty.twin_eps is 0")
     return values

@@ -220,9 +220,10 @@ class Scenario:
 
     def without_robustness(self) -> "Scenario":
         """This scenario with the ``[penalty]`` robustness measures (det_guard, swing_guard,
-        twin_eps) off: the same eq. (30), less evaluation time."""
-        return self.with_overrides(penalty=dataclasses.replace(self.penalty, det_guard=0.0, swing_guard=0.0,
-                                                               twin_eps=0.0))
+        twin_eps) off: the same eq. (30), less evaluation time (not validated again: turning them
+        off cannot make a scenario invalid)."""
+        return dataclasses.replace(self, penalty=dataclasses.replace(self.penalty, det_guard=0.0, swing_guard=0.0,
+                                                                     twin_eps=0.0))
 
     def with_exact_law(self) -> "Scenario":
         """This scenario with the exact law of eq. (6) and the clip instead of the smooth closed

@@ -28,8 +28,10 @@ collision's weight, so robust sequences rank first among the collision-free."""
 SENSITIVITY_LIMIT = 1e-4
 """The "sctm" ranking: the twin's final deviation (``Evaluation.sensitivity``) allowed before
 it costs (docs/FIDELITY.md: converged schedules 2e-5, the closest of the others 5e-4)."""
-SENSITIVE_WEIGHT = 1e6
-"""The "sctm" ranking: added per decade of the twin's deviation above SENSITIVITY_LIMIT."""
+SENSITIVE_WEIGHT = 1e5
+"""The "sctm" ranking: added per decade of the twin's deviation above SENSITIVITY_LIMIT (chosen by
+measurement, docs/FIDELITY.md "The twin on the smooth loop": ten times more made the search
+trade the final state for robustness)."""
 FINAL_TOLERANCE = 5e-4
 """The refinement objective: final-state error allowed per component before it costs."""
 FINAL_WEIGHT = 1e10

@@ -370,6 +370,23 @@ def _scenario_with(tmp_path: Path, table: str, key: str, value: float) -> Path:
     return path
 
 
+def test_a_policy_is_exported_without_the_scenario_s_twin(tmp_path):
+    """The twin ranks the GA's schedules and replays the input's law: the FMU refuses it beside a
+    policy, so export leaves it out (twin_eps 0) and keeps every other value of the scenario."""
+    from sctm_cosim.cli import main
+
+    policy = tmp_path / "policy.toml"
+    policy.write_text(small_policy().to_toml())
+    scenario = _scenario_with(tmp_path, "penalty", "twin_eps", 1e-6)
+    out = tmp_path / "out"
+    assert main(["export-fmu", str(out), "--policy", str(policy), "--scenario", str(scenario), "-q"]) == 0
+    plain = tmp_path / "plain"
+    assert main(["export-fmu", str(plain), "--policy", str(policy), "--scenario",
+                 str(_scenario_with(tmp_path, "penalty", "twin_eps", 0.0)), "-q"]) == 0
+    texts = start_file(out / "PPRSCTM.fmu")
+    assert float(texts["twin_eps"]) == 0.0 and texts == start_file(plain / "PPRSCTM.fmu")
+
+
 def test_the_command_line_writes_the_policy_and_the_scenario(tmp_path, values):
     from sctm_cosim.cli import main
 
@@ -397,7 +414,7 @@ def test_a_policy_needs_sample_instants():
         export_start_values(s, small_policy())
 
 
-@pytest.mark.parametrize("kind", ["bad policy", "twin", "policy and no scenario"])
+@pytest.mark.parametrize("kind", ["bad policy", "policy and no scenario"])
 def test_the_command_line_refuses_a_policy_it_cannot_run(tmp_path, capsys, kind):
     from sctm_cosim.cli import main
 
@@ -407,9 +424,6 @@ def test_the_command_line_refuses_a_policy_it_cannot_run(tmp_path, capsys, kind)
     if kind == "bad policy":
         policy.write_text(small_policy().to_toml().replace('inference = "vote"', 'inference = "majority"'))
         words = [str(policy), "inference"]
-    elif kind == "twin":
-        scenario = _scenario_with(tmp_path, "penalty", "twin_eps", 1e-6)
-        words = ["--policy does not run with the twin state", "penalty.twin_eps is 0"]
     else:
         scenario, words = None, []
     out = tmp_path / "out"

@@ -30,7 +30,7 @@ def random_policy(seed: int, inference: str = "winner", n: int = 9, dwell: float
 
 
 def simulate(policy: Policy, interval: float, t_end: float = 8.0, version: int = 2):
-    s = load_scenario(ROOT / "scenarios" / "case1.toml")
+    s = load_scenario(ROOT / "scenarios" / "case1.toml").without_robustness()   # the FMU refuses a twin
     start = {**fmu_start_values(s), **policy.fmu_parameters()}
     return simulate_fmu(str(fmu_path("PPRSCTM", version) if version == 3 else fmu_path("PPRSCTM")),
                         start_values=start, stop_time=t_end, output_interval=interval,
@@ -116,8 +116,25 @@ def test_the_native_episode_is_the_fmu_s_run_bit_for_bit(native):
     for seed, inference in ((8, "winner"), (9, "vote")):
         policy = random_policy(seed, inference, dwell=0.03, hysteresis=0.1)
         fitness, collisions, switches, final = native.NativeEvaluator(s).policy_episode(policy)
-        with Evaluator(s, prefix_reuse=False) as ev:
+        with Evaluator(s.without_robustness(), prefix_reuse=False) as ev:   # the FMU refuses a twin
             ev.start_values = ev.start_values | policy.fmu_parameters()
             e = ev.evaluate(np.ones(s.gene_count, dtype=np.int64))   # the input is not read
         assert (fitness, collisions, tuple(final)) == (e.total, e.collisions, tuple(e.final_state))
         assert switches > 2
+
+
+def test_a_policy_runs_without_the_scenario_s_twin():
+    """The shipped Case 1 ranks the GA's schedules with the twin, which replays the input's law
+    and which PPRSCTM refuses beside a policy: an Evaluator given a policy leaves it out (and the
+    guards), and runs exactly as on the scenario without them."""
+    from sctm_cosim.evaluation import Evaluator
+
+    s = load_scenario(ROOT / "scenarios" / "case1.toml")
+    assert s.penalty.twin_eps > 0
+    policy, genes = random_policy(5), np.ones(s.gene_count, dtype=np.int64)
+    with Evaluator(s, policy=policy) as ev:
+        mine = ev.evaluate(genes)
+        assert ev.scenario.penalty.twin_eps == 0.0 and ev.start_values["twin_eps"] == 0.0
+    with Evaluator(s.without_robustness(), policy=policy) as ev:
+        plain = ev.evaluate(genes)
+    assert mine.ok and mine == plain and mine.sensitivity is None and mine.switches >= 1

@@ -160,8 +160,7 @@ def test_policy_use_refusals():
     s = load_scenario(ROOT / "scenarios" / "case1.toml")
     usable_with(default_policy(), s)
     twin = dataclasses.replace(s, penalty=dataclasses.replace(s.penalty, twin_eps=1e-6))
-    with pytest.raises(PolicyError, match="twin_eps"):
-        usable_with(default_policy(), twin)
+    usable_with(default_policy(), twin)   # a policy runs without the GA's robustness measures
     continuous = dataclasses.replace(s, timing=dataclasses.replace(s.timing, sample_period=0.0))
     with pytest.raises(PolicyError, match="sample_period"):
         usable_with(default_policy(), continuous)

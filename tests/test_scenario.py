@@ -97,9 +97,10 @@ def test_case2_and_psc_differ_from_case1_only_where_the_paper_says():
     # and the smooth loop's damping, chosen per case by measurement (docs/FIDELITY.md)
     assert c2.controller.dls_lambda == (0.25, 0.25, 0.25) and c1.controller.dls_lambda == (0.0, 0.25, 0.25)
     assert dataclasses.replace(c2, controller=c1.controller, **same) == c1
-    assert psc.obstacles == ()
+    assert psc.obstacles == () and psc.penalty.twin_eps == 0.0   # Fig. 3's laws alone rank nothing
+    assert c1.penalty.twin_eps == c2.penalty.twin_eps == 1e-6      # the sctm ranking's (docs/FIDELITY.md)
     assert dataclasses.replace(psc, name=c1.name, description=c1.description,
-                               obstacles=c1.obstacles) == c1
+                               obstacles=c1.obstacles, penalty=c1.penalty) == c1
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)

@@ -1,5 +1,7 @@
-"""Whether a policy can run in a scenario: PPRSCTM evaluates it at sample instants, without the
-twin; a robot other than the one it was trained on is allowed (robustness studies) but said."""
+"""Whether a policy can run in a scenario: PPRSCTM evaluates it at sample instants; a robot other
+than the one it was trained on is allowed (robustness studies) but said.  The scenario's
+robustness measures (the twin, the guards) rank the GA's schedules: a policy runs without them
+(``Evaluator(policy=...)``, ``export_start_values``)."""
 
 from __future__ import annotations
 
@@ -17,9 +19,6 @@ def usable_with(policy: Policy, scenario: Scenario) -> None:
     if not scenario.timing.sample_period > 0:
         raise PolicyError(f"{scenario.source}: time.sample_period = 0: a policy decides at sample instants; "
                           "give the scenario a sample period (the paper's is 0.01 s)")
-    if scenario.penalty.twin_eps > 0:
-        raise PolicyError(f"{scenario.source}: penalty.twin_eps = {scenario.penalty.twin_eps:g}: the twin replays "
-                          "the input's law, not a policy's; set twin_eps = 0 to run a policy")
     robot = policy.trained.get("robot")
     if isinstance(robot, dict) and robot != dataclasses.asdict(scenario.robot):
         log.warning("%s: the policy was trained on another robot (%s); it runs as it is, not retrained",
