@@ -48,7 +48,7 @@ def test_result_fields_and_logbook(small: Scenario, reference: GAResult):
     assert set(np.unique(r.best_genes)) <= {1, 2, 3}
     assert r.failed == 0 and r.logbook.select("failed") == [0] * 5
     assert r.wall_time == pytest.approx(sum(r.logbook.select("wall")))
-    with Evaluator(small) as ev:
+    with Evaluator(small.without_robustness()) as ev:   # the paper profile ranks without the twin
         assert ev.evaluate(r.best_genes) == r.best
     assert r.hall_of_fame[0].fitness.values[0] == r.best.total
     assert r.logbook.select("best_collisions")[-1] == r.best.collisions

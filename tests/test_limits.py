@@ -25,6 +25,7 @@ from sctm_cosim.evaluation import Evaluator
 from sctm_cosim.fmus import fmu_path
 from sctm_cosim.ga import AllCandidatesFailed, run_ga
 from sctm_cosim.scenario import ScenarioError, load_scenario, parse_scenario
+from sctm_cosim.scores import SENSITIVITY_LIMIT
 
 from cli_helpers import ROOT
 
@@ -173,7 +174,10 @@ def test_a_horizon_that_cannot_finish_is_refused_saying_why(t_end, period, step,
 @pytest.mark.parametrize("case", ["case1", "case2"])
 def test_a_long_candidate_in_pieces_is_bit_for_bit_one_call(monkeypatch, case, chunk):
     """The C master runs a candidate of more than MASTER_CHUNK_STEPS steps in pieces cut at
-    sample instants: eq. (30), its terms and the final state are identical."""
+    sample instants: eq. (30), its terms and the final state are identical.  The twin's RK4 grid
+    (twice the step, cut only at communication points) follows the pieces, so its deviation is
+    another estimate: the same for the converged law-3 hold, and above the ranking's limit either
+    way for the random sequences, whose twins end metres off."""
     scenario = load_scenario(ROOT / "scenarios" / f"{case}.toml")
     rng = np.random.default_rng(7)
     genes = [rng.integers(0, 4, scenario.gene_count) for _ in range(4)] + [np.full(scenario.gene_count, 3)]
@@ -184,7 +188,11 @@ def test_a_long_candidate_in_pieces_is_bit_for_bit_one_call(monkeypatch, case, c
         times, laws = evaluation.switch_points(genes[0], scenario.gene_duration)
         assert len(ev._pieces(np.append(times, scenario.timing.t_end), laws)) >= 3200 // chunk
         pieces = [ev.evaluate(g) for g in genes]
-    assert pieces == whole
+    assert [dataclasses.replace(e, sensitivity=None) for e in pieces] == \
+        [dataclasses.replace(e, sensitivity=None) for e in whole]
+    assert pieces[-1].sensitivity == pytest.approx(whole[-1].sensitivity, rel=1e-2)
+    assert all(p.sensitivity > SENSITIVITY_LIMIT and w.sensitivity > SENSITIVITY_LIMIT
+               for p, w in zip(pieces[:-1], whole[:-1]))
 
 
 def _long_scenario(tmp_path: Path, t_end: float, population: int) -> Path:

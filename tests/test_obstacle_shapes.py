@@ -117,8 +117,9 @@ def test_case3_is_a_wall_of_rectangles_with_a_gap_between_the_start_and_the_goal
     s = load_scenario(SCENARIOS / "case3.toml")
     assert len(s.obstacles) == 10 and all(isinstance(o, RectangleObstacle) for o in s.obstacles)
     c1 = load_scenario(SCENARIOS / "case1.toml")
+    # the penalty's but the twin, which Case 1's sctm ranking has and case3 was not measured with
     assert (s.robot, s.controller, s.q0, s.goal_q, s.links, s.weights, s.penalty) == \
-        (c1.robot, c1.controller, c1.q0, c1.goal_q, c1.links, c1.weights, c1.penalty)
+        (c1.robot, c1.controller, c1.q0, c1.goal_q, c1.links, c1.weights, c1.without_robustness().penalty)
     ends = np.array([list(s.q0) + [0.0] * 3, list(s.goal_q) + [0.0] * 3])
     assert penalty_counts(ends, s).tolist() == [0, 0]
     assert clearance([0.0, 1.0], ends, s).min_clearance > 0.15
